@@ -74,9 +74,21 @@ def _finite(name: str, value: Any) -> float:
     return v
 
 
+def _reject_unknown(cls: type, kwargs: Mapping[str, Any], prefix: str = "") -> None:
+    """Raise ``ValueError("<name>: unknown parameter")`` for keywords that are not fields."""
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(kwargs) - names)
+    if unknown:
+        raise ValueError(f"{prefix}{unknown[0]}: unknown parameter")
+
+
 @dataclass(frozen=True)
 class UavParams:
     """Rotary-wing UAV parameters (Table I of the paper, SI units)."""
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> UavParams:
+        _reject_unknown(cls, kwargs, prefix="uav.")
+        return super().__new__(cls)
 
     weight_n: float = 20.0
     blade_angular_velocity_radps: float = 300.0
@@ -113,7 +125,14 @@ class Scenario:
     ``noise_dbm`` is the noise power spectral density in dBm/Hz and the noise power
     is ``noise_dbm + 10 log10(bandwidth_hz)`` (PAPER-NOTES 13: the paper's literal
     reading is ``bandwidth_hz = 1``).
+
+    Not here: the iteration caps I_1,max and I_2,max of Table II (solver settings) and
+    kappa_min, kappa_max (derived from A_1, A_2: properties ``kappa_min``, ``kappa_max``).
     """
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> Scenario:
+        _reject_unknown(cls, kwargs)
+        return super().__new__(cls)
 
     # --- users and IRS (Table II) ---
     users_m: tuple[Vec3, ...] = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0), (100.0, 450.0, 0.0))
@@ -226,6 +245,9 @@ class Scenario:
                 raise ValueError(f"users_m: user {k} height {u[2]} must be in [0, tmin_m[z])")
         if self.irs_m[2] <= 0:
             raise ValueError(f"irs_m: IRS height must be > 0, got {self.irs_m[2]}")
+        for k, u in enumerate(users):
+            if np.array_equal(u, np.asarray(self.irs_m)):
+                raise ValueError(f"irs_m: coincides with user {k} at {tuple(u)}")
         for name in ("use_irs", "perfect_csi"):
             v = getattr(self, name)
             if not isinstance(v, (bool, np.bool_)):
@@ -285,6 +307,16 @@ class Scenario:
     def a2(self) -> float:
         """A_2 of the altitude-dependent Rician factor (linear, per radian)."""
         return float(units.db_to_lin(self.a2_db))
+
+    @property
+    def kappa_min(self) -> float:
+        """Smallest Rician factor of the UAV-GU link, A_1 (linear; 0 dB in Table II)."""
+        return self.a1
+
+    @property
+    def kappa_max(self) -> float:
+        """Largest Rician factor of the UAV-GU link, A_1 exp(A_2 pi/2) (linear; ~30 dB)."""
+        return self.a1 * math.exp(self.a2 * math.pi / 2.0)
 
     @property
     def noise_w(self) -> float:
@@ -441,10 +473,7 @@ class Scenario:
 
 
 def _build(cls: type, data: Mapping[str, Any], prefix: str = "") -> Any:
-    names = {f.name for f in fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ValueError(f"{prefix}{unknown[0]}: unknown parameter")
+    _reject_unknown(cls, data, prefix)
     kwargs = dict(data)
     if cls is Scenario and isinstance(kwargs.get("uav"), Mapping):
         kwargs["uav"] = _build(UavParams, kwargs["uav"], prefix="uav.")

@@ -1,0 +1,196 @@
+"""The proposed scheme and the baselines of Sec. V as data, run through one pipeline.
+
+A scheme says which scenario variant it uses, which gain drives subproblem 2, which
+variables are fixed and which constraints are added; it never copies the optimizer.
+
+| name | paper | what changes |
+|------|-------|--------------|
+| ps   | proposed scheme | nothing |
+| oma  | (a) OMA only | one user per slot (no NOMA pairs) |
+| ni   | (b) no IRS | ``use_irs=False``, its own surrogate |
+| cfa  | (c) constant flight altitude | z fixed at 100 m (endpoints too, docs/deviations.md) |
+| pcsi | (d) perfect CSI | pure-LoS channels, no outage, analytic gain |
+| st   | (e) straight trajectory | straight line at constant speed D/T', only SP1 |
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from irs_casadi import __version__, alternating, flight, gains
+from irs_casadi.result import Result
+from irs_casadi.scenario import Scenario
+
+CFA_ALTITUDE_M = 100.0
+
+
+@dataclass(frozen=True)
+class Scheme:
+    """One scheme of Sec. V: a configuration of the common pipeline."""
+
+    name: str
+    description: str
+    allow_noma: bool = True
+    optimize_trajectory: bool = True
+    fixed_altitude_m: float | None = None
+    use_irs: bool = True
+    perfect_csi: bool = False
+    straight: bool = False
+
+    def scenario(self, base: Scenario) -> Scenario:
+        """The scenario variant this scheme runs on."""
+        changes: dict[str, Any] = {}
+        if not self.use_irs:
+            changes["use_irs"] = False
+        if self.perfect_csi:
+            changes["perfect_csi"] = True
+        if self.fixed_altitude_m is not None:
+            z = self.fixed_altitude_m
+            changes["t0_m"] = (base.t0_m[0], base.t0_m[1], z)
+            changes["tF_m"] = (base.tF_m[0], base.tF_m[1], z)
+        return base.replace(**changes) if changes else base
+
+
+SCHEMES: dict[str, Scheme] = {
+    "ps": Scheme("ps", "proposed scheme: NOMA, IRS, 3D trajectory"),
+    "oma": Scheme("oma", "OMA only: one user per slot", allow_noma=False),
+    "ni": Scheme("ni", "no IRS", use_irs=False),
+    "cfa": Scheme("cfa", "constant flight altitude 100 m", fixed_altitude_m=CFA_ALTITUDE_M),
+    "pcsi": Scheme("pcsi", "perfect CSI, pure LoS, no outage", perfect_csi=True),
+    "st": Scheme("st", "straight trajectory at constant speed", optimize_trajectory=False,
+                 straight=True),
+}
+
+GAIN_SOURCES = ("surrogate", "exact")
+FORMULATIONS = ("affine", "bigm")
+
+
+def get_scheme(name: str) -> Scheme:
+    """Look a scheme up by name; ValueError naming the known ones otherwise."""
+    try:
+        return SCHEMES[name]
+    except KeyError:
+        raise ValueError(f"scheme: unknown scheme {name!r} (known: {', '.join(SCHEMES)})") from None
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What a run of a scheme needs besides the scenario."""
+
+    formulation: str = "affine"
+    gain: str = "surrogate"
+    models_dir: str | None = None
+    allow_model_mismatch: bool = False
+    alternating: alternating.AlternatingSettings = dataclasses.field(
+        default_factory=alternating.AlternatingSettings)
+    save_phases: bool = False
+
+    def __post_init__(self) -> None:
+        if self.formulation not in FORMULATIONS:
+            raise ValueError(f"formulation: must be one of {FORMULATIONS}, got {self.formulation!r}")
+        if self.gain not in GAIN_SOURCES:
+            raise ValueError(f"gain: must be one of {GAIN_SOURCES}, got {self.gain!r}")
+
+
+def sp2_provider(scheme: Scheme, scenario: Scenario, options: RunOptions) -> Any:
+    """The gain provider that drives subproblem 2 for a scheme."""
+    if scheme.perfect_csi:
+        return gains.PerfectCsiGains(scenario)
+    if options.gain == "exact":
+        return gains.ExactGains(scenario)
+    return gains.SurrogateGains.from_models(scenario, models_dir=options.models_dir,
+                                            allow_mismatch=options.allow_model_mismatch)
+
+
+def run_scheme(base: Scenario, scheme_name: str = "ps", options: RunOptions | None = None,
+               progress: Callable[[dict[str, Any]], None] | None = None) -> Result:
+    """Solve one scheme on a scenario and return its Result (not yet certified).
+
+    Raises ValueError for bad input (unknown scheme, missing surrogate model).
+    """
+    options = options or RunOptions()
+    scheme = get_scheme(scheme_name)
+    scenario = scheme.scenario(base)
+    t0 = time.perf_counter()
+    sched_settings = dataclasses.replace(options.alternating.scheduling,
+                                         allow_noma=scheme.allow_noma)
+    traj_settings = dataclasses.replace(options.alternating.trajectory,
+                                        formulation=options.formulation,
+                                        fixed_altitude_m=scheme.fixed_altitude_m)
+    alt_settings = dataclasses.replace(options.alternating, scheduling=sched_settings,
+                                       trajectory=traj_settings,
+                                       optimize_trajectory=scheme.optimize_trajectory)
+    provider = None
+    if scheme.optimize_trajectory:
+        provider = sp2_provider(scheme, scenario, options)
+    if scheme.straight:
+        init = alternating.straight_trajectory(scenario)
+    else:
+        init = alternating.initial_trajectory(scenario, fixed_altitude_m=scheme.fixed_altitude_m)
+    outcome = alternating.alternate(scenario, provider, gains.ExactGains(scenario), init,
+                                    alt_settings, progress)
+    return build_result(scheme, scenario, options, outcome, time.perf_counter() - t0)
+
+
+def build_result(scheme: Scheme, scenario: Scenario, options: RunOptions,
+                 outcome: alternating.AlternatingOutcome, wall_time_s: float) -> Result:
+    """Assemble the Result of a run (SI arrays, history, solver metadata)."""
+    import casadi as ca
+    import scipy
+
+    from irs_casadi import phase
+
+    traj = outcome.trajectory_m
+    v = flight.segment_velocities_mps(scenario, traj)
+    velocity = np.vstack([v, v[-1:]])
+    sp1 = outcome.scheduling
+    phases = None
+    if options.save_phases:
+        phases = phase.schedule_phases_rad(scenario, traj, sp1.schedule)
+    return Result(
+        scheme=scheme.name,
+        scenario=scenario.to_dict(),
+        objective=dict(outcome.objective_w),
+        trajectory_m=traj,
+        velocity_mps=velocity,
+        schedule=np.asarray(sp1.schedule, dtype=int),
+        power_w=np.asarray(sp1.power_w, dtype=float),
+        rate_bps_hz=np.asarray(sp1.rate_bps_hz, dtype=float),
+        phases_rad=phases,
+        history=outcome.history,
+        solver={
+            "status": outcome.status, "message": outcome.message,
+            "stop_reason": outcome.stop_reason, "wall_time_s": wall_time_s,
+            "versions": {"irs_casadi": __version__, "casadi": ca.__version__,
+                         "numpy": np.__version__, "scipy": scipy.__version__,
+                         "python": platform.python_version()},
+            "lower_bound_fly_w": flight.lower_bound_w(scenario),
+        },
+        settings={
+            "scheme": scheme.name, "scheme_description": scheme.description,
+            "formulation": options.formulation if scheme.optimize_trajectory else None,
+            "gain": ("pcsi" if scheme.perfect_csi else options.gain)
+            if scheme.optimize_trajectory else None,
+            "sp1_gain": "pcsi" if scheme.perfect_csi else "exact",
+            "alternating": _settings_dict(options.alternating),
+        },
+    )
+
+
+def _settings_dict(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _settings_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [_settings_dict(x) for x in obj]
+    if isinstance(obj, dict):
+        return {str(k): _settings_dict(v) for k, v in obj.items()}
+    if isinstance(obj, (str, int, float, bool)) or obj is None:
+        return obj
+    return repr(obj)

@@ -1,0 +1,172 @@
+"""``python -m irs_casadi.solve``: solve a scheme on a scenario, certify and save it.
+
+Exit status: 0 solved and certified; 3 infeasible; 4 solver failure or certificate
+failed; 2 bad input; 130 interrupted (nothing written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_FAILURE, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+
+
+class _ArgParser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface."""
+    p = _ArgParser(prog="python -m irs_casadi.solve",
+                   description="Joint scheduling, power, 3D trajectory and IRS phase design "
+                               "(paper's Algorithm 3) with certificate.")
+    p.add_argument("--config", type=Path, help="scenario TOML file (default: the paper's)")
+    p.add_argument("--preset", help="named scenario preset (paper, paper_t100, k10, ni)")
+    p.add_argument("--scheme", default="ps", help="ps | oma | ni | cfa | pcsi | st")
+    p.add_argument("--formulation", default="affine", help="affine (default) | bigm")
+    p.add_argument("--gain", default="surrogate", help="surrogate (default) | exact")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default out/<scheme>)")
+    p.add_argument("--max-iter", type=int, default=10, help="outer iterations (I_3,max)")
+    p.add_argument("--rel-tol", type=float, default=1e-4, help="outer relative-change tolerance")
+    p.add_argument("--time-budget", type=float, default=None, help="outer wall-time budget (s)")
+    p.add_argument("--realizations", type=int, default=1000,
+                   help="Monte-Carlo realizations per slot for the certificate")
+    p.add_argument("--seed", type=int, default=0, help="seed of the certificate's Monte-Carlo")
+    p.add_argument("--models", default=None, help="folder of trained surrogates (default models/)")
+    p.add_argument("--allow-model-mismatch", action="store_true",
+                   help="use a surrogate trained for another scenario hash")
+    p.add_argument("--phases", action="store_true", help="also save the IRS phases (npz)")
+    p.add_argument("--no-plot", action="store_true", help="do not write trajectory.png")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
+                   help="scenario overrides, e.g. N=200 rmin_bps_hz=2 users_m=[[300,150,0]]")
+    return p
+
+
+def _scenario(args: argparse.Namespace) -> Any:
+    from irs_casadi import scenario as sc
+
+    if args.config is not None and args.preset is not None:
+        raise ValueError("--config and --preset: give one of them")
+    if args.config is not None:
+        base = sc.Scenario.from_toml(args.config)
+    elif args.preset is not None:
+        base = sc.preset(args.preset)
+    else:
+        base = sc.Scenario()
+    return base.with_overrides(args.overrides)
+
+
+def _fmt_progress(entry: dict[str, Any], t0: float) -> str:
+    obj = entry.get("objective") or {}
+    it = entry.get("iteration")
+    if not obj:
+        return f"[{time.perf_counter() - t0:7.1f} s] iter {it}: not accepted"
+    flag = "" if entry.get("accepted", True) else "  (rejected)"
+    return (f"[{time.perf_counter() - t0:7.1f} s] iter {it:2d}: total {obj['total_w']:.6f} W  "
+            f"comm {obj['comm_w']:.6g} W  fly {obj['fly_w']:.6f} W{flag}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return _run(args)
+    except KeyboardInterrupt:
+        print("interrupted: nothing written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _run(args: argparse.Namespace) -> int:
+    from irs_casadi import alternating, schemes
+
+    t0 = time.perf_counter()
+    try:
+        scenario = _scenario(args)
+        if args.max_iter < 1:
+            raise ValueError(f"--max-iter: must be >= 1, got {args.max_iter}")
+        if args.realizations < 1:
+            raise ValueError(f"--realizations: must be >= 1, got {args.realizations}")
+        stopping: alternating.StoppingRule = (alternating.RelativeChange(args.rel_tol)
+                                              | alternating.MaxIterations(args.max_iter))
+        if args.time_budget is not None:
+            stopping = stopping | alternating.TimeBudget(args.time_budget)
+        options = schemes.RunOptions(
+            formulation=args.formulation, gain=args.gain, models_dir=args.models,
+            allow_model_mismatch=args.allow_model_mismatch,
+            alternating=alternating.AlternatingSettings(stopping=stopping),
+            save_phases=args.phases)
+        schemes.get_scheme(args.scheme)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+    out = args.out if args.out is not None else Path("out") / args.scheme
+    if not args.quiet:
+        print(f"scheme {args.scheme}, formulation {args.formulation}, gain {args.gain}: "
+              f"K = {scenario.K}, N = {scenario.N}, T = {scenario.T_s:g} s", flush=True)
+
+    def progress(entry: dict[str, Any]) -> None:
+        if not args.quiet:
+            print(_fmt_progress(entry, t0), flush=True)
+
+    try:
+        result = schemes.run_scheme(scenario, args.scheme, options, progress)
+    except ValueError as exc:  # e.g. no surrogate for this scenario
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+    status = result.solver.get("status")
+    if status == "infeasible":
+        print(f"infeasible: {result.solver.get('message')}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    if status != "solved":
+        print(f"solver failure: {result.solver.get('message')}", file=sys.stderr)
+        return EXIT_FAILURE
+
+    from irs_casadi import evaluation
+
+    cert = evaluation.certify(result, n_real=args.realizations, seed=args.seed)
+    result.certificate = cert.to_dict()
+    _write_outputs(result, out, plot=not args.no_plot)
+    obj = result.objective
+    print(f"objective: total {obj['total_w']:.6f} W = comm {obj['comm_w']:.6g} W + "
+          f"fly {obj['fly_w']:.6f} W (flight lower bound "
+          f"{result.solver['lower_bound_fly_w']:.4f} W); stop: {result.solver['stop_reason']}")
+    print(cert.summary())
+    print(f"wrote {out}/result.json" + ("" if args.no_plot else f" and {out}/trajectory.png")
+          + f" in {time.perf_counter() - t0:.1f} s")
+    if not cert.ok:
+        print("certificate FAILED", file=sys.stderr)
+        return EXIT_FAILURE
+    return EXIT_OK
+
+
+def _write_outputs(result: Any, out: Path, plot: bool) -> None:
+    """Write result.json (+ npz) and the plot to a staging folder, then move them in."""
+    out.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
+    try:
+        result.save(stage)
+        if plot:
+            from irs_casadi import plotting
+
+            plotting.save_trajectory_png(result, stage / "trajectory.png")
+        for f in sorted(stage.iterdir()):
+            os.replace(f, out / f.name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
