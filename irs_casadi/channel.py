@@ -1,22 +1,29 @@
 """Channel model of Section II-B (paper eqs. ``kappa_k_AG`` to ``channel``).
 
 - UAV-GU link: Rician with the altitude-dependent factor kappa_k^AG = A1 exp(A2 theta).
-- UAV-IRS link: pure LoS UPA channel, path-loss exponent alpha^AR.
-- IRS-GU link: Rician UPA channel with fixed factor kappa^RG.
-- End-to-end: h_k = h_k^AG + (h_k^RG)^H Phi h^AR.
+- UAV-IRS link: pure LoS UPA channel h^AR, path-loss exponent alpha^AR.
+- IRS-GU link: Rician UPA channel h_k^RG with fixed factor kappa^RG.
+- End-to-end: h_k = h_k^AG + (h_k^RG)^H Phi h^AR (eq. ``channel``).
 
-Phase convention. The paper's printed steering vectors and its Appendix disagree in
-the sign of the UAV-IRS array phase; we use the Appendix's (the one Theorem 1 is
-derived from): element m of the cascaded LoS path has phase
+Phase convention. With phi_m^X = 2 pi Delta / lambda ((m_x - 1) u_x^X + (m_y - 1) u_y^X)
+and the paper's (u_x, u_y) of ``geometry.upa_direction``, element m of
+
+- h^AR is   a_AR e^{-j 2 pi d^AR / lambda} e^{+j phi_m^RA}       (as printed), and of
+- the conjugated IRS-GU LoS vector (h_k^RG,LoS)^* is e^{-j 2 pi d_k^RG / lambda} e^{-j phi_m^RG}.
+
+The second line is the paper's Appendix (the expression of mu_h from which Theorem 1
+is derived): the delay phase of the IRS-GU path has the same sign as every other
+propagation delay. Conjugating the printed eq. ``h_k_RG_LoS`` would instead give
+e^{+j 2 pi d_k^RG / lambda}, and Theorem 1 would then not align the paths. So the
+cascaded LoS path through element m has phase (before the IRS phase phi_m)
 
     psi_m = -2 pi (d^AR + d_k^RG) / lambda - phi_m^RG + phi_m^RA,
 
-with phi_m^X = 2 pi Delta / lambda ((m_x - 1) u_x^X + (m_y - 1) u_y^X) and the
-paper's (u_x, u_y) of ``geometry.upa_direction``. The direct LoS phase is
--2 pi d_k^AG / lambda. Elements are ordered as in the paper's Kronecker product
-a_x (x) a_y: index m = m_x * M_Ry + m_y (0-based).
+and the direct LoS phase is -2 pi d_k^AG / lambda. Elements are ordered as in the
+paper's Kronecker product a_x (x) a_y: index m = (m_x - 1) M_Ry + (m_y - 1).
 
-Shapes: ``t_m`` and ``user_m`` broadcast to (B, 3); per-element arrays are (B, M).
+Shapes: ``t_m`` and ``user_m`` broadcast to (B, 3); per-element arrays are (B, M);
+realizations are along the second axis, (B, R).
 """
 
 from __future__ import annotations
@@ -29,24 +36,45 @@ from numpy.typing import ArrayLike
 from irs_casadi import geometry
 from irs_casadi.scenario import Scenario
 
+#: Largest number of complex scatter values drawn at once by the sampler.
+_SAMPLER_CHUNK_ELEMENTS = 1 << 21
+
 
 def rician_factor_ag(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike) -> np.ndarray:
     """Altitude-dependent Rician factor kappa_k^AG = A1 exp(A2 theta_k^AG) (linear).
 
-    Paper eq. ``kappa_k_AG``. Shape broadcast(t, user)[:-1].
+    Paper eq. ``kappa_k_AG``; theta in radians, A2 = 6.43 dB read as a linear 4.40 per
+    radian, so kappa spans [A1, A1 e^{A2 pi/2}] = [0 dB, 30 dB] (Table II).
+
+    Parameters
+    ----------
+    t_m, user_m : arrays (..., 3), metres.
+
+    Returns
+    -------
+    array of shape broadcast(t, user)[:-1] (linear).
     """
     return scenario.a1 * np.exp(scenario.a2 * geometry.elevation_rad(t_m, user_m))
 
 
 def element_index(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """(m_x - 1, m_y - 1) of every IRS element in Kronecker order, each shape (M,)."""
+    """(m_x - 1, m_y - 1) of every IRS element in Kronecker order, each of shape (M,)."""
     mx, my = scenario.irs_elements
     ix, iy = np.meshgrid(np.arange(mx), np.arange(my), indexing="ij")
     return ix.ravel().astype(float), iy.ravel().astype(float)
 
 
 def upa_phase_rad(scenario: Scenario, u_x: ArrayLike, u_y: ArrayLike) -> np.ndarray:
-    """Array phase phi_m = 2 pi Delta / lambda ((m_x-1) u_x + (m_y-1) u_y), shape (..., M)."""
+    """Array phase phi_m = 2 pi Delta / lambda ((m_x-1) u_x + (m_y-1) u_y).
+
+    Parameters
+    ----------
+    u_x, u_y : arrays (...,), spatial frequencies (dimensionless).
+
+    Returns
+    -------
+    array (..., M), radians.
+    """
     ix, iy = element_index(scenario)
     k = 2.0 * np.pi * scenario.irs_spacing_m / scenario.wavelength_m
     ux = np.asarray(u_x, dtype=float)[..., None]
@@ -104,10 +132,59 @@ def link_stats(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike) -> LinkSta
     )
 
 
+def uav_irs_channel(scenario: Scenario, t_m: ArrayLike) -> np.ndarray:
+    """Pure-LoS UAV-IRS channel h^AR (paper, equation after ``h_k_AG``).
+
+    Element m: sqrt(beta0 / d_AR^alpha_AR) e^{-j 2 pi d_AR / lambda} e^{+j phi_m^RA}.
+
+    Parameters
+    ----------
+    t_m : array (B, 3), UAV positions, metres.
+
+    Returns
+    -------
+    complex array (B, M) (sqrt of W/W).
+    """
+    t = np.atleast_2d(np.asarray(t_m, dtype=float))
+    d_ar = geometry.distance_m(t, scenario.irs)
+    ux, uy = geometry.upa_direction(scenario.irs, t)
+    amp = np.sqrt(scenario.beta0 / d_ar**scenario.alpha_ar)
+    delay = np.exp(-2j * np.pi * d_ar / scenario.wavelength_m)
+    return (amp * delay)[:, None] * np.exp(1j * upa_phase_rad(scenario, ux, uy))
+
+
+def irs_gu_los(scenario: Scenario, user_m: ArrayLike) -> np.ndarray:
+    """LoS part h_k^RG,LoS of the IRS-GU channel, unit-modulus entries.
+
+    Element m: e^{+j 2 pi d_RG / lambda} e^{+j phi_m^RG}, so that its conjugate (the
+    vector that enters (h^RG)^H) carries the delay e^{-j 2 pi d_RG / lambda} of the
+    paper's Appendix (see the module docstring).
+
+    Parameters
+    ----------
+    user_m : array (B, 3), user positions, metres.
+
+    Returns
+    -------
+    complex array (B, M).
+    """
+    u = np.atleast_2d(np.asarray(user_m, dtype=float))
+    d_rg = geometry.distance_m(u, scenario.irs)
+    ux, uy = geometry.upa_direction(scenario.irs, u)
+    return np.exp(1j * (2.0 * np.pi * d_rg / scenario.wavelength_m)[:, None]
+                  + 1j * upa_phase_rad(scenario, ux, uy))
+
+
 def cascaded_los_phase_rad(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike) -> np.ndarray:
     """Phase psi_m of the cascaded LoS path through element m (before the IRS phase).
 
-    Shape (..., M). See the module docstring for the convention.
+    Parameters
+    ----------
+    t_m, user_m : arrays (..., 3), metres (broadcast).
+
+    Returns
+    -------
+    array (..., M), radians. See the module docstring for the convention.
     """
     t = np.asarray(t_m, dtype=float)
     u = np.asarray(user_m, dtype=float)
@@ -123,24 +200,41 @@ def cascaded_los_phase_rad(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike
 
 def effective_mean(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
                    phases_rad: ArrayLike | None) -> np.ndarray:
-    """Complex mean E[h_k] of the end-to-end channel for given IRS phases, shape (B,).
+    """Complex mean E[h_k] of the end-to-end channel for given IRS phases.
 
-    ``phases_rad`` has shape (B, M) (or (M,)); ignored when the scenario has no IRS.
+    Parameters
+    ----------
+    t_m, user_m : arrays (B, 3) (or broadcastable), metres.
+    phases_rad : array (B, M) or (M,), IRS phases (rad); None means all zero.
+        Ignored when the scenario has no IRS.
+
+    Returns
+    -------
+    complex array (B,) (sqrt of W/W).
     """
     s = link_stats(scenario, t_m, user_m)
     mean = s.direct_los_amp * np.exp(1j * s.direct_los_phase_rad)
-    if scenario.use_irs and phases_rad is not None:
+    if scenario.use_irs:
         psi = cascaded_los_phase_rad(scenario, t_m, user_m)
-        arr = np.sum(np.exp(1j * (psi + np.asarray(phases_rad, dtype=float))), axis=-1)
+        phi = 0.0 if phases_rad is None else np.asarray(phases_rad, dtype=float)
+        arr = np.sum(np.exp(1j * (psi + phi)), axis=-1)
         mean = mean + s.refl_los_amp * arr
     return mean
 
 
 def effective_variance(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike) -> np.ndarray:
-    """Total variance of h_k's scattered part (any unit-modulus phases), shape (B,).
+    """Total variance of h_k's scattered part (any unit-modulus phases).
 
     beta0/A_k + M beta0^2/B_k (PAPER-NOTES 2; ``irs_variance="m2"`` gives the paper's
     M^2). Without the IRS: beta0/A_k.
+
+    Parameters
+    ----------
+    t_m, user_m : arrays (B, 3) (or broadcastable), metres.
+
+    Returns
+    -------
+    array (B,) (W/W).
     """
     s = link_stats(scenario, t_m, user_m)
     if not scenario.use_irs:
@@ -149,66 +243,102 @@ def effective_variance(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike) ->
     return s.direct_scatter_var + m_factor * s.refl_scatter_var
 
 
+def end_to_end_channel(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
+                       phases_rad: ArrayLike | None, dh_ag: ArrayLike,
+                       dh_rg: ArrayLike | None) -> np.ndarray:
+    """h_k = h_k^AG + (h_k^RG)^H Phi h^AR for given scattered components (eq. ``channel``).
+
+    Parameters
+    ----------
+    t_m, user_m : arrays (B, 3), metres.
+    phases_rad : array (B, M) or (M,) of IRS phases (rad), or None (all zero).
+    dh_ag : complex array (B, R), the scattered part Delta h_k^AG of each realization.
+    dh_rg : complex array (B, R, M), Delta h_k^RG per element (None without the IRS).
+
+    Returns
+    -------
+    complex array (B, R) (sqrt of W/W).
+    """
+    t = np.atleast_2d(np.asarray(t_m, dtype=float))
+    u = np.atleast_2d(np.asarray(user_m, dtype=float))
+    t, u = np.broadcast_arrays(t, u)
+    b = t.shape[0]
+    dh_ag = np.asarray(dh_ag)
+    kappa = rician_factor_ag(scenario, t, u)[:, None]
+    d_ag = geometry.distance_m(t, u)
+    scale = np.sqrt(scenario.beta0 / d_ag**scenario.alpha_ag)[:, None]
+    los_ag = np.exp(-2j * np.pi * d_ag / scenario.wavelength_m)[:, None]
+    h = scale * (np.sqrt(kappa / (1.0 + kappa)) * los_ag + np.sqrt(1.0 / (1.0 + kappa)) * dh_ag)
+    if not scenario.use_irs:
+        return h
+    if dh_rg is None:
+        raise ValueError("dh_rg: required when the scenario has an IRS")
+    m = scenario.M
+    phi = np.zeros((b, m)) if phases_rad is None else np.broadcast_to(
+        np.asarray(phases_rad, dtype=float), (b, m))
+    w = np.exp(1j * phi) * uav_irs_channel(scenario, t)           # Phi h^AR, (B, M)
+    kr = scenario.kappa_rg
+    d_rg = geometry.distance_m(u, scenario.irs)
+    amp_rg = np.sqrt(scenario.beta0 / d_rg**scenario.alpha_rg)[:, None]
+    g_rg = irs_gu_los(scenario, u)                                  # (B, M)
+    los = np.sum(np.conj(g_rg) * w, axis=-1)[:, None]               # (B, 1)
+    scat = np.einsum("brm,bm->br", np.conj(np.asarray(dh_rg)), w)   # (B, R)
+    return h + amp_rg * (np.sqrt(kr / (1.0 + kr)) * los + np.sqrt(1.0 / (1.0 + kr)) * scat)
+
+
 def sample_effective_channel(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
                              phases_rad: ArrayLike | None, n_real: int,
                              rng: np.random.Generator) -> np.ndarray:
     """Draw realizations of h_k = h^AG + (h^RG)^H Phi h^AR from the full vector channel.
 
     Every IRS element gets its own CN(0, 1) scattered component (the closed form is
-    not used). Perfect-CSI scenarios are pure LoS (no scattering).
+    not used; ``end_to_end_channel`` does the algebra). Perfect-CSI scenarios are
+    pure LoS (no scattering). Draws are made in chunks of realizations to bound memory.
 
     Parameters
     ----------
     t_m, user_m : arrays (B, 3), metres.
     phases_rad : array (B, M) of IRS phases, or None (IRS phases 0).
-    n_real : number of realizations R per position.
+    n_real : number of realizations R per position (>= 1).
     rng : numpy Generator (the only source of randomness).
 
     Returns
     -------
-    complex array (B, R).
+    complex array (B, R) (sqrt of W/W).
     """
+    if int(n_real) < 1:
+        raise ValueError(f"n_real: must be >= 1, got {n_real!r}")
+    n_real = int(n_real)
     t = np.atleast_2d(np.asarray(t_m, dtype=float))
     u = np.atleast_2d(np.asarray(user_m, dtype=float))
     t, u = np.broadcast_arrays(t, u)
     b = t.shape[0]
-    s = link_stats(scenario, t, u)
     if scenario.perfect_csi:
         return np.repeat(perfect_csi_mean(scenario, t, u, phases_rad)[:, None], n_real, axis=1)
-    kappa = s.kappa_ag[:, None]
-    scale = np.sqrt(scenario.beta0 / geometry.distance_m(t, u) ** scenario.alpha_ag)[:, None]
-    dh_ag = _cn(rng, (b, n_real))
-    h = scale * (np.sqrt(kappa / (1 + kappa)) * np.exp(1j * s.direct_los_phase_rad)[:, None]
-                 + np.sqrt(1 / (1 + kappa)) * dh_ag)
-    if scenario.use_irs:
-        m = scenario.M
-        phi = np.zeros((b, m)) if phases_rad is None else np.broadcast_to(
-            np.asarray(phases_rad, dtype=float), (b, m))
-        d_ar = geometry.distance_m(t, scenario.irs)
-        d_rg = geometry.distance_m(u, scenario.irs)
-        kr = scenario.kappa_rg
-        # conj(h_RG,m) * h_AR,m, LoS part per element: unit phasor exp(j psi_m)
-        psi = cascaded_los_phase_rad(scenario, t, u)
-        ux_ra, uy_ra = geometry.upa_direction(scenario.irs, t)
-        g_ar = np.exp(-2j * np.pi * d_ar / scenario.wavelength_m)[:, None] * np.exp(
-            1j * upa_phase_rad(scenario, ux_ra, uy_ra))          # (B, M), |.| = 1
-        amp_ar = np.sqrt(scenario.beta0 / d_ar**scenario.alpha_ar)[:, None]
-        amp_rg = np.sqrt(scenario.beta0 / d_rg**scenario.alpha_rg)[:, None]
-        dh_rg = _cn(rng, (b, n_real, m))                          # (B, R, M)
-        # conj(h_RG) = amp_rg [sqrt(kr/(1+kr)) conj(g_RG) + sqrt(1/(1+kr)) conj(dh)];
-        # conj(g_RG) g_AR = exp(j psi) by construction.
-        los = np.sqrt(kr / (1 + kr)) * np.exp(1j * (psi + phi))           # (B, M)
-        scat_w = np.exp(1j * phi) * g_ar                                    # (B, M)
-        refl = (amp_ar * amp_rg) * (
-            np.sum(los, axis=-1)[:, None]
-            + np.sqrt(1 / (1 + kr)) * np.einsum("brm,bm->br", np.conj(dh_rg), scat_w))
-        h = h + refl
-    return h
+    m = scenario.M if scenario.use_irs else 1
+    chunk = max(1, _SAMPLER_CHUNK_ELEMENTS // max(1, b * m))
+    out = np.empty((b, n_real), dtype=complex)
+    for start in range(0, n_real, chunk):
+        r = min(chunk, n_real - start)
+        dh_ag = _cn(rng, (b, r))
+        dh_rg = _cn(rng, (b, r, scenario.M)) if scenario.use_irs else None
+        out[:, start:start + r] = end_to_end_channel(scenario, t, u, phases_rad, dh_ag, dh_rg)
+    return out
 
 
 def perfect_csi_mean(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
                      phases_rad: ArrayLike | None) -> np.ndarray:
-    """Pure-LoS channel (baseline PCSI): all links LoS, no Rician split. Shape (B,)."""
+    """Pure-LoS channel (baseline PCSI): all links LoS, no Rician split.
+
+    Parameters
+    ----------
+    t_m, user_m : arrays (B, 3), metres.
+    phases_rad : array (B, M) or (M,), IRS phases (rad), or None (all zero).
+
+    Returns
+    -------
+    complex array (B,) (sqrt of W/W).
+    """
     t = np.atleast_2d(np.asarray(t_m, dtype=float))
     u = np.atleast_2d(np.asarray(user_m, dtype=float))
     t, u = np.broadcast_arrays(t, u)

@@ -30,7 +30,15 @@ from irs_casadi.scenario import Scenario, UavParams
 def horizontal_power_w(uav: UavParams, speed_mps: Any, model: str = "paper") -> Any:
     """Horizontal flight power P_h(V) (W) at horizontal speed V (m/s); NumPy or CasADi.
 
-    ``model="paper"`` diverges at V = 0 (the caller keeps V > 0).
+    Parameters
+    ----------
+    uav : Table I parameters.
+    speed_mps : array (...) or CasADi expression, horizontal speed |v_h| >= 0 (m/s).
+    model : "paper" (P_i v_0 / V, diverges at V = 0: the caller keeps V > 0) or "full".
+
+    Returns
+    -------
+    P_h of the same shape/type (W).
     """
     v = speed_mps
     blade = uav.blade_profile_power_w * (1.0 + 3.0 * v * v / uav.tip_speed_mps**2)
@@ -52,9 +60,16 @@ def induced_power_paper_w(uav: UavParams, nu_mps: Any) -> Any:
 
 
 def power_w(scenario: Scenario, v_mps: ArrayLike, model: str | None = None) -> np.ndarray:
-    """Flight power P_fly(v) (W) for velocities of shape (..., 3) (m/s); NumPy.
+    """Flight power P_fly(v) = P_h(|v_h|) + G v_z (W); NumPy.
 
-    Returns shape (...,). ``model`` defaults to ``scenario.flight_model``.
+    Parameters
+    ----------
+    v_mps : array (..., 3), velocities (m/s).
+    model : "paper" or "full"; defaults to ``scenario.flight_model``.
+
+    Returns
+    -------
+    array (...,), W (inf for the paper model at zero horizontal speed).
     """
     v = np.asarray(v_mps, dtype=float)
     speed_h = np.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2)
@@ -65,7 +80,16 @@ def power_w(scenario: Scenario, v_mps: ArrayLike, model: str | None = None) -> n
 
 
 def segment_velocities_mps(scenario: Scenario, trajectory_m: ArrayLike) -> np.ndarray:
-    """Velocities v[n] = (t[n+1] - t[n]) / tau of the N - 1 segments, shape (N-1, 3) (m/s)."""
+    """Velocities v[n] = (t[n+1] - t[n]) / tau of the N - 1 segments.
+
+    Parameters
+    ----------
+    trajectory_m : array (N, 3), positions (m).
+
+    Returns
+    -------
+    array (N - 1, 3), m/s.
+    """
     t = np.asarray(trajectory_m, dtype=float)
     if t.ndim != 2 or t.shape[1] != 3 or t.shape[0] < 2:
         raise ValueError(f"trajectory_m: expected shape (N, 3) with N >= 2, got {t.shape}")
@@ -78,6 +102,11 @@ def average_power(scenario: Scenario, trajectory_m: ArrayLike,
 
     The mean of P_fly over the N - 1 segments (PAPER-NOTES 8, 9): a velocity that does
     not move the UAV between two positions is never counted.
+
+    Parameters
+    ----------
+    trajectory_m : array (N, 3), positions (m).
+    model : "paper" or "full"; defaults to ``scenario.flight_model``.
     """
     v = segment_velocities_mps(scenario, trajectory_m)
     return float(np.mean(power_w(scenario, v, model)))

@@ -19,13 +19,18 @@ Roles (who the IRS is aligned to, Theorem 1):
 
 Variance: beta0/A_k + M beta0^2/B_k (``irs_variance="m"``, PAPER-NOTES 2) or the
 paper's M^2 (``"m2"``). ``use_irs=False`` drops the reflected link (baseline NI).
+
+``gain_with_phases`` gives the exact gain for any phases actually set (e.g. the non-SIC
+user with its partner's phases); ``guaranteed_gain_and_grad`` differentiates f through
+the implicit-function derivatives of the quantile (``gain_sensitivities``).
+Monte-Carlo proofs of all of this against the full M-element channel: tests/test_outage.py.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import stats
+from scipy import special, stats
 
 from irs_casadi import channel, geometry
 from irs_casadi.scenario import Scenario
@@ -36,26 +41,79 @@ ROLES = ("sic", "nsic", "oma", "pcsi")
 def gain_from_stats(mean_abs: ArrayLike, var: ArrayLike, eps: float) -> np.ndarray:
     """Outage-guaranteed gain f with P(|h|^2 < f) = eps for h ~ CN(mu, var).
 
+    f = (var / 2) ncx2.ppf(eps, 2, 2 |mu|^2 / var) (PAPER-NOTES 1); for mu = 0 the
+    closed form -var ln(1 - eps) is used, and for var = 0 (a deterministic channel)
+    the limit |mu|^2.
+
     Parameters
     ----------
-    mean_abs : array, |mu| (linear amplitude).
-    var : array, total variance s2 of the scattered part (> 0).
+    mean_abs : array, |mu| (linear amplitude, >= 0).
+    var : array, total variance s2 of the scattered part (>= 0, W/W).
     eps : outage probability in (0, 1).
 
     Returns
     -------
-    array of f (linear power gain), same shape as the broadcast inputs.
+    array of f (linear power gain, W/W), same shape as the broadcast inputs.
     """
-    mu = np.asarray(mean_abs, dtype=float)
-    s2 = np.asarray(var, dtype=float)
-    nc = 2.0 * mu * mu / s2
-    q = np.empty(np.broadcast(mu, s2).shape)
-    nc = np.broadcast_to(nc, q.shape)
-    zero = nc <= 0.0
-    q[zero] = -2.0 * np.log1p(-eps)           # central chi-square, 2 dof
-    if np.any(~zero):
-        q[~zero] = stats.ncx2.ppf(eps, 2.0, nc[~zero])
-    return 0.5 * np.broadcast_to(s2, q.shape) * q
+    eps = float(eps)
+    if not 0.0 < eps < 1.0:
+        raise ValueError(f"eps: must lie in (0, 1), got {eps!r}")
+    mu, s2 = np.broadcast_arrays(np.asarray(mean_abs, dtype=float),
+                                 np.asarray(var, dtype=float))
+    if np.any(s2 < 0) or np.any(mu < 0):
+        raise ValueError("var: variances and mean magnitudes must be >= 0")
+    f = np.empty(mu.shape)
+    det = s2 <= 0.0
+    f[det] = mu[det] ** 2
+    ray = ~det & (mu <= 0.0)
+    f[ray] = -s2[ray] * np.log1p(-eps)          # central chi-square, 2 dof
+    ric = ~det & ~ray
+    if np.any(ric):
+        nc = 2.0 * mu[ric] ** 2 / s2[ric]
+        f[ric] = 0.5 * s2[ric] * stats.ncx2.ppf(eps, 2.0, nc)
+    return f
+
+
+def outage_probability(mean_abs: ArrayLike, var: ArrayLike, gain: ArrayLike) -> np.ndarray:
+    """P(|h|^2 < gain) for h ~ CN(mu, var): the ncx2 CDF (inverse of ``gain_from_stats``).
+
+    Parameters
+    ----------
+    mean_abs : array, |mu| (>= 0).
+    var : array, total scattered variance (> 0, W/W).
+    gain : array, threshold on |h|^2 (W/W).
+
+    Returns
+    -------
+    array of probabilities, broadcast shape.
+    """
+    mu, s2, g = np.broadcast_arrays(np.asarray(mean_abs, dtype=float),
+                                    np.asarray(var, dtype=float),
+                                    np.asarray(gain, dtype=float))
+    return stats.ncx2.cdf(2.0 * g / s2, 2.0, 2.0 * mu * mu / s2)
+
+
+def gain_with_phases(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
+                     phases_rad: ArrayLike | None, eps: float) -> np.ndarray:
+    """Exact outage-guaranteed gain of a user for the IRS phases actually set.
+
+    Uses the exact mean |E[h]| of ``channel.effective_mean`` (e.g. the non-SIC user
+    with the phases of its SIC partner) and ``channel.effective_variance``.
+
+    Parameters
+    ----------
+    t_m, user_m : arrays (B, 3) (or broadcastable), metres.
+    phases_rad : array (B, M) or (M,) (rad), or None (all zero).
+    eps : outage probability in (0, 1).
+
+    Returns
+    -------
+    array (B,) of f (W/W).
+    """
+    t = np.atleast_2d(np.asarray(t_m, dtype=float))
+    mean = np.abs(channel.effective_mean(scenario, t, user_m, phases_rad))
+    var = channel.effective_variance(scenario, t, user_m)
+    return gain_from_stats(mean, var, eps)
 
 
 def effective_stats(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
@@ -72,19 +130,18 @@ def effective_stats(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
     -------
     (mean_abs, var), arrays of shape (B,).
     """
+    if role not in ("sic", "nsic", "oma"):
+        raise ValueError(f"role: must be 'sic', 'nsic' or 'oma', got {role!r}")
     s = channel.link_stats(scenario, t_m, user_m)
     var = channel.effective_variance(scenario, t_m, user_m)
     if not scenario.use_irs:
         return s.direct_los_amp, var
     if role in ("sic", "oma"):
         mean = s.direct_los_amp + scenario.M * s.refl_los_amp
-    elif role == "nsic":
-        if scenario.nsic_mean == "worst":
-            mean = np.maximum(s.direct_los_amp - scenario.M * s.refl_los_amp, 0.0)
-        else:
-            mean = s.direct_los_amp + s.refl_los_amp
-    else:
-        raise ValueError(f"role: must be 'sic', 'nsic' or 'oma', got {role!r}")
+    elif scenario.nsic_mean == "worst":      # nsic, lower bound over every partner
+        mean = np.maximum(s.direct_los_amp - scenario.M * s.refl_los_amp, 0.0)
+    else:                                    # nsic, the paper's marcum_q_function_3
+        mean = s.direct_los_amp + s.refl_los_amp
     return mean, var
 
 
@@ -147,21 +204,73 @@ def guaranteed_gain(scenario: Scenario, t_m: ArrayLike, user: int | ArrayLike,
     return gain_from_stats(mean, var, scenario.eps(role))
 
 
+def gain_sensitivities(mean_abs: ArrayLike, var: ArrayLike,
+                       gain: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Partial derivatives of the exact gain f(|mu|, s2) (implicit function theorem).
+
+    With F(x; lam) the ncx2 CDF (2 dof), x = 2f/s2, lam = 2|mu|^2/s2 and
+    dF/dlam = -f_4(x; lam) (the 4-dof density), F(x; lam) = eps gives
+
+        df/d|mu| = 2 R sqrt(f),   df/ds2 = f/s2 - R |mu| sqrt(f)/s2,
+
+    with R = I_1(z)/I_0(z), z = 2 |mu| sqrt(f)/s2 (R = 0 at mu = 0: Rayleigh).
+
+    Parameters
+    ----------
+    mean_abs : array, |mu| (>= 0).
+    var : array, s2 (> 0, W/W).
+    gain : array, f = ``gain_from_stats(mean_abs, var, eps)`` (W/W).
+
+    Returns
+    -------
+    (df_dmean, df_dvar): arrays of the broadcast shape.
+    """
+    mu, s2, f = np.broadcast_arrays(np.asarray(mean_abs, dtype=float),
+                                    np.asarray(var, dtype=float),
+                                    np.asarray(gain, dtype=float))
+    sf = np.sqrt(f)
+    z = 2.0 * mu * sf / s2
+    ratio = np.where(z > 0, special.ive(1, z) / special.ive(0, np.where(z > 0, z, 1.0)), 0.0)
+    return 2.0 * ratio * sf, f / s2 - ratio * mu * sf / s2
+
+
 def guaranteed_gain_and_grad(scenario: Scenario, t_m: ArrayLike, user: int | ArrayLike,
                              role: str, step_m: float = 1e-2) -> tuple[np.ndarray, np.ndarray]:
-    """Exact gain f and its gradient with respect to the UAV position (central differences).
+    """Exact gain f and its gradient with respect to the UAV position.
+
+    The quantile is solved once; the gradient is the chain rule through
+    ``gain_sensitivities`` with central differences (step ``step_m``) of the smooth
+    closed-form |mu|(t) and s2(t). Perfect-CSI gains are differenced directly.
+
+    Parameters
+    ----------
+    t_m : array (B, 3) or (3,), UAV positions (m).
+    user : index, (3,) or (B, 3) position(s) (m).
+    role : "sic", "nsic", "oma" or "pcsi".
+    step_m : finite-difference step (m, > 0).
 
     Returns
     -------
     (f, grad): shapes (B,) and (B, 3) (W/W and W/W per metre).
     """
+    if role not in ROLES:
+        raise ValueError(f"role: must be one of {ROLES}, got {role!r}")
+    if not step_m > 0:
+        raise ValueError(f"step_m: must be > 0, got {step_m!r}")
     t = np.atleast_2d(np.asarray(t_m, dtype=float))
-    u = _user_positions(scenario, user)
+    u = np.atleast_2d(_user_positions(scenario, user))
+    t, u = np.broadcast_arrays(t, u)
     b = t.shape[0]
     shifts = np.concatenate([np.zeros((1, 3)), step_m * np.eye(3), -step_m * np.eye(3)])
     pts = (t[None, :, :] + shifts[:, None, :]).reshape(-1, 3)
-    uu = np.broadcast_to(u, t.shape) if u.ndim == 2 else u
-    uu = np.tile(np.broadcast_to(uu, t.shape), (7, 1))
-    f_all = guaranteed_gain(scenario, pts, uu, role).reshape(7, b)
-    grad = (f_all[1:4] - f_all[4:7]).T / (2.0 * step_m)
-    return f_all[0], grad
+    uu = np.tile(u, (7, 1))
+    if role == "pcsi" or scenario.perfect_csi:
+        f_all = guaranteed_gain(scenario, pts, uu, role).reshape(7, b)
+        return f_all[0], (f_all[1:4] - f_all[4:7]).T / (2.0 * step_m)
+    mean, var = effective_stats(scenario, pts, uu, role)
+    mean, var = mean.reshape(7, b), var.reshape(7, b)
+    f = gain_from_stats(mean[0], var[0], scenario.eps(role))
+    d_mean = (mean[1:4] - mean[4:7]).T / (2.0 * step_m)          # (B, 3)
+    d_var = (var[1:4] - var[4:7]).T / (2.0 * step_m)
+    df_dmean, df_dvar = gain_sensitivities(mean[0], var[0], f)
+    return f, df_dmean[:, None] * d_mean + df_dvar[:, None] * d_var

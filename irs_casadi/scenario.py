@@ -162,7 +162,7 @@ class Scenario:
     vmax_mps: float = 30.0
     amax_mps2: float = 4.0
     t0_m: Vec3 = (0.0, 0.0, 150.0)
-    tF_m: Vec3 = (500.0, 500.0, 150.0)
+    tF_m: Vec3 = (500.0, 500.0, 150.0)  # noqa: N815 - the paper's t_F
     tmin_m: Vec3 = (0.0, 0.0, 100.0)
     tmax_m: Vec3 = (500.0, 500.0, 300.0)
     # --- system variants ---
@@ -176,13 +176,14 @@ class Scenario:
     uav: UavParams = field(default_factory=UavParams)
 
     # ------------------------------------------------------------------ validation
-    def __post_init__(self) -> None:  # noqa: C901 - one check per field, kept flat
+    def __post_init__(self) -> None:  # one check per field, kept flat
         set_ = object.__setattr__
         # users
         try:
             users = np.asarray(self.users_m, dtype=float)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"users_m: expected a list of [x, y, z], got {self.users_m!r}") from exc
+            raise ValueError(
+                f"users_m: expected a list of [x, y, z], got {self.users_m!r}") from exc
         if users.ndim != 2 or users.shape[1] != 3 or users.shape[0] < 1:
             raise ValueError(f"users_m: expected a K x 3 list with K >= 1, got shape {users.shape}")
         if not np.all(np.isfinite(users)):
@@ -196,7 +197,8 @@ class Scenario:
             if any(float(v) != int(v) for v in self.irs_elements):
                 raise ValueError
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"irs_elements: expected two integers, got {self.irs_elements!r}") from exc
+            raise ValueError(
+                f"irs_elements: expected two integers, got {self.irs_elements!r}") from exc
         if mx < 1 or my < 1:
             raise ValueError(f"irs_elements: both counts must be >= 1, got {self.irs_elements!r}")
         set_(self, "irs_elements", (mx, my))
@@ -231,7 +233,8 @@ class Scenario:
         lo, hi = np.asarray(self.tmin_m), np.asarray(self.tmax_m)
         for i, axis in enumerate("xyz"):
             if not lo[i] < hi[i]:
-                raise ValueError(f"tmin_m: tmin_m[{axis}] = {lo[i]} must be < tmax_m[{axis}] = {hi[i]}")
+                raise ValueError(f"tmin_m: tmin_m[{axis}] = {lo[i]} must be < "
+                                 f"tmax_m[{axis}] = {hi[i]}")
         for name in ("t0_m", "tF_m"):
             p = np.asarray(getattr(self, name))
             if np.any(p < lo) or np.any(p > hi):
@@ -253,7 +256,8 @@ class Scenario:
             if not isinstance(v, (bool, np.bool_)):
                 raise ValueError(f"{name}: expected true or false, got {v!r}")
             set_(self, name, bool(v))
-        for name, allowed in (("flight_model", FLIGHT_MODELS), ("irs_variance", IRS_VARIANCE_MODELS),
+        for name, allowed in (("flight_model", FLIGHT_MODELS),
+                              ("irs_variance", IRS_VARIANCE_MODELS),
                               ("nsic_mean", NSIC_MEAN_MODELS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name}: must be one of {allowed}, got {getattr(self, name)!r}")

@@ -1,6 +1,8 @@
 """Unit conversions: the only place where dB, dBm and linear values meet.
 
 Everything inside the package is SI and linear; these helpers convert at the edges.
+Every function takes an array_like of any shape and returns a float array of the same
+shape (a 0-d array for a scalar input).
 """
 
 from __future__ import annotations

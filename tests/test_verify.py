@@ -1,0 +1,99 @@
+"""``python -m irs_casadi.verify``: exit statuses 0 / 1 / 2, one-line errors, --write."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from irs_casadi import noma, outage
+from irs_casadi.evaluation import objective_w
+from irs_casadi.result import Result
+from irs_casadi.scenario import Scenario
+
+
+def feasible_result() -> Result:
+    """Straight line, OMA alternating two users, powers from the exact gains."""
+    sc = Scenario(N=16, users_m=((300.0, 150.0, 0.0), (50.0, 400.0, 0.0)))
+    t = np.linspace(sc.t0_m, sc.tF_m, sc.N)
+    users = np.arange(sc.N) % 2
+    f = outage.guaranteed_gain(sc, t, sc.users[users], "oma")
+    p_slot = sc.noise_w * np.expm1(2 * sc.rmin[users] * np.log(2.0)) / f
+    power = np.zeros((sc.N, 2))
+    rate = np.zeros((sc.N, 2))
+    power[np.arange(sc.N), users] = p_slot
+    rate[np.arange(sc.N), users] = noma.rate_direct_bps_hz(p_slot, f, sc.noise_w)
+    return Result.from_arrays("oma", sc, t, np.stack([users, users], 1), power, rate,
+                              objective_w(sc, t, power))
+
+
+def run_verify(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, "-m", "irs_casadi.verify", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=120, env=env)
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("verify")
+    feasible_result().save(d / "good")
+    bad = feasible_result()
+    p = bad.power_w.copy()
+    p[3, 1] = 2 * bad.scenario_obj().p_peak_w
+    bad.replace(power_w=p).save(d / "bad")
+    return d
+
+
+def test_exit_0_on_a_feasible_result_and_write(saved):
+    proc = run_verify(["good/result.json", "--realizations", "300", "--write"], saved)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "certificate: OK" in proc.stdout and "C14 speed" in proc.stdout
+    cert = Result.load(saved / "good").certificate
+    assert cert["ok"] is True and cert["n_real"] == 300 and cert["seed"] == 0
+
+
+def test_exit_1_when_a_check_fails(saved):
+    proc = run_verify([str(saved / "bad"), "--realizations", "100", "--seed", "3"], saved)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("C4 peak power"))
+    assert "FAIL" in line
+    assert "Traceback" not in proc.stderr
+
+
+def _bad_files(d: Path) -> list[tuple[str, str]]:
+    (d / "corrupt.json").write_text('{"schema": ')
+    doc = json.loads((d / "good" / "result.json").read_text())
+    doc["schema"] = "other/v9"
+    (d / "schema.json").write_text(json.dumps(doc))
+    doc = json.loads((d / "good" / "result.json").read_text())
+    doc["power_w"] = doc["power_w"][:-1]
+    (d / "shape.json").write_text(json.dumps(doc))
+    return [("missing.json", "cannot read"), ("corrupt.json", "corrupt JSON"),
+            ("schema.json", "schema"), ("shape.json", "power_w")]
+
+
+def test_exit_2_on_bad_input_subprocess(saved):
+    _bad_files(saved)
+    for name, needle in (("missing.json", "cannot read"), ("schema.json", "schema")):
+        proc = run_verify([name], saved)
+        assert proc.returncode == 2, (name, proc.stdout, proc.stderr)
+        lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+        assert len(lines) == 1 and needle in lines[0], (name, proc.stderr)
+        assert "Traceback" not in proc.stderr and proc.stdout == ""
+
+
+def test_exit_2_on_bad_input_in_process(saved, capsys):
+    from irs_casadi import verify
+
+    for name, needle in _bad_files(saved):
+        assert verify.main([str(saved / name)]) == 2, name
+        out, err = capsys.readouterr()
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert len(lines) == 1 and needle in lines[0] and out == "", (name, err)
+    assert verify.main([str(saved / "good"), "--realizations", "0"]) == 2
+    assert "--realizations" in capsys.readouterr().err
