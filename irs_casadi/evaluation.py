@@ -41,8 +41,8 @@ _OMA, _SIC, _NSIC = 0, 1, 2
 #: Relative margin of a deterministic (perfect-CSI) decision |h|^2 < thr: an
 #: allocation exactly at capacity is not an outage because of rounding.
 DETERMINISTIC_RTOL = 1e-9
-#: Bytes per (realization x IRS element) that ``channel.sample_effective_channel`` keeps
-#: alive at its peak (normals, complex copies, conjugate), measured, rounded up.
+#: Upper estimate of the bytes per (realization x IRS element) alive while one chunk is
+#: drawn (normals, complex copies, conjugate); sizes the chunks of slots.
 _BYTES_PER_SAMPLE = 96
 CERTIFICATE_SCHEMA = "irs-casadi/certificate/v1"
 
@@ -218,8 +218,9 @@ class OutageReport:
 
 
 def outage_monte_carlo(scenario: Scenario, trajectory_m: ArrayLike, schedule: ArrayLike,
-                       power_w: ArrayLike, rate_bps_hz: ArrayLike, n_real: int = 1000, *,
-                       rng: np.random.Generator, phases_rad: ArrayLike | None = None,
+                       power_w: ArrayLike, rate_bps_hz: ArrayLike, n_real: int = 1000,
+                       rng: np.random.Generator | None = None, *,
+                       phases_rad: ArrayLike | None = None,
                        max_chunk_bytes: int = 256 * 2**20) -> OutageReport:
     """Monte-Carlo outage of a design with the full M-element vector channel.
 
@@ -231,7 +232,8 @@ def outage_monte_carlo(scenario: Scenario, trajectory_m: ArrayLike, schedule: Ar
     power_w : array (N, K), transmit powers (W).
     rate_bps_hz : array (N, K), allocated rates (bit/s/Hz).
     n_real : realizations per served (slot, user).
-    rng : the only source of randomness.
+    rng : numpy Generator, the only source of randomness (required; there is no default
+        stream).
     phases_rad : array (N, M) of IRS phases (rad); None: the phases the schedule implies
         (``phase.schedule_phases_rad``).
     max_chunk_bytes : memory budget of one chunk of slots (bytes).

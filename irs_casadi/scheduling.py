@@ -85,9 +85,17 @@ class SchedulingSettings:
     rounding : "argmax": each slot takes its largest s, idle if that is below
         ``idle_threshold``.
     idle_threshold : see ``rounding``.
-    max_options_per_slot : options (OMA users, ordered NOMA pairs) kept per slot in
-        the SCA model, ranked by the heuristic's Lagrangian; None keeps all. With K = 3
-        there are 9 options, so the default keeps all; K = 10 has 100.
+    max_options_per_slot : at most this many options (OMA users, ordered NOMA pairs;
+        K^2 of them, 100 at K = 10) per slot enter the SCA model, ranked by the
+        heuristic's Lagrangian P - lambda . r; None: no cap.
+    prune_margin : an option also enters only if its Lagrangian is within
+        prune_margin * (mean slot power) of the slot's best (None: no margin test).
+        Options far above the best are "obviously bad": at the heuristic's prices,
+        moving any s onto them raises the Lagrangian (measured: 0.3 keeps about 3
+        of 9 options per slot at K = 3 and 7 of 100 at K = 10).
+    gap_tol : if the returned power exceeds the dual lower bound by more than this
+        fraction, a 1-opt local search over the schedule runs (small N, OMA-only).
+    local_search_evals : budget of fixed-schedule evaluations of that search.
     perspective_guard : delta in the perspective rates (s + delta) log2(1 + p~ a / (s + delta)),
         which keeps them smooth at s = 0 (relative rate error delta at s = 1).
     rate_margin_bps_hz : the exact power re-solve asks for R_min + margin, so C5 holds
@@ -107,6 +115,9 @@ class SchedulingSettings:
     rounding: str = "argmax"
     idle_threshold: float = 0.5
     max_options_per_slot: int | None = 16
+    prune_margin: float | None = 0.3
+    gap_tol: float = 1e-3
+    local_search_evals: int = 300
     perspective_guard: float = 1e-7
     rate_margin_bps_hz: float = 1e-6
     ipopt_max_iter: int = 500
@@ -117,7 +128,7 @@ class SchedulingSettings:
     warm_start: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("zeta", "eta", "tol", "perspective_guard", "ipopt_tol"):
+        for name in ("zeta", "eta", "tol", "perspective_guard", "ipopt_tol", "gap_tol"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not np.isfinite(v) \
                     or v <= 0:
@@ -126,6 +137,15 @@ class SchedulingSettings:
                 or not 0 <= self.rate_margin_bps_hz < 1e-2:
             raise ValueError(f"rate_margin_bps_hz: must lie in [0, 0.01), got "
                              f"{self.rate_margin_bps_hz!r}")
+        pm = self.prune_margin
+        if pm is not None and (not isinstance(pm, (int, float)) or isinstance(pm, bool)
+                               or not pm >= 0):
+            raise ValueError(f"prune_margin: must be None or a number >= 0, got "
+                             f"{self.prune_margin!r}")
+        if isinstance(self.local_search_evals, bool) or not isinstance(
+                self.local_search_evals, (int, np.integer)) or self.local_search_evals < 0:
+            raise ValueError(f"local_search_evals: must be an integer >= 0, got "
+                             f"{self.local_search_evals!r}")
         for name in ("max_sca_iter", "ipopt_max_iter"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -461,6 +481,84 @@ def _dual_heuristic(prob: _Problem, lam0_w: np.ndarray | None = None) -> _DualSo
     return _DualSolution(p_unit, lam, r1, r2, power, lagr, pi, choice, bound,
                          float((pi * power).sum(axis=1).mean()), n_eval,
                          bool(np.any(theta0 >= th_hi - 1e-6)))
+
+
+def _fixed_value(prob: _Problem, choice: np.ndarray, p_unit: float,
+                 lam0: np.ndarray) -> tuple[float, np.ndarray]:
+    """Optimal average power (units p_unit) of a fixed schedule, by its dual.
+
+    The fixed-schedule problem is convex in the rates and separable over slots, so
+    strong duality holds and max over prices of the dual equals its optimum (inf if
+    the schedule cannot meet the targets). Returns (value, prices).
+    """
+    active = np.flatnonzero(prob.rmin > 0)
+    on = np.flatnonzero(choice >= 0)
+    o = choice[on]
+    u1, u2 = prob.opt_u1[o], prob.opt_u2[o]
+    nom = u2 >= 0
+    a = p_unit * prob.gam_a[on, o]
+    b = p_unit * prob.gam_b[on, o]
+    xp = prob.p_peak_w / p_unit
+    cap = np.bincount(u1, np.log2(1.0 + a * xp), prob.K)
+    cap += np.bincount(u2[nom], np.log2(1.0 + b[nom] * xp), prob.K)
+    if np.any(cap < prob.N * prob.rmin * (1.0 - 1e-12)):
+        return float("inf"), lam0
+    th_lo, th_hi = np.log(1e-12), np.log(1e12)
+
+    def fun(theta: np.ndarray) -> tuple[float, np.ndarray]:
+        lam = np.zeros(prob.K)
+        lam[active] = np.exp(theta)
+        r1, r2, _, lagr = _option_response(lam[u1], np.where(nom, lam[np.maximum(u2, 0)], 0.0),
+                                           a, b, xp)
+        rates = np.bincount(u1, r1, prob.K) + np.bincount(u2[nom], r2[nom], prob.K)
+        d = lagr.sum() / prob.N + lam @ prob.rmin
+        return -d, -(lam * (prob.rmin - rates / prob.N))[active]
+
+    theta0 = np.clip(np.log(np.maximum(lam0[active], 1e-300)), th_lo + 1.0, th_hi - 1.0)
+    res = optimize.minimize(fun, theta0, jac=True, method="L-BFGS-B",
+                            bounds=[(th_lo, th_hi)] * active.size,
+                            options={"maxiter": 500, "ftol": 1e-14, "gtol": 1e-10})
+    lam = np.zeros(prob.K)
+    lam[active] = np.exp(res.x)
+    if np.any(res.x >= th_hi - 1e-6):
+        return float("inf"), lam0
+    return float(-res.fun), lam
+
+
+def _local_search(prob: _Problem, choice: np.ndarray, dual: _DualSolution,
+                  budget: int) -> tuple[np.ndarray, int, int]:
+    """1-opt over slots: move one slot to another option (or idle) while that lowers
+    the exact fixed-schedule value. Slots are tried in order of ambiguity (smallest
+    Lagrangian margin between their best two options). Returns (choice, evals, moves).
+    """
+    pu = dual.p_unit_w
+    lam = dual.lam.copy()
+    cur, lam = _fixed_value(prob, choice, pu, lam)
+    full = np.concatenate([np.zeros((prob.N, 1)), dual.lagr], axis=1)   # idle first
+    order = np.argsort(full, axis=1, kind="stable")
+    margin = np.take_along_axis(full, order[:, 1:2], axis=1)[:, 0] - full.min(axis=1)
+    slots = np.argsort(margin, kind="stable")
+    alts = order[:, :4] - 1                                              # -1 = idle
+    evals = moves = 0
+    improved = True
+    while improved and evals < budget:
+        improved = False
+        for n in slots:
+            for o in alts[n]:
+                if o == choice[n] or evals >= budget:
+                    continue
+                trial = choice.copy()
+                trial[n] = o
+                val, lam_t = _fixed_value(prob, trial, pu, lam)
+                evals += 1
+                if val < cur * (1.0 - 1e-9):
+                    choice, cur, lam = trial, val, lam_t
+                    moves += 1
+                    improved = True
+                    break
+            if evals >= budget:
+                break
+    return choice, evals, moves
 
 
 # ====================================================================== feasibility checks
@@ -876,14 +974,23 @@ def _schedule_from_choice(prob: _Problem, choice: np.ndarray) -> np.ndarray:
     return sch
 
 
-def _keep_mask(prob: _Problem, dual: _DualSolution, limit: int | None) -> np.ndarray:
-    """Options kept per slot in the SCA model: the ``limit`` best by the Lagrangian."""
-    if limit is None or limit >= prob.n_opt:
-        return np.ones((prob.N, prob.n_opt), dtype=bool)
-    order = np.argsort(dual.lagr, axis=1, kind="stable")[:, :limit]
-    keep = np.zeros((prob.N, prob.n_opt), dtype=bool)
-    np.put_along_axis(keep, order, True, axis=1)
-    keep |= dual.pi > 1e-3
+def _keep_mask(prob: _Problem, dual: _DualSolution, settings: SchedulingSettings,
+               init_choice: np.ndarray) -> np.ndarray:
+    """Options kept per slot in the SCA model (see ``max_options_per_slot``, ``prune_margin``)."""
+    keep = np.ones((prob.N, prob.n_opt), dtype=bool)
+    lagr = dual.lagr
+    if settings.prune_margin is not None:
+        pbar = max(float((dual.pi * dual.power).sum(axis=1).mean()), 1e-300)
+        best = np.minimum(lagr.min(axis=1, keepdims=True), 0.0)
+        keep &= lagr <= best + settings.prune_margin * pbar
+    limit = settings.max_options_per_slot
+    if limit is not None and limit < prob.n_opt:
+        order = np.argsort(lagr, axis=1, kind="stable")[:, :limit]
+        top = np.zeros_like(keep)
+        np.put_along_axis(top, order, True, axis=1)
+        keep &= top
+    on = init_choice >= 0
+    keep[np.flatnonzero(on), init_choice[on]] = True      # the starting point's columns
     return keep
 
 
@@ -1007,13 +1114,15 @@ def solve_scheduling(scenario: Scenario, gains: dict[str, ArrayLike],
     relaxed_h = dual.relaxed_power * dual.p_unit_w
     if settings.method == "dual":
         if ps_h.status == "solved":
-            return done(_result_from_power(ps_h, "solved", "dual heuristic", relaxed_h,
-                                           source="heuristic", **common))
+            ps, src = _improve(prob, ps_h, "heuristic", dual, settings, p_unit, lower_w, timings)
+            gap = (ps.comm_power_w - lower_w) / ps.comm_power_w
+            return done(_result_from_power(ps, "solved", f"{src}; dual gap {gap:.2e}",
+                                           relaxed_h, source=src, **common))
         return done(_empty_result(N, K, ps_h.status, ps_h.message, **common))
     # ---- SCA (Algorithm 1)
     if ps_h.status != "solved":
         return done(_empty_result(N, K, ps_h.status, ps_h.message, **common))
-    sca = _run_sca(prob, dual, ps_h, settings, p_unit, timings)
+    sca = _run_sca(prob, dual, ps_h, dual.choice, settings, p_unit, timings)
     history = sca["history"]
     common["history"] = history
     if sca["status"] != "solved":
@@ -1051,9 +1160,38 @@ def solve_scheduling(scenario: Scenario, gains: dict[str, ArrayLike],
                                   f"rounded SCA schedule: {ps_r.message}; heuristic: "
                                   f"{ps_h.message}", **common))
     _, src, ps = min(options, key=lambda o: o[0])
+    ps, src = _improve(prob, ps, src, dual, settings, p_unit, lower_w, timings)
     msg = (f"SCA {len(history)} iterations ({history[-1]['ipopt_status']}); returned: {src} "
            f"schedule; dual gap {(ps.comm_power_w - lower_w) / ps.comm_power_w:.2e}")
     return done(_result_from_power(ps, "solved", msg, relaxed_w, source=src, **common))
+
+
+def _choice_of(prob: _Problem, schedule: np.ndarray) -> np.ndarray:
+    """Option index per slot of a schedule (-1 idle)."""
+    k1, k2 = schedule[:, 0], schedule[:, 1]
+    u2 = np.where(prob.opt_u2 >= 0, prob.opt_u2, prob.opt_u1)
+    match = (prob.opt_u1[None, :] == k1[:, None]) & (u2[None, :] == k2[:, None])
+    return np.where(k1 >= 0, match.argmax(axis=1), -1)
+
+
+def _improve(prob: _Problem, ps: _PowerSolution, src: str, dual: _DualSolution,
+             settings: SchedulingSettings, p_unit: float, lower_w: float,
+             timings: dict[str, float]) -> tuple[_PowerSolution, str]:
+    """Gap-triggered local search (see ``gap_tol``); keeps ps unless strictly better."""
+    if settings.local_search_evals == 0 or \
+            ps.comm_power_w - lower_w <= settings.gap_tol * ps.comm_power_w:
+        return ps, src
+    t = time.perf_counter()
+    choice0 = _choice_of(prob, ps.schedule)
+    choice, evals, moves = _local_search(prob, choice0, dual, settings.local_search_evals)
+    timings["local_search_s"] = time.perf_counter() - t
+    timings["local_search_evals"] = float(evals)
+    if moves == 0:
+        return ps, src
+    cand = _solve_power(prob, _schedule_from_choice(prob, choice), settings, p_unit)
+    if cand.status == "solved" and cand.comm_power_w < ps.comm_power_w:
+        return cand, f"{src}+local search ({moves} moves)"
+    return ps, src
 
 
 def _initial_point(prob: _Problem, init: _PowerSolution, col_slot: np.ndarray,
@@ -1072,13 +1210,13 @@ def _initial_point(prob: _Problem, init: _PowerSolution, col_slot: np.ndarray,
 
 
 def _run_sca(prob: _Problem, dual: _DualSolution, init: _PowerSolution,
-             settings: SchedulingSettings, p_unit: float,
+             init_choice: np.ndarray, settings: SchedulingSettings, p_unit: float,
              timings: dict[str, float]) -> dict[str, Any]:
     """Algorithm 1 on the columns kept from the heuristic; returns the relaxed solution."""
     N, K = prob.N, prob.K
     active = np.flatnonzero(prob.rmin > 0)
     t = time.perf_counter()
-    keep = _keep_mask(prob, dual, settings.max_options_per_slot)
+    keep = _keep_mask(prob, dual, settings, init_choice)
     col_slot, col_opt = np.nonzero(keep)
     col_u1 = prob.opt_u1[col_opt]
     col_u2 = prob.opt_u2[col_opt]
@@ -1111,7 +1249,8 @@ def _run_sca(prob: _Problem, dual: _DualSolution, init: _PowerSolution,
     if model.warm_lam is not None:
         opti.set_initial(opti.lam_g, model.warm_lam)
     history: list[dict[str, Any]] = []
-    prev = None
+    # Algorithm 1 starts from the initial objective value (binary start: no penalty)
+    prev = settings.eta * init.comm_power_w / p_unit
     status, message = "solved", ""
     sol_s = s0
     comm = float("nan")
@@ -1150,7 +1289,7 @@ def _run_sca(prob: _Problem, dual: _DualSolution, init: _PowerSolution,
             model.warm_lam = np.asarray(lam).reshape(-1)
         s_lin = sol_s
         y_lin = np.maximum(y1v[nidx], 0.0)
-        if prev is not None and abs(obj - prev) <= settings.tol * abs(obj):
+        if abs(obj - prev) <= settings.tol * abs(obj):
             break
         prev = obj
     timings["sca_s"] = time.perf_counter() - t_sca

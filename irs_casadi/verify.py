@@ -5,7 +5,8 @@ Prints the certificate table and exits with
 - 0 if every check holds,
 - 1 if a check fails,
 - 2 on bad input (missing or corrupt file, wrong schema or shapes): one-line error on
-  stderr, no traceback.
+  stderr, no traceback,
+- 130 when interrupted (Ctrl-C) while certifying.
 
 ``--write`` stores the certificate in the result file (atomically).
 """
@@ -21,7 +22,7 @@ from pathlib import Path
 from irs_casadi.evaluation import certify
 from irs_casadi.result import Result
 
-EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -55,6 +56,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f"verify: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("verify: interrupted, nothing written", file=sys.stderr)
+        return EXIT_INTERRUPTED
     print(cert.summary())
     if args.write:
         try:

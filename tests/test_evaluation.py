@@ -339,6 +339,10 @@ def test_memory_chunking_and_validation(feasible):
     assert np.array_equal(tiny.per_slot, again.per_slot, equal_nan=True)   # seeded
     with pytest.raises(ValueError, match=r"^rng"):
         outage_monte_carlo(*args, n_real=10, rng=0)
+    with pytest.raises(ValueError, match=r"^rng"):
+        outage_monte_carlo(*args, 10)                    # no default random stream
+    positional = outage_monte_carlo(*args, 200, np.random.default_rng(0), max_chunk_bytes=1)
+    assert np.array_equal(positional.per_slot, tiny.per_slot, equal_nan=True)
     with pytest.raises(ValueError, match=r"^power_w"):
         outage_monte_carlo(*args[:3], args[3][:, :1], args[4], n_real=10,
                            rng=np.random.default_rng(0))
