@@ -9,6 +9,7 @@ SI outputs. No torch here.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -61,10 +62,28 @@ class ReluNetwork:
     # ------------------------------------------------------------------ transforms
     def with_affine_io(self, in_offset: ArrayLike, in_scale: ArrayLike,
                        out_offset: float, out_scale: float) -> ReluNetwork:
-        """Fold input standardization (q - in_offset)/in_scale and output
-        y = out_scale * net + out_offset into the first/last layer (exact)."""
+        """Fold input scaling x = (q - in_offset) / in_scale and output scaling
+        y = out_scale * net(x) + out_offset into the first/last layer.
+
+        Parameters
+        ----------
+        in_offset, in_scale : arrays (n_in,) (units of q; ``in_scale`` > 0).
+        out_offset, out_scale : floats (units of y; ``out_scale`` != 0).
+
+        Returns
+        -------
+        ReluNetwork whose ``forward(q)`` equals ``out_scale * self.forward(x) + out_offset``
+        (up to rounding), with the same activation pattern at q as ``self`` at x.
+        """
         mu = np.asarray(in_offset, dtype=float)
         sd = np.asarray(in_scale, dtype=float)
+        if mu.shape != (self.n_inputs,) or sd.shape != (self.n_inputs,):
+            raise ValueError(f"in_offset: expected shape ({self.n_inputs},) for offset and "
+                             f"scale, got {mu.shape} and {sd.shape}")
+        if not np.all(sd > 0):
+            raise ValueError("in_scale: must be > 0")
+        if not (np.isfinite(out_scale) and out_scale != 0):
+            raise ValueError(f"out_scale: must be finite and non-zero, got {out_scale!r}")
         ws, bs = list(self.weights), list(self.biases)
         ws[0] = ws[0] / sd[None, :]
         bs[0] = bs[0] - ws[0] @ mu
@@ -135,6 +154,23 @@ class ReluNetwork:
             lo_x, hi_x = np.maximum(zl, 0.0), np.maximum(zu, 0.0)
         return out
 
+    def stable_neurons(self, lo: ArrayLike, hi: ArrayLike) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Neurons whose state is fixed over the box [lo, hi] (from ``interval_bounds``).
+
+        Returns
+        -------
+        list of (always_active, always_inactive) boolean masks per hidden layer, each of
+        shape (n_l,) or (B, n_l). An always-active neuron (lower bound >= 0) is affine
+        over the box, an always-inactive one (upper bound <= 0) is zero: neither needs a
+        big-M indicator.
+        """
+        return [(zl >= 0.0, zu <= 0.0) for zl, zu in self.interval_bounds(lo, hi)]
+
+    @property
+    def n_parameters(self) -> int:
+        """Number of weights and biases."""
+        return int(sum(w.size + b.size for w, b in zip(self.weights, self.biases, strict=True)))
+
     # ------------------------------------------------------------------ CasADi
     def casadi_expr(self, q: ca.MX) -> ca.MX:
         """The network as a matrix-valued CasADi expression: q (n_in, B) -> (1, B)."""
@@ -142,7 +178,7 @@ class ReluNetwork:
         nb = q.shape[1]
         for w, b in zip(self.weights[:-1], self.biases[:-1], strict=True):
             x = ca.fmax(ca.mtimes(ca.DM(w), x) + ca.repmat(ca.DM(b), 1, nb), 0)
-        return ca.mtimes(ca.DM(self.weights[-1]), x) + self.biases[-1][0]
+        return ca.mtimes(ca.DM(self.weights[-1]), x) + float(self.biases[-1][0])
 
     def casadi_function(self, batch: int, name: str = "net") -> ca.Function:
         """A ``ca.Function`` mapping (n_in, batch) to (1, batch)."""
@@ -160,7 +196,7 @@ def stack_inputs(t_m: ArrayLike, user_m: ArrayLike) -> np.ndarray:
 def random_network(sizes: Sequence[int], rng: np.random.Generator) -> ReluNetwork:
     """A network with He-initialized random weights (tests and benchmarks)."""
     ws, bs = [], []
-    for n_in, n_out in zip(sizes[:-1], sizes[1:], strict=True):
+    for n_in, n_out in itertools.pairwise(sizes):
         ws.append(rng.standard_normal((n_out, n_in)) * np.sqrt(2.0 / n_in))
         bs.append(0.1 * rng.standard_normal(n_out))
     return ReluNetwork(tuple(ws), tuple(bs))

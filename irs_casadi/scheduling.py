@@ -10,25 +10,29 @@ Pipeline of :func:`solve_scheduling` (``method="sca"``, the paper's Algorithm 1)
 
 1. **Checks** (cheap, exact): each user alone in every slot at peak power, and a
    joint weighted time-sharing bound. A failing check returns ``status="infeasible"``
-   with a message naming the binding constraint.
+   with a message naming the binding users.
 2. **Lagrangian time-sharing heuristic** (NumPy). For rate prices lambda_k every slot
    independently picks the option minimizing P - sum_k lambda_k r_k; the per-option
-   minimizer is closed form, peak power included. The prices maximize a smoothed
-   dual (L-BFGS, temperature continuation). It gives the SCA's initial point (the
-   smoothed, slightly fractional schedule), a binary schedule, and the dual value,
-   a *lower bound* on the optimal average communication power (weak duality).
-3. **SCA** (CasADi ``Opti``/IPOPT) on the paper's model ``sub_1_final``: relaxed
-   s in [0, 1] (C1b), C2, the big-M rows C17-C20 for p~ = s p, C3, C4, C5 with the
-   perspective rates, the penalty zeta (s - s^2) upper-bounded by its tangent
-   (``s_up``) and the non-SIC rate's subtracted concave term upper-bounded by its
-   tangent (``r_up``). One model per problem structure, re-solved with new
-   linearization points as parameters, warm-started.
-4. **Rounding** (argmax per slot) and an **exact power re-solve** for the binary
-   schedule. Written in the per-slot rates, the power of a slot is convex
-   (OMA: (2^r - 1)/a; NOMA: (2^(r1+r2) - 1)/a + (2^r2 - 1)(1/b - 1/a)), so the
-   fixed-schedule problem is convex and IPOPT returns its global optimum.
-5. The better of the rounded SCA schedule and the heuristic's schedule (both after
-   the exact power re-solve) is returned; ``source`` says which.
+   minimizer is closed form, peak power included (:func:`_option_response`). The
+   prices maximize a smoothed dual (L-BFGS-B, temperature continuation). It gives a
+   binary schedule and the dual value, a *lower bound* on the optimal average
+   communication power (weak duality): ``lower_bound_w``.
+3. **Exact power for a binary schedule.** Written in the per-slot rates the power of
+   a slot is convex (OMA: (2^r - 1)/a; NOMA: (2^(r1+r2) - 1)/a + (2^r2 - 1)(1/b - 1/a)
+   with b <= a), so the fixed-schedule problem is convex; IPOPT solves it in the rates
+   (:class:`_RateModel`) and returns its global optimum.
+4. **SCA** (CasADi ``Opti``/IPOPT) on the paper's ``sub_1_final``: relaxed s in [0, 1]
+   (C1b), C2, the big-M rows C17-C20 for p~ = s p, C3, C4, C5 with the perspective
+   rates, the penalty zeta (s - s^2) upper-bounded by its tangent (``s_up``, sign
+   corrected) and the non-SIC rate's subtracted concave term by its tangent
+   (``r_up``). Started at the heuristic's binary allocation (feasible, so the SCA, a
+   majorization-minimization, cannot end above it); one model per column structure,
+   re-solved with the linearization points as parameters, warm-started.
+5. **Rounding** (argmax of s per slot) and the exact power re-solve; the better of
+   the rounded SCA schedule and the heuristic's is returned (``source``).
+6. If the certified gap to ``lower_bound_w`` still exceeds ``gap_tol`` (happens at
+   small N, mostly OMA-only), a 1-opt local search over slots improves the schedule,
+   screening moves by the exact fixed-schedule dual value (:func:`_fixed_value`).
 
 Rates (outage-guaranteed, eqs. ``r_kn``, ``r_kn_2``) of a slot [k, k'] (k SIC):
 r_k = log2(1 + p_k f_k^sic / s2), r_k' = log2(1 + p_k' g / (p_k g + s2)) with
@@ -37,12 +41,14 @@ the SIC user must decode the non-SIC user's message first, with its own gain. OM
 log2(1 + p f^oma / s2).
 
 Internally powers are in units of a reference power ``P_u`` (the heuristic's average
-communication power), gains as P_u f / s2; all reported values are SI.
-``method="dual"`` skips the SCA (heuristic + exact power re-solve only).
+communication power), gains as P_u f / s2 (with the literal 1 Hz bandwidth f / s2 is
+1e4..1e7 and powers are milliwatts); all reported values are SI.
+``method="dual"`` skips the SCA (steps 1-3 and 6 only).
 """
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -62,6 +68,8 @@ ROUNDING_RULES = ("argmax",)
 METHODS = ("sca", "dual")
 _IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _IPOPT_INFEASIBLE = ("Infeasible_Problem_Detected",)
+_GAIN_FLOOR = 1e-30          # W/W; far below any physical gain of the scenarios
+_P_REGULARIZATION = 1e-2     # weight of sum(p) in the SCA objective, relative to eta
 
 
 # ====================================================================== settings
@@ -72,11 +80,14 @@ class SchedulingSettings:
     Attributes
     ----------
     zeta : penalty weight of s - s^2, *relative* to the reference power P_u (the
-        heuristic's average communication power): the penalty in the objective is
-        zeta * P_u * (1/N) sum (s - s^2). Rounding one half-used slot changes the
-        average power by about (per-slot power)/N ~ P_u/N, while the penalty of that
-        slot is zeta P_u / (4N): zeta = 10 makes fractional slots cost more than any
-        time-sharing gain they buy, without freezing the SCA at its start.
+        heuristic's average communication power, so the objective is of order 1): the
+        penalty term is zeta * P_u * (1/N) sum (s - s^2). Splitting one slot between two
+        options saves at most about one slot's power, ~P_u/N of the average, while the
+        penalty of a half-half slot is zeta P_u / (2N): zeta = 10 makes fractional
+        slots cost far more than any time-sharing gain, so the SCA ends binary
+        (measured: max min(s, 1 - s) below 1e-6). Started from a binary point, the
+        linearized penalty charges 2 zeta P_u / N for moving a whole slot, so the SCA
+        then re-optimizes the powers and keeps the schedule (step 4 above).
     eta : weight of the communication power (PAPER-NOTES 11), default 1.
     max_sca_iter : I_1,max of Algorithm 1.
     tol : epsilon_1, relative change of the penalized objective that stops the SCA.
@@ -117,7 +128,7 @@ class SchedulingSettings:
     max_options_per_slot: int | None = 16
     prune_margin: float | None = 0.3
     gap_tol: float = 1e-3
-    local_search_evals: int = 300
+    local_search_evals: int = 2000
     perspective_guard: float = 1e-7
     rate_margin_bps_hz: float = 1e-6
     ipopt_max_iter: int = 500
@@ -245,10 +256,6 @@ class _Problem:
     def n_opt(self) -> int:
         return int(self.opt_u1.size)
 
-    @property
-    def is_noma(self) -> np.ndarray:
-        return self.opt_u2 >= 0
-
 
 def _check_gains(scenario: Scenario, gains: dict[str, ArrayLike],
                  allow_noma: bool) -> dict[str, np.ndarray]:
@@ -275,9 +282,12 @@ def _build_problem(scenario: Scenario, gains: dict[str, np.ndarray],
     s2 = scenario.noise_w
     rmin = scenario.rmin
     active = np.flatnonzero(rmin > 0)
-    g_oma = gains["oma"] / s2
-    g_sic = gains["sic"] / s2 if allow_noma else np.zeros((N, K))
-    g_nsic = gains["nsic"] / s2 if allow_noma else np.zeros((N, K))
+    # floors keep 1/a and 1/b finite; a gain at the floor gives a rate ~0 (the returned
+    # rates are recomputed from the raw gains and C5 re-checked, see solve_scheduling)
+    floor = _GAIN_FLOOR / s2
+    g_oma = np.maximum(gains["oma"] / s2, floor)
+    g_sic = np.maximum(gains["sic"] / s2, floor) if allow_noma else np.full((N, K), floor)
+    g_nsic = np.maximum(gains["nsic"] / s2, floor) if allow_noma else np.full((N, K), floor)
     # users with R_min = 0 are never worth serving: no options for them
     u1 = [int(k) for k in active]
     u2 = [-1] * len(u1)
@@ -298,7 +308,8 @@ def _build_problem(scenario: Scenario, gains: dict[str, np.ndarray],
         k1, k2 = opt_u1[n_oma:], opt_u2[n_oma:]
         gam_a[:, n_oma:] = g_sic[:, k1]
         # stage I (PAPER-NOTES 5): the SIC user decodes k2's message with its own gain
-        gam_b[:, n_oma:] = np.minimum(g_nsic[:, k2], g_sic[:, k1])
+        gam_b[:, n_oma:] = np.maximum(np.minimum(g_nsic[:, k2], g_sic[:, k1]),
+                                      1e-9 * g_sic[:, k1])
     return _Problem(N, K, s2, scenario.p_peak_w, rmin, g_sic, g_nsic, g_oma,
                     opt_u1, opt_u2, gam_a, gam_b)
 
@@ -428,8 +439,22 @@ def _user_rates(prob: _Problem, weight: np.ndarray, r1: np.ndarray,
     return out
 
 
+def _initial_prices(prob: _Problem, p_unit: float) -> np.ndarray:
+    """Rough prices (p_unit per bit/s/Hz): a median slot at the rate each user needs
+    when it shares the slots with the others (OMA: K users, NOMA: about K/2 per slot)."""
+    active = np.flatnonzero(prob.rmin > 0)
+    med = np.maximum(np.median(prob.gam_oma[:, active], axis=0), 1e-300)
+    share = max(1.0, active.size / (2.0 if np.any(prob.opt_u2 >= 0) else 1.0))
+    lam = np.zeros(prob.K)
+    lam[active] = LN2 * np.exp2(np.minimum(prob.rmin[active] * share, 60.0)) / (p_unit * med)
+    return lam
+
+
 def _dual_heuristic(prob: _Problem, lam0_w: np.ndarray | None = None) -> _DualSolution:
-    """Maximize the smoothed Lagrangian dual over the rate prices (L-BFGS-B in log price)."""
+    """Maximize the smoothed Lagrangian dual over the rate prices (L-BFGS-B, lambda >= 0).
+
+    ``lam0_w``: starting prices (W per bit/s/Hz), e.g. a previous result's.
+    """
     N = prob.N
     active = np.flatnonzero(prob.rmin > 0)
     rmin = prob.rmin
@@ -437,41 +462,39 @@ def _dual_heuristic(prob: _Problem, lam0_w: np.ndarray | None = None) -> _DualSo
     med = np.median(prob.gam_oma[:, active], axis=0)
     p_unit = float(np.median(np.expm1(rmin[active] * LN2) / np.maximum(med, 1e-300)))
     p_unit = min(max(p_unit, 1e-12 * prob.p_peak_w), prob.p_peak_w)
-    lam = np.zeros(prob.K)
     if lam0_w is not None and np.all(np.isfinite(lam0_w)) and np.all(lam0_w[active] > 0):
-        lam[active] = lam0_w[active] / p_unit
+        lam = np.where(prob.rmin > 0, lam0_w / p_unit, 0.0)
     else:
-        share = max(1.0, active.size / (2.0 if np.any(prob.opt_u2 >= 0) else 1.0))
-        lam[active] = LN2 * np.exp2(np.minimum(rmin[active] * share, 60.0)) / (p_unit * med)
-    th_lo, th_hi = np.log(1e-12), np.log(1e12)
-    theta0 = np.clip(np.log(lam[active]), th_lo + 1.0, th_hi - 1.0)
+        lam = _initial_prices(prob, p_unit)
+    lam_hi = 1e12
+    x0 = np.clip(lam[active], 1e-9, lam_hi / 10)
     n_eval = 0
 
-    def fun(theta: np.ndarray, temp: float) -> tuple[float, np.ndarray]:
+    def fun(x: np.ndarray, temp: float) -> tuple[float, np.ndarray]:
         nonlocal n_eval
         n_eval += 1
         lam_ = np.zeros(prob.K)
-        lam_[active] = np.exp(theta)
+        lam_[active] = x
         r1, r2, _, lagr = _responses(prob, lam_, p_unit)
         val, pi = _softmin(lagr, temp)
         rates = _user_rates(prob, pi, r1, r2) / N
         d = val.mean() + lam_ @ rmin
-        grad = lam_[active] * (rmin[active] - rates[active])
-        return -d, -grad
+        return -d, -(rmin[active] - rates[active])
 
+    # smoothed dual (softmin over options, temperature continuation), concave in lambda
     temp = 1.0
     for tau in (1e-1, 1e-2, 1e-3):
-        res = optimize.minimize(fun, theta0, args=(tau * temp,), jac=True, method="L-BFGS-B",
-                                bounds=[(th_lo, th_hi)] * active.size,
-                                options={"maxiter": 200, "ftol": 1e-12, "gtol": 1e-9})
-        theta0 = res.x
+        res = optimize.minimize(fun, x0, args=(tau * temp,), jac=True, method="L-BFGS-B",
+                                bounds=[(0.0, lam_hi)] * active.size,
+                                options={"maxiter": 300, "ftol": 1e-13, "gtol": 1e-10})
+        x0 = res.x
         lam = np.zeros(prob.K)
-        lam[active] = np.exp(theta0)
+        lam[active] = x0
         r1, r2, power, lagr = _responses(prob, lam, p_unit)
         _, pi = _softmin(lagr, tau * temp)
         temp = max(float((pi * power).sum(axis=1).mean()), 1e-12)
     lam = np.zeros(prob.K)
-    lam[active] = np.exp(theta0)
+    lam[active] = x0
     r1, r2, power, lagr = _responses(prob, lam, p_unit)
     _, pi = _softmin(lagr, 1e-3 * temp)
     best = lagr.argmin(axis=1)
@@ -480,16 +503,18 @@ def _dual_heuristic(prob: _Problem, lam0_w: np.ndarray | None = None) -> _DualSo
     bound = float(np.minimum(best_l, 0.0).mean() + lam @ rmin)
     return _DualSolution(p_unit, lam, r1, r2, power, lagr, pi, choice, bound,
                          float((pi * power).sum(axis=1).mean()), n_eval,
-                         bool(np.any(theta0 >= th_hi - 1e-6)))
+                         bool(np.any(x0 >= lam_hi * (1 - 1e-9))))
 
 
 def _fixed_value(prob: _Problem, choice: np.ndarray, p_unit: float,
-                 lam0: np.ndarray) -> tuple[float, np.ndarray]:
+                 lam0: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """Optimal average power (units p_unit) of a fixed schedule, by its dual.
 
     The fixed-schedule problem is convex in the rates and separable over slots, so
-    strong duality holds and max over prices of the dual equals its optimum (inf if
-    the schedule cannot meet the targets). Returns (value, prices).
+    strong duality holds and max over prices of the dual equals its optimum. Returns
+    (value, prices, deficient): value inf when the schedule cannot meet the targets,
+    ``deficient`` the users that then lack rate (per-user peak capacity short, else
+    the users whose prices diverge), empty when feasible.
     """
     active = np.flatnonzero(prob.rmin > 0)
     on = np.flatnonzero(choice >= 0)
@@ -501,63 +526,125 @@ def _fixed_value(prob: _Problem, choice: np.ndarray, p_unit: float,
     xp = prob.p_peak_w / p_unit
     cap = np.bincount(u1, np.log2(1.0 + a * xp), prob.K)
     cap += np.bincount(u2[nom], np.log2(1.0 + b[nom] * xp), prob.K)
-    if np.any(cap < prob.N * prob.rmin * (1.0 - 1e-12)):
-        return float("inf"), lam0
-    th_lo, th_hi = np.log(1e-12), np.log(1e12)
+    short = np.flatnonzero(cap < prob.N * prob.rmin * (1.0 + 1e-9))
+    if short.size:
+        return float("inf"), lam0, short
+    lam_hi = 1e12
 
-    def fun(theta: np.ndarray) -> tuple[float, np.ndarray]:
+    def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
         lam = np.zeros(prob.K)
-        lam[active] = np.exp(theta)
+        lam[active] = x
         r1, r2, _, lagr = _option_response(lam[u1], np.where(nom, lam[np.maximum(u2, 0)], 0.0),
                                            a, b, xp)
         rates = np.bincount(u1, r1, prob.K) + np.bincount(u2[nom], r2[nom], prob.K)
         d = lagr.sum() / prob.N + lam @ prob.rmin
-        return -d, -(lam * (prob.rmin - rates / prob.N))[active]
+        return -d, -(prob.rmin - rates / prob.N)[active]
 
-    theta0 = np.clip(np.log(np.maximum(lam0[active], 1e-300)), th_lo + 1.0, th_hi - 1.0)
-    res = optimize.minimize(fun, theta0, jac=True, method="L-BFGS-B",
-                            bounds=[(th_lo, th_hi)] * active.size,
-                            options={"maxiter": 500, "ftol": 1e-14, "gtol": 1e-10})
+    # concave in the prices: L-BFGS-B on lambda >= 0 (not log lambda, whose gradient
+    # vanishes at small prices and stops the search early with a too-low value)
+    x0 = np.clip(lam0[active], 1e-9, lam_hi / 10)
+    res = optimize.minimize(fun, x0, jac=True, method="L-BFGS-B",
+                            bounds=[(0.0, lam_hi)] * active.size,
+                            options={"maxiter": 1000, "ftol": 1e-15, "gtol": 1e-11})
     lam = np.zeros(prob.K)
-    lam[active] = np.exp(res.x)
-    if np.any(res.x >= th_hi - 1e-6):
-        return float("inf"), lam0
-    return float(-res.fun), lam
+    lam[active] = res.x
+    sat = active[res.x >= lam_hi * (1 - 1e-9)]
+    if sat.size:
+        return float("inf"), lam0, sat
+    return float(-res.fun), lam, sat
+
+
+def _repair(prob: _Problem, choice: np.ndarray, dual: _DualSolution,
+            max_moves: int) -> tuple[np.ndarray | None, int]:
+    """Make a schedule feasible by giving deficient users more slots.
+
+    While the exact check (:func:`_fixed_value`) reports a deficient user k, move the
+    (slot, option) that serves k with the smallest Lagrangian increase per unit of
+    peak capacity it adds for k (an idle slot, or an option that keeps the slot's
+    current user as NOMA partner, is typically cheapest). Needed when peak power
+    binds: rounding a time-sharing solution then loses rate that no power can
+    restore. Returns (choice or None, moves).
+    """
+    pu = dual.p_unit_w
+    xp = prob.p_peak_w / pu
+    cap1 = np.log2(1.0 + pu * prob.gam_a * xp)                     # (N, n_opt)
+    cap2 = np.where(prob.opt_u2[None, :] >= 0, np.log2(1.0 + pu * prob.gam_b * xp), 0.0)
+    lagr = np.concatenate([np.zeros((prob.N, 1)), dual.lagr], axis=1)   # idle first
+    n = np.arange(prob.N)
+    choice = choice.copy()
+    lam = dual.lam.copy()
+    for move in range(max_moves + 1):
+        val, lam, deficient = _fixed_value(prob, choice, pu, lam)
+        if np.isfinite(val):
+            return choice, move
+        if move == max_moves or deficient.size == 0:
+            break
+        k = int(deficient[0])
+        ch = np.maximum(choice, 0)
+        cur_k = np.where(choice >= 0, np.where(prob.opt_u1[ch] == k, cap1[n, ch], 0.0)
+                         + np.where(prob.opt_u2[ch] == k, cap2[n, ch], 0.0), 0.0)
+        gain = (np.where(prob.opt_u1[None, :] == k, cap1, 0.0)
+                + np.where(prob.opt_u2[None, :] == k, cap2, 0.0)) - cur_k[:, None]
+        cost = lagr[:, 1:] - lagr[n, choice + 1][:, None]
+        score = np.where(gain > 1e-12, np.maximum(cost, 0.0) / np.maximum(gain, 1e-300), np.inf)
+        flat = int(np.argmin(score))
+        if not np.isfinite(score.flat[flat]):
+            break
+        choice[flat // prob.n_opt] = flat % prob.n_opt
+    return None, max_moves
 
 
 def _local_search(prob: _Problem, choice: np.ndarray, dual: _DualSolution,
                   budget: int) -> tuple[np.ndarray, int, int]:
-    """1-opt over slots: move one slot to another option (or idle) while that lowers
-    the exact fixed-schedule value. Slots are tried in order of ambiguity (smallest
-    Lagrangian margin between their best two options). Returns (choice, evals, moves).
+    """Local search over binary schedules, moves screened by the exact fixed-schedule value.
+
+    Moves: (1) one slot to another option or idle (all options when there are at most
+    10, else the 8 best by the Lagrangian); (2) swap the options of two slots among
+    the 40 most ambiguous ones (smallest Lagrangian margin between their best two
+    options). OMA needs (2): giving a slot to another user breaks the first user's
+    rate target unless it gets a slot back. First improvement, passes repeated until
+    none improves or ``budget`` evaluations are spent. Returns (choice, evals, moves).
     """
     pu = dual.p_unit_w
-    lam = dual.lam.copy()
-    cur, lam = _fixed_value(prob, choice, pu, lam)
+    cur, lam, _ = _fixed_value(prob, choice, pu, dual.lam.copy())
     full = np.concatenate([np.zeros((prob.N, 1)), dual.lagr], axis=1)   # idle first
     order = np.argsort(full, axis=1, kind="stable")
     margin = np.take_along_axis(full, order[:, 1:2], axis=1)[:, 0] - full.min(axis=1)
     slots = np.argsort(margin, kind="stable")
-    alts = order[:, :4] - 1                                              # -1 = idle
+    n_alt = prob.n_opt + 1 if prob.n_opt <= 10 else 8
+    alts = order[:, :n_alt] - 1                                          # -1 = idle
+    pairs = list(itertools.combinations(slots[:40].tolist(), 2))
     evals = moves = 0
     improved = True
     while improved and evals < budget:
         improved = False
-        for n in slots:
-            for o in alts[n]:
-                if o == choice[n] or evals >= budget:
-                    continue
-                trial = choice.copy()
-                trial[n] = o
-                val, lam_t = _fixed_value(prob, trial, pu, lam)
-                evals += 1
-                if val < cur * (1.0 - 1e-9):
-                    choice, cur, lam = trial, val, lam_t
-                    moves += 1
-                    improved = True
-                    break
+        trials = ((n, o) for n in slots for o in alts[n])
+        for n, o in trials:
             if evals >= budget:
                 break
+            if o == choice[n]:
+                continue
+            trial = choice.copy()
+            trial[n] = o
+            val, lam_t, _ = _fixed_value(prob, trial, pu, lam)
+            evals += 1
+            if val < cur * (1.0 - 1e-9):
+                choice, cur, lam = trial, val, lam_t
+                moves += 1
+                improved = True
+        for n, m in pairs:
+            if evals >= budget:
+                break
+            if choice[n] == choice[m]:
+                continue
+            trial = choice.copy()
+            trial[n], trial[m] = choice[m], choice[n]
+            val, lam_t, _ = _fixed_value(prob, trial, pu, lam)
+            evals += 1
+            if val < cur * (1.0 - 1e-9):
+                choice, cur, lam = trial, val, lam_t
+                moves += 1
+                improved = True
     return choice, evals, moves
 
 
@@ -631,6 +718,26 @@ def _solver_key(settings: SchedulingSettings) -> tuple:
             settings.linear_solver, settings.hsllib)
 
 
+def _solve(opti: ca.Opti) -> tuple[Any, str, int]:
+    """Solve an Opti problem; returns (solution or None, IPOPT return status, iterations).
+
+    ``solve_limited`` accepts iteration/time limits but still raises for other IPOPT
+    failures (e.g. Error_In_Step_Computation); those become a status, never hidden.
+    """
+    try:
+        sol = opti.solve_limited()
+    except RuntimeError:
+        sol = None
+    try:
+        stats = opti.stats()
+    except RuntimeError:
+        stats = {}
+    status = str(stats.get("return_status", "unknown"))
+    if status not in _IPOPT_OK:
+        sol = None
+    return sol, status, int(stats.get("iter_count", 0))
+
+
 class _RateModel:
     """Fixed-schedule power problem in the per-slot rates (convex), one Opti per (N, K).
 
@@ -690,6 +797,7 @@ class _PowerSolution:
     rate_bps_hz: np.ndarray   # (N, K)
     comm_power_w: float
     ipopt_iter: int = 0
+    dual_value_w: float = float("nan")    # the screening dual's optimum (cross-check)
 
 
 def _slot_gains(prob: _Problem, schedule: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -704,7 +812,7 @@ def _slot_gains(prob: _Problem, schedule: np.ndarray) -> tuple[np.ndarray, np.nd
     ga[oma] = prob.gam_oma[n[oma], k1[oma]]
     gb[oma] = ga[oma]
     ga[nom] = prob.gam_sic[n[nom], k1[nom]]
-    gb[nom] = np.minimum(prob.gam_nsic[n[nom], k2[nom]], ga[nom])
+    gb[nom] = np.maximum(np.minimum(prob.gam_nsic[n[nom], k2[nom]], ga[nom]), 1e-9 * ga[nom])
     return ga, gb
 
 
@@ -753,9 +861,12 @@ def allocated_rates_bps_hz(scenario: Scenario, gains: dict[str, ArrayLike],
 
 
 def _solve_power(prob: _Problem, schedule: np.ndarray, settings: SchedulingSettings,
-                 p_unit_w: float, rate_init: tuple[np.ndarray, np.ndarray] | None = None
-                 ) -> _PowerSolution:
-    """Exact minimum power for a binary schedule (convex in rates; IPOPT)."""
+                 p_unit_w: float, rate_init: tuple[np.ndarray, np.ndarray] | None = None,
+                 lam0: np.ndarray | None = None) -> _PowerSolution:
+    """Exact minimum power for a binary schedule (convex in rates; IPOPT).
+
+    ``lam0``: starting prices of the screening dual, units p_unit_w per bit/s/Hz.
+    """
     N, K = prob.N, prob.K
     sch = np.asarray(schedule, dtype=int)
     k1, k2 = sch[:, 0], sch[:, 1]
@@ -769,16 +880,27 @@ def _solve_power(prob: _Problem, schedule: np.ndarray, settings: SchedulingSetti
         ub2 = np.where(nom, np.log2(1.0 + b * xp), 0.0)
     zeros = np.zeros((N, K))
     empty = _PowerSolution("infeasible", "", sch, zeros, zeros.copy(), float("nan"))
-    # the schedule's own per-user bound (each slot at peak in its role)
-    cap = np.zeros(K)
-    np.add.at(cap, k1[~idle], ub1[~idle])
-    np.add.at(cap, k2[nom], ub2[nom])
-    cap /= N
-    short = np.flatnonzero(cap < prob.rmin * (1.0 - 1e-12))
-    if short.size:
-        k = int(short[0])
-        empty.message = (f"user {k}: R_min = {prob.rmin[k]:g} bit/s/Hz cannot be met with this "
-                         f"schedule even at peak power in its slots (max {cap[k]:.4g})")
+    # exact screening by the fixed-schedule dual (IPOPT cannot be relied on to prove
+    # infeasibility: it tends to stall in restoration instead)
+    choice = _choice_of(prob, sch)
+    if lam0 is None:
+        lam0 = _initial_prices(prob, p_unit_w)
+    value, _, deficient = _fixed_value(prob, choice, p_unit_w, lam0)
+    if not np.isfinite(value):
+        cap = np.zeros(K)
+        np.add.at(cap, k1[~idle], ub1[~idle])
+        np.add.at(cap, k2[nom], ub2[nom])
+        cap /= N
+        ks = [int(k) for k in deficient]
+        if len(ks) == 1 and cap[ks[0]] < prob.rmin[ks[0]] * (1.0 + 1e-9):
+            k = ks[0]
+            empty.message = (f"user {k}: R_min = {prob.rmin[k]:g} bit/s/Hz cannot be met with "
+                             f"this schedule even at peak power in its slots "
+                             f"(max {cap[k]:.6g})")
+        else:
+            empty.message = (f"users {ks}: R_min = {np.round(prob.rmin[ks], 4).tolist()} "
+                             f"bit/s/Hz cannot be met with this schedule: its rate prices "
+                             f"diverge (peak capacity {np.round(cap[ks], 6).tolist()})")
         return empty
     A1 = np.zeros((K, N))
     A2 = np.zeros((K, N))
@@ -801,10 +923,7 @@ def _solve_power(prob: _Problem, schedule: np.ndarray, settings: SchedulingSetti
         r1_0, r2_0 = rate_init
     opti.set_initial(model.r1, np.clip(r1_0, 0.0, 0.999 * ub1))
     opti.set_initial(model.r2, np.clip(r2_0, 0.0, 0.999 * ub2))
-    sol = opti.solve_limited()
-    stats = opti.stats()
-    status = str(stats.get("return_status", "unknown"))
-    n_iter = int(stats.get("iter_count", 0))
+    sol, status, n_iter = _solve(opti)
     if status in _IPOPT_INFEASIBLE:
         empty.message = (f"IPOPT: {status} for the power allocation of this schedule (the "
                          f"targets R_min + {settings.rate_margin_bps_hz:g} conflict with C4)")
@@ -828,7 +947,7 @@ def _solve_power(prob: _Problem, schedule: np.ndarray, settings: SchedulingSetti
         return _PowerSolution("solver_failure", f"power re-solve ({status}): {bad}", sch, power,
                               rates, float(power.sum(axis=1).mean()), n_iter)
     return _PowerSolution("solved", status, sch, power, rates, float(power.sum(axis=1).mean()),
-                          n_iter)
+                          n_iter, value * p_unit_w)
 
 
 def _rates_from_power(prob: _Problem, schedule: np.ndarray, power_w: np.ndarray) -> np.ndarray:
@@ -954,13 +1073,18 @@ class _ScaModel:
         # s_up: s - s^2 <= s - s_l^2 - 2 s_l (s - s_l)  (tangent of the concave -s^2)
         pen_up = ca.sum1(s - self.s_lin**2 - 2.0 * self.s_lin * (s - self.s_lin))
         self.comm = total / N
-        self.objective = (self.eta * total + self.zeta * pen_up) / N
+        # + eps sum(p): without it a p whose columns are all unused floats freely in
+        # [max p~, xp] with almost no barrier curvature, and IPOPT's KKT matrix turns
+        # singular (steps of 1e60, Restoration_Failed). It makes p = max over the user's
+        # columns of p~, which at a binary point is the served power, so the optimum
+        # is unchanged (objective scaled by 1 + eps/eta).
+        reg = _P_REGULARIZATION * self.eta * ca.sum1(p)
+        self.objective = (self.eta * total + self.zeta * pen_up + reg) / N
         opti.minimize(self.objective)
         opti.solver("ipopt", {"print_time": False, "detect_simple_bounds": True},
                     _ipopt_options(settings, warm=settings.warm_start))
         self.opti = opti
-        self.warm_x: np.ndarray | None = None
-        self.warm_lam: np.ndarray | None = None
+        self.warm_lam: np.ndarray | None = None    # lam_g of the last solve (warm start)
 
 
 # ====================================================================== driver
@@ -1057,26 +1181,28 @@ def solve_scheduling(scenario: Scenario, gains: dict[str, ArrayLike],
         at the fixed trajectory (``outage.guaranteed_gain``; perfect-CSI gains for
         baseline PCSI). Only "oma" is needed when ``settings.allow_noma`` is False.
     settings : SchedulingSettings.
-    warm : the previous SchedulingResult (its prices start the dual heuristic).
+    warm : the previous SchedulingResult (its prices start the dual heuristic; the
+        IPOPT multipliers of a cached model with the same structure are reused).
 
     Returns
     -------
-    SchedulingResult (binary schedule, powers, rates; C4 and C5 verified on the
-    returned arrays whenever ``status == "solved"``).
+    SchedulingResult. With ``status == "solved"`` the schedule is binary and C3, C4
+    and C5 hold at the returned powers, with the rates recomputed from ``gains``.
     """
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     g = _check_gains(scenario, gains, settings.allow_noma)
     prob = _build_problem(scenario, g, settings.allow_noma)
     N, K = prob.N, prob.K
-    active = np.flatnonzero(prob.rmin > 0)
 
     def done(res: SchedulingResult) -> SchedulingResult:
+        if res.status == "solved":
+            res = _verified(scenario, g, prob, res)
         res.wall_time_s = time.perf_counter() - t_start
         res.timings_s = timings
         return res
 
-    if active.size == 0:
+    if not np.any(prob.rmin > 0):
         return done(_empty_result(N, K, "solved", "every R_min is 0: all slots idle",
                                   lower_bound_w=0.0, source="trivial"))
     t = time.perf_counter()
@@ -1091,79 +1217,103 @@ def solve_scheduling(scenario: Scenario, gains: dict[str, ArrayLike],
         lam0 = np.asarray(warm.prices_w, dtype=float)
     dual = _dual_heuristic(prob, lam0)
     timings["dual_s"] = time.perf_counter() - t
-    prices_w = dual.lam.copy()      # p_unit per bit = W per bit / p_unit; W per bit:
-    lower_w = dual.bound * dual.p_unit_w
     if dual.saturated:
         msg = _infeasibility(prob, [dual.lam])
         if msg:
             return done(_empty_result(N, K, "infeasible", msg))
-    p_unit = dual.relaxed_power * dual.p_unit_w
-    if not np.isfinite(p_unit) or p_unit <= 0:
-        p_unit = dual.p_unit_w
-    p_unit = min(max(p_unit, 1e-12 * prob.p_peak_w), prob.p_peak_w)
-    prices_w = prices_w * dual.p_unit_w
-    n = np.arange(N)
-    ch = np.maximum(dual.choice, 0)
-    t = time.perf_counter()
-    sched_h = _schedule_from_choice(prob, dual.choice)
-    ps_h = _solve_power(prob, sched_h, settings, p_unit,
-                        (dual.r1[n, ch] * (dual.choice >= 0), dual.r2[n, ch] * (dual.choice >= 0)))
-    timings["heuristic_power_s"] = time.perf_counter() - t
-    common = {"lower_bound_w": lower_w, "prices_w": prices_w,
-              "heuristic_comm_power_w": ps_h.comm_power_w}
+    lower_w = dual.bound * dual.p_unit_w
     relaxed_h = dual.relaxed_power * dual.p_unit_w
-    if settings.method == "dual":
-        if ps_h.status == "solved":
-            ps, src = _improve(prob, ps_h, "heuristic", dual, settings, p_unit, lower_w, timings)
-            gap = (ps.comm_power_w - lower_w) / ps.comm_power_w
-            return done(_result_from_power(ps, "solved", f"{src}; dual gap {gap:.2e}",
-                                           relaxed_h, source=src, **common))
-        return done(_empty_result(N, K, ps_h.status, ps_h.message, **common))
-    # ---- SCA (Algorithm 1)
-    if ps_h.status != "solved":
-        return done(_empty_result(N, K, ps_h.status, ps_h.message, **common))
-    sca = _run_sca(prob, dual, ps_h, dual.choice, settings, p_unit, timings)
+    # model power unit: the heuristic's average power (objective of order 1)
+    p_unit = relaxed_h if np.isfinite(relaxed_h) and relaxed_h > 0 else dual.p_unit_w
+    p_unit = min(max(p_unit, 1e-12 * prob.p_peak_w), prob.p_peak_w)
+    t = time.perf_counter()
+    n = np.arange(N)
+    choice_h, moves = _repair(prob, dual.choice, dual, _max_repair_moves(prob))
+    timings["repair_moves"] = float(moves)
+    if choice_h is None:
+        choice_h = dual.choice           # _solve_power names the deficient users
+    ch = np.maximum(choice_h, 0)
+    on = choice_h >= 0
+    ps_h = _solve_power(prob, _schedule_from_choice(prob, choice_h), settings, p_unit,
+                        (dual.r1[n, ch] * on, dual.r2[n, ch] * on),
+                        dual.lam * dual.p_unit_w / p_unit)
+    timings["heuristic_power_s"] = time.perf_counter() - t
+    common: dict[str, Any] = {"lower_bound_w": lower_w, "prices_w": dual.lam * dual.p_unit_w,
+                              "heuristic_comm_power_w": ps_h.comm_power_w}
+    if settings.method == "dual" or ps_h.status != "solved":
+        if ps_h.status != "solved":
+            # the heuristic's schedule can miss C5 where the SCA could still succeed only
+            # through a different schedule; report it rather than guess
+            return done(_empty_result(N, K, ps_h.status, f"heuristic schedule: {ps_h.message}",
+                                      **common))
+        ps, src = _improve(prob, ps_h, "heuristic", dual, settings, p_unit, lower_w, timings)
+        gap = (ps.comm_power_w - lower_w) / ps.comm_power_w
+        return done(_result_from_power(ps, "solved", f"{src}; dual gap {gap:.2e}", relaxed_h,
+                                       source=src, **common))
+    # ---- SCA (Algorithm 1), started at the heuristic's allocation
+    sca = _run_sca(prob, ps_h, dual, settings, p_unit, timings)
     history = sca["history"]
     common["history"] = history
     if sca["status"] != "solved":
-        detail = sca["message"]
-        if ps_h.status == "solved":
-            return done(_result_from_power(
-                ps_h, "solver_failure",
-                f"{detail}; the arrays hold the dual heuristic's feasible allocation",
-                relaxed_h, source="heuristic", **common))
-        status = "infeasible" if sca["status"] == "infeasible" else "solver_failure"
-        return done(_empty_result(N, K, status, f"{detail}; heuristic: {ps_h.message}",
-                                  **common))
+        return done(_result_from_power(
+            ps_h, "solver_failure",
+            f"{sca['message']}; the arrays hold the dual heuristic's feasible allocation",
+            relaxed_h, source="heuristic", **common))
     relaxed_w = sca["relaxed_comm"] * p_unit
-    # ---- rounding and exact power re-solve
+    # ---- rounding (argmax per slot) and exact power re-solve
     t = time.perf_counter()
     s_dense = np.zeros((N, prob.n_opt))
     s_dense[sca["col_slot"], sca["col_opt"]] = sca["s"]
     best = s_dense.argmax(axis=1)
     smax = s_dense[n, best]
-    candidates = []
-    for thr in dict.fromkeys((settings.idle_threshold, 0.0)):
-        choice = np.where(smax >= max(thr, 1e-6), best, -1)
-        ps_r = _solve_power(prob, _schedule_from_choice(prob, choice), settings, p_unit)
-        candidates.append(ps_r)
+    ps_r = None
+    lam_m = dual.lam * dual.p_unit_w / p_unit
+    for thr in dict.fromkeys((settings.idle_threshold, 0.0)):   # then un-round idle slots
+        choice, _ = _repair(prob, np.where(smax >= max(thr, 1e-6), best, -1), dual,
+                            _max_repair_moves(prob))
+        if choice is None:
+            continue
+        ps_r = _solve_power(prob, _schedule_from_choice(prob, choice), settings, p_unit,
+                            lam0=lam_m)
         if ps_r.status == "solved":
             break
+    if ps_r is None:
+        ps_r = _PowerSolution("infeasible", "rounding and repair found no feasible schedule",
+                              np.full((N, 2), -1), np.zeros((N, K)), np.zeros((N, K)),
+                              float("nan"))
     timings["rounding_s"] = time.perf_counter() - t
-    ps_r = candidates[-1]
     if ps_r.status == "solver_failure":
-        return done(_empty_result(N, K, "solver_failure", ps_r.message, **common))
-    options = [(ps.comm_power_w, src, ps) for ps, src in ((ps_r, "sca"), (ps_h, "heuristic"))
-               if ps.status == "solved"]
-    if not options:
-        return done(_empty_result(N, K, "infeasible",
-                                  f"rounded SCA schedule: {ps_r.message}; heuristic: "
-                                  f"{ps_h.message}", **common))
-    _, src, ps = min(options, key=lambda o: o[0])
+        return done(_result_from_power(
+            ps_h, "solver_failure",
+            f"rounded schedule: {ps_r.message}; the arrays hold the dual heuristic's "
+            f"feasible allocation", relaxed_w, source="heuristic", **common))
+    if ps_r.status == "solved" and ps_r.comm_power_w <= ps_h.comm_power_w:
+        ps, src = ps_r, "sca"
+    else:
+        ps, src = ps_h, "heuristic"
     ps, src = _improve(prob, ps, src, dual, settings, p_unit, lower_w, timings)
+    gap = (ps.comm_power_w - lower_w) / ps.comm_power_w
     msg = (f"SCA {len(history)} iterations ({history[-1]['ipopt_status']}); returned: {src} "
-           f"schedule; dual gap {(ps.comm_power_w - lower_w) / ps.comm_power_w:.2e}")
+           f"schedule; dual gap {gap:.2e}")
     return done(_result_from_power(ps, "solved", msg, relaxed_w, source=src, **common))
+
+
+def _max_repair_moves(prob: _Problem) -> int:
+    return max(4 * prob.K, prob.N // 4)
+
+
+def _verified(scenario: Scenario, gains: dict[str, np.ndarray], prob: _Problem,
+              res: SchedulingResult) -> SchedulingResult:
+    """Recompute the rates from the raw gains; a violated C3/C4/C5 is a solver failure."""
+    if not np.any(res.schedule[:, 0] >= 0):
+        bad = _violation(prob, res.power_w, res.rate_bps_hz)
+    else:
+        res.rate_bps_hz = allocated_rates_bps_hz(scenario, gains, res.schedule, res.power_w)
+        bad = _violation(prob, res.power_w, res.rate_bps_hz)
+    if bad:
+        res.status = "solver_failure"
+        res.message = f"{bad} at the returned allocation ({res.message})"
+    return res
 
 
 def _choice_of(prob: _Problem, schedule: np.ndarray) -> np.ndarray:
@@ -1188,7 +1338,8 @@ def _improve(prob: _Problem, ps: _PowerSolution, src: str, dual: _DualSolution,
     timings["local_search_evals"] = float(evals)
     if moves == 0:
         return ps, src
-    cand = _solve_power(prob, _schedule_from_choice(prob, choice), settings, p_unit)
+    cand = _solve_power(prob, _schedule_from_choice(prob, choice), settings, p_unit,
+                        lam0=dual.lam * dual.p_unit_w / p_unit)
     if cand.status == "solved" and cand.comm_power_w < ps.comm_power_w:
         return cand, f"{src}+local search ({moves} moves)"
     return ps, src
@@ -1209,14 +1360,18 @@ def _initial_point(prob: _Problem, init: _PowerSolution, col_slot: np.ndarray,
     return s0, y1, y2, pw.reshape(-1).copy()
 
 
-def _run_sca(prob: _Problem, dual: _DualSolution, init: _PowerSolution,
-             init_choice: np.ndarray, settings: SchedulingSettings, p_unit: float,
+def _run_sca(prob: _Problem, init: _PowerSolution, dual: _DualSolution,
+             settings: SchedulingSettings, p_unit: float,
              timings: dict[str, float]) -> dict[str, Any]:
-    """Algorithm 1 on the columns kept from the heuristic; returns the relaxed solution."""
+    """Algorithm 1 on the columns kept from the heuristic, started at ``init`` (binary).
+
+    Returns a dict with status, message, history, the final s over the columns
+    (col_slot, col_opt) and the relaxed communication power (units p_unit).
+    """
     N, K = prob.N, prob.K
     active = np.flatnonzero(prob.rmin > 0)
     t = time.perf_counter()
-    keep = _keep_mask(prob, dual, settings, init_choice)
+    keep = _keep_mask(prob, dual, settings, _choice_of(prob, init.schedule))
     col_slot, col_opt = np.nonzero(keep)
     col_u1 = prob.opt_u1[col_opt]
     col_u2 = prob.opt_u2[col_opt]
@@ -1260,15 +1415,10 @@ def _run_sca(prob: _Problem, dual: _DualSolution, init: _PowerSolution,
         opti.set_value(model.s_lin, s_lin)
         if model.nn:
             opti.set_value(model.y1_lin, y_lin)
-        sol = opti.solve_limited()
-        stats = opti.stats()
-        ist = str(stats.get("return_status", "unknown"))
-        entry = {"iteration": it, "ipopt_status": ist,
-                 "ipopt_iter": int(stats.get("iter_count", 0)),
-                 "wall_time_s": time.perf_counter() - ti,
-                 "eval_time_s": float(sum(v for k, v in stats.items()
-                                          if k.startswith("t_wall_nlp")))}
-        if ist not in _IPOPT_OK:
+        sol, ist, n_it = _solve(opti)
+        entry = {"iteration": it, "ipopt_status": ist, "ipopt_iter": n_it,
+                 "wall_time_s": time.perf_counter() - ti}
+        if sol is None:
             history.append(entry)
             status = "infeasible" if ist in _IPOPT_INFEASIBLE else "solver_failure"
             message = f"IPOPT: {ist} in SCA iteration {it}"

@@ -91,12 +91,21 @@ class TrajectorySettings:
     rate_penalty_w : weight (W per bit/s/Hz) of the elastic C5 shortfall while C5 is
         violated.
     bigm_rho : weight (W of average power per indicator) of the linearized penalty
-        sum a (1 - a) of the big-M formulation.
+        sum a (1 - a) of the big-M formulation (the final weight).
+    bigm_rho_start : None (the paper: weight ``bigm_rho`` in every iteration), or the
+        weight of the first SCA iteration, multiplied by ``bigm_rho_growth`` per
+        iteration up to ``bigm_rho`` (continuation: relaxed indicators first, binary at
+        the end).
+    bigm_rho_growth : factor of the continuation (>= 1).
     speed_smoothing_mps : delta of sqrt(v_x^2 + v_y^2 + delta^2) in the model (m/s).
     curvature : add the secant curvature term 0.5 kappa |t - t_j|^2 (kappa >= 0, from
         the affine model's error at the last candidate) to the affine model of u
         ("affine" only); keeps each model convex and makes full steps acceptable where
         u = 1/f bends upward.
+    flight_majorize : model the flight power by its convex majorizer
+        B(|v_h|) + I(d_j . v_h) (induced term at the projection of v_h on the current
+        direction d_j; tight at t_j), so each SCA model is convex (default); False
+        uses the exact, nonconvex P_h(|v_h|).
     expand : expand the MX model to SX before solving; None = True for "affine" (no
         network inside), False for "bigm" (CASADI-NOTES: never expand a network).
     warm_start : warm-start IPOPT re-solves (primal and dual values, small mu_init).
@@ -119,15 +128,19 @@ class TrajectorySettings:
     fixed_altitude_m: float | None = None
     rate_tol_bps_hz: float = 1e-6
     rate_penalty_w: float = 1e4
-    bigm_rho: float = 20.0
+    bigm_rho: float = 100.0
+    bigm_rho_start: float | None = 1.0
+    bigm_rho_growth: float = 10.0
     speed_smoothing_mps: float = 1e-3
     curvature: bool = True
+    flight_majorize: bool = True
+    velocity_variables: bool = True
     expand: bool | None = None
-    warm_start: bool = True
+    warm_start: bool = False
     linear_solver: str = "mumps"
     hsllib: str | None = None
-    ipopt_max_iter: int = 500
-    ipopt_tol: float = 1e-8
+    ipopt_max_iter: int = 300
+    ipopt_tol: float = 1e-6
     ipopt_options: Any = field(default=())
 
     def __post_init__(self) -> None:  # noqa: C901 - one check per field
@@ -141,7 +154,8 @@ class TrajectorySettings:
                 raise ValueError(f"{name}: must be an integer >= 1, got {v!r}")
             set_(self, name, int(v))
         for name in ("tol", "trust_radius_m", "trust_radius_min_m", "trust_radius_max_m",
-                     "rate_tol_bps_hz", "rate_penalty_w", "bigm_rho", "speed_smoothing_mps",
+                     "rate_tol_bps_hz", "rate_penalty_w", "bigm_rho", "bigm_rho_growth",
+                     "speed_smoothing_mps",
                      "ipopt_tol"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
@@ -153,6 +167,8 @@ class TrajectorySettings:
             raise ValueError(f"trust_radius_m: must lie in [trust_radius_min_m, "
                              f"trust_radius_max_m] = [{self.trust_radius_min_m}, "
                              f"{self.trust_radius_max_m}], got {self.trust_radius_m}")
+        if self.bigm_rho_growth < 1.0:
+            raise ValueError(f"bigm_rho_growth: must be >= 1, got {self.bigm_rho_growth!r}")
         if not (math.isfinite(self.trust_expand) and self.trust_expand >= 1.0):
             raise ValueError(f"trust_expand: must be >= 1, got {self.trust_expand!r}")
         if not (math.isfinite(self.trust_shrink) and 0.0 < self.trust_shrink < 1.0):
@@ -167,6 +183,13 @@ class TrajectorySettings:
             raise ValueError(f"backtrack: must start at 1.0 and decrease within (0, 1], "
                              f"got {self.backtrack!r}")
         set_(self, "backtrack", bt)
+        if self.bigm_rho_start is not None:
+            v = self.bigm_rho_start
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
+                    or not (math.isfinite(float(v)) and 0 < float(v) <= self.bigm_rho):
+                raise ValueError(f"bigm_rho_start: expected None or a number in (0, bigm_rho], "
+                                 f"got {v!r}")
+            set_(self, "bigm_rho_start", float(v))
         if self.fixed_altitude_m is not None:
             v = self.fixed_altitude_m
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
@@ -175,6 +198,9 @@ class TrajectorySettings:
             set_(self, "fixed_altitude_m", float(v))
         if self.expand is not None and not isinstance(self.expand, (bool, np.bool_)):
             raise ValueError(f"expand: expected None, true or false, got {self.expand!r}")
+        if not isinstance(self.flight_majorize, (bool, np.bool_)):
+            raise ValueError(f"flight_majorize: expected true or false, "
+                             f"got {self.flight_majorize!r}")
         if not isinstance(self.curvature, (bool, np.bool_)):
             raise ValueError(f"curvature: expected true or false, got {self.curvature!r}")
         if not isinstance(self.warm_start, (bool, np.bool_)):
@@ -218,8 +244,12 @@ class TrajectoryResult:
     history : one dict per SCA iteration (IPOPT solve).
     wall_time_s : wall time of the call (s).
     init_fly_power_w : flight power of the input trajectory (W).
-    bigm : for formulation "bigm": rho, fractional indicator fraction and the max
-        |network value in the model - true forward pass| at the last solve; else None.
+    bigm : for formulation "bigm", about the last IPOPT solve: ``rho``, number of
+        indicators and of neurons fixed by their bounds, ``fractional_fraction``,
+        ``indicators_binary``, ``max_model_error`` / ``max_model_rel_error`` (max
+        |network value in the model - true forward pass| at the model's solution), and
+        ``returned_is_model_solution`` (the returned trajectory is that solution); else
+        None.
     """
 
     trajectory_m: np.ndarray
@@ -452,6 +482,35 @@ def _flyable(scenario: Scenario, traj: np.ndarray, fixed_alt: float | None) -> b
     return all(viol[key] <= scale[key] for key in viol)
 
 
+# ---------------------------------------------------------------------- flight-power split
+def _blade_parasite_w(uav: Any, speed_mps: Any) -> Any:
+    """Blade-profile plus parasite power B(V) = P_h(V) - induced (W), NumPy or CasADi.
+
+    Written as the difference of ``flight`` formulas (no second copy of the model).
+    """
+    return (flight.horizontal_power_w(uav, speed_mps, "paper")
+            - flight.induced_power_paper_w(uav, speed_mps))
+
+
+def _induced_w(uav: Any, speed_mps: Any, model: str) -> Any:
+    """Induced power I(V) of a flight model (W): decreasing and convex in V > 0."""
+    if model == "paper":
+        return flight.induced_power_paper_w(uav, speed_mps)
+    return flight.horizontal_power_w(uav, speed_mps, model) - _blade_parasite_w(uav, speed_mps)
+
+
+def _unit_directions(scenario: Scenario, traj: np.ndarray) -> np.ndarray:
+    """Unit horizontal directions (2, N-1) of the segment velocities; for a (near-)hovering
+    segment the start-to-end direction (or +x)."""
+    v = np.diff(traj[:, :2], axis=0)
+    norm = np.linalg.norm(v, axis=1)
+    fallback = np.asarray(scenario.tF_m[:2], dtype=float) - np.asarray(scenario.t0_m[:2])
+    fb_norm = float(np.linalg.norm(fallback))
+    fallback = fallback / fb_norm if fb_norm > 0 else np.array([1.0, 0.0])
+    d = np.where(norm[:, None] > 1e-9, v / np.maximum(norm, 1e-300)[:, None], fallback)
+    return d.T
+
+
 # ---------------------------------------------------------------------- the Opti model
 class _Model:
     """One Opti model per call, re-solved with new parameters in the SCA loop."""
@@ -478,15 +537,38 @@ class _Model:
         self.ub = opti.parameter(self.n_free_rows, self.n_int)
         opti.subject_to(opti.bounded(self.lb, self.x, self.ub))
         # flight constraints and power (positions only)
-        V = (self.T[:, 1:] - self.T[:, :-1]) / tau
+        if settings.velocity_variables:
+            # C9 as linear equalities: keeps the stiff C13 rows (scale amax tau^2 in
+            # positions) out of the position variables
+            self.V = opti.variable(3, n - 1)
+            opti.subject_to(ca.vec(self.T[:, 1:] - self.T[:, :-1] - tau * self.V) == 0)
+            V = self.V
+        else:
+            self.V = None
+            V = (self.T[:, 1:] - self.T[:, :-1]) / tau
         opti.subject_to(ca.sum1(V * V) / scenario.vmax_mps**2 <= 1)
         if n >= 3:
             dV = V[:, 1:] - V[:, :-1]
             opti.subject_to(ca.sum1(dV * dV) / (scenario.amax_mps2 * tau) ** 2 <= 1)
         delta = settings.speed_smoothing_mps
         speed = ca.sqrt(V[0, :] * V[0, :] + V[1, :] * V[1, :] + delta * delta)
-        p_h = flight.horizontal_power_w(scenario.uav, speed, scenario.flight_model)
-        self.fly_sum = ca.sum2(p_h) + scenario.uav.weight_n * ca.sum2(V[2, :])
+        uav, fm = scenario.uav, scenario.flight_model
+        self.dir_h = None
+        if settings.flight_majorize:
+            # P_h(|v_h|) <= B(|v_h|) + I(d_j . v_h) with d_j the unit direction of v_j:
+            # the induced term I is decreasing and convex, |v_h| >= d_j . v_h (tight at
+            # v_j), so the model is a convex majorizer of the flight power (the role of
+            # the paper's slack nu with C21 linearized, velocity_lower_bound).
+            # nu is a variable with a simple bound so that IPOPT never evaluates the
+            # induced term at nu <= 0 (where 1/nu is not convex).
+            self.dir_h = opti.parameter(2, n - 1)
+            self.nu = opti.variable(1, n - 1)
+            opti.subject_to(opti.bounded(delta, self.nu, np.inf))                  # C22
+            opti.subject_to(self.nu <= ca.sum1(self.dir_h * V[:2, :]))              # C21
+            p_h = _blade_parasite_w(uav, speed) + _induced_w(uav, self.nu, fm)
+        else:
+            p_h = flight.horizontal_power_w(uav, speed, fm)
+        self.fly_sum = ca.sum2(p_h) + uav.weight_n * ca.sum2(V[2, :])
         # normalized models u~_e(T) of the gain evaluations
         n_ev = len(terms.ev_slot)
         self.bigm_parts: list[dict[str, Any]] = []
@@ -541,7 +623,7 @@ class _Model:
         sc, terms, opti = self.scenario, self.terms, self.opti
         pieces = []
         order = []
-        rho = self.settings.bigm_rho
+        rho = self.rho_par = opti.parameter()
         lo_t = np.asarray(sc.tmin, dtype=float).copy()
         hi_t = np.asarray(sc.tmax, dtype=float).copy()
         if self.settings.fixed_altitude_m is not None:
@@ -627,7 +709,8 @@ class _Model:
         st = self.settings
         ip: dict[str, Any] = {"print_level": 0, "sb": "yes", "linear_solver": st.linear_solver,
                               "max_iter": st.ipopt_max_iter, "tol": st.ipopt_tol,
-                              "constr_viol_tol": 1e-8, "acceptable_tol": 1e-6}
+                              "constr_viol_tol": 1e-8, "acceptable_tol": 1e-4,
+                              "acceptable_iter": 5}
         if st.hsllib:
             ip["hsllib"] = st.hsllib
         if warm:
@@ -635,7 +718,7 @@ class _Model:
                        "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-6})
         ip.update(dict(st.ipopt_options))
         self.opti.solver("ipopt", {"print_time": False, "expand": st.use_expand,
-                                   "error_on_fail": False}, ip)
+                                   "error_on_fail": False, "detect_simple_bounds": True}, ip)
         self.warm = warm
 
     def set_point(self, traj: np.ndarray, ev: _Eval, du_dt: np.ndarray | None,
@@ -672,6 +755,13 @@ class _Model:
                                       * ui)[None, :])
             opti.set_value(self.rho_n, (un / ui)[None, :])
             opti.set_value(self.rho_s, (us / ui)[None, :])
+        if self.V is not None:
+            opti.set_initial(self.V, np.diff(traj, axis=0).T / sc.tau_s)
+        if self.dir_h is not None:
+            d = _unit_directions(sc, traj)
+            opti.set_value(self.dir_h, d)
+            ell = np.sum(d * np.diff(traj[:, :2], axis=0).T, axis=0) / sc.tau_s
+            opti.set_initial(self.nu, np.maximum(ell, 2 * self.settings.speed_smoothing_mps)[None, :])
         opti.set_value(self.s_ub, np.full((sc.K, 1), 1e6 if elastic else 0.0))
         opti.set_value(self.w_pen, w_pen)
         # initial primal values
@@ -844,6 +934,8 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
         fails = 0
         stop = "iteration limit"
         w = settings.rate_penalty_w
+        first_kappa = settings.curvature   # no curvature estimate yet: a rejected first
+        # step is retried with the same radius and the secant curvature it measured
         for it in range(1, settings.max_sca_iter + 1):
             t_it = time.perf_counter()
             elastic = cur.shortfall > rtol
@@ -857,7 +949,12 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
                     cur.u[idx] = u_r
             model.set_point(traj, cur, du_dt, kappa if settings.curvature else None, delta,
                             elastic, w)
+            rho_it = settings.bigm_rho
             if model.bigm_parts:
+                if settings.bigm_rho_start is not None:
+                    rho_it = min(settings.bigm_rho, settings.bigm_rho_start
+                                 * settings.bigm_rho_growth ** (it - 1))
+                model.opti.set_value(model.rho_par, rho_it)
                 model.set_bigm_point(traj, a_model)
             out = model.solve()
             entry: dict[str, Any] = {
@@ -867,8 +964,9 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
                 "model_merit_w": out["model_merit_w"],
                 "fly_power_before_w": cur.fly_w, "shortfall_before_bps_hz": cur.shortfall}
             if model.bigm_parts:
-                bigm_info = _bigm_report(model, out, scenario, terms, settings.bigm_rho)
+                bigm_info = _bigm_report(model, out, scenario, terms, rho_it)
                 entry["bigm"] = dict(bigm_info)
+                bigm_info["returned_is_model_solution"] = False
             cand = out["trajectory_m"]
             if not out["ok"] or not _flyable(scenario, cand, fixed):
                 fails += 1
@@ -902,6 +1000,8 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
             entry.update({"accepted": accepted, "alpha": alpha, "step_inf_m": step_inf,
                           "predicted_decrease_w": predicted})
             converged = False
+            inside = step_inf < 0.99 * delta       # the trust region did not bind
+            small = predicted <= settings.tol * cur.fly_w
             if accepted:
                 trial, ev = new
                 merit_new = ev.fly_w + (w * ev.shortfall if elastic else 0.0)
@@ -910,22 +1010,29 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
                 traj, cur = trial, ev
                 if alpha == 1.0:
                     a_model = out.get("a_model")
-                    if ratio > 0.5 and step_inf >= 0.5 * delta:
+                    if bigm_info is not None:
+                        bigm_info["returned_is_model_solution"] = True
+                    if ratio > 0.5 and not inside:
                         delta = min(settings.trust_radius_max_m, delta * settings.trust_expand)
                 else:
                     a_model = None
                     delta = max(settings.trust_radius_min_m, alpha * step_inf)
                 entry["ratio"] = ratio
-                converged = not elastic and (rel_change <= settings.tol
-                                             or predicted <= settings.tol * cur.fly_w)
+                converged = (not elastic and cur.shortfall <= rtol and alpha == 1.0 and inside
+                             and (small or rel_change <= settings.tol))
             else:
-                delta = settings.trust_shrink * max(min(delta, step_inf), 1e-12)
-                converged = not elastic and predicted <= settings.tol * cur.fly_w
+                a_model = None     # re-linearize the indicators at the true pattern
+                if not (first_kappa and du_dt is not None):
+                    delta = settings.trust_shrink * max(min(delta, step_inf), 1e-12)
+                converged = not elastic and small
+            first_kappa = False
             entry.update({"fly_power_w": cur.fly_w, "shortfall_bps_hz": cur.shortfall,
                           "wall_time_s": time.perf_counter() - t_it})
             history.append(entry)
+            if converged and rho_it < settings.bigm_rho:
+                converged = False      # continuation: not before the final weight
             if converged:
-                stop = "converged (relative change <= tol)"
+                stop = "converged (predicted or actual relative decrease <= tol)"
                 break
             if delta < settings.trust_radius_min_m:
                 stop = "trust radius below minimum"

@@ -1,0 +1,50 @@
+"""Communication power and allocated rate against slot per user (caption of Fig.
+``comm_power_rate``): PS and OMA at T = 100 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from irs_casadi import plotting, sweep
+from studies import _common
+
+NAME = "comm_power_rate"
+
+
+def compute(args: argparse.Namespace) -> dict[str, Any]:
+    """Solve PS and OMA and keep their power and rate arrays."""
+    ov = {"T_s": 50.0, "N": 40} if args.quick else {"T_s": 100.0, "N": 1000}
+    specs = [sweep.RunSpec(scenario=ov, scheme=s, options={"gain": _common.gain_for(ov)},
+                           tags={"scheme": s}) for s in ("ps", "oma")]
+    runs = []
+    for rec in _common.run(specs, args):
+        entry = _common.run_summary(rec)
+        res = _common.result_of(rec)
+        if res is not None:
+            entry["arrays"] = _common.run_arrays(res)
+        runs.append(entry)
+    return {"study": NAME, "quick": bool(args.quick), "runs": runs}
+
+
+def draw(data: dict[str, Any], out: Path) -> list[Path]:
+    """Power (top) and rate (bottom) per scheme."""
+    runs = [r for r in data["runs"] if "arrays" in r]
+    fig, axes = _common.figure(ncols=max(len(runs), 1), nrows=2)
+    axes = axes if isinstance(axes, list) else [axes]
+    ncol = max(len(runs), 1)
+    for i, r in enumerate(runs):
+        plotting.plot_power_rate_vs_slot(_common.result_from_arrays(r["arrays"]),
+                                         axes[i], axes[ncol + i])
+    return [_common.save_png(fig, out / "comm_power_rate.png")]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI."""
+    return _common.main_for(NAME, __doc__, compute, draw, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

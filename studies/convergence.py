@@ -1,0 +1,79 @@
+"""Convergence of Algorithm 3 (captions of Figs. ``convergence`` and ``converge_diff_k``).
+
+Average total power against the outer iteration: PS at T = 50 s and 100 s with two IRS
+sizes, NI, CFA and PCSI (R_min = 3); and PS for K = 1..10 (the paper's user list).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from irs_casadi import plotting, sweep
+from irs_casadi.scenario import paper_users_k
+from studies import _common
+
+NAME = "convergence"
+
+
+def _setups(quick: bool) -> list[tuple[str, dict[str, Any], str]]:
+    n50, n100 = (40, 80) if quick else (500, 1000)
+    small_irs = {"irs_elements": [5, 10]}
+    rows = [("PS, T=50 s, M=100", {"N": n50}, "ps"),
+            ("PS, T=100 s, M=100", {"T_s": 100.0, "N": n100}, "ps"),
+            ("PS, T=50 s, M=50", {"N": n50, **small_irs}, "ps"),
+            ("NI, T=50 s", {"N": n50}, "ni"),
+            ("CFA, T=50 s", {"N": n50}, "cfa"),
+            ("PCSI, T=50 s", {"N": n50}, "pcsi")]
+    if not quick:
+        rows.insert(3, ("PS, T=100 s, M=50", {"T_s": 100.0, "N": n100, **small_irs}, "ps"))
+    return rows
+
+
+def compute(args: argparse.Namespace) -> dict[str, Any]:
+    """Run the setups and collect their outer-iteration histories."""
+    specs, labels = [], []
+    for label, ov, scheme in _setups(args.quick):
+        specs.append(sweep.RunSpec(scenario=ov, scheme=scheme,
+                                   options={"gain": _common.gain_for(ov)},
+                                   tags={"label": label, "study": "schemes"}))
+        labels.append(label)
+    ks = range(1, 4) if args.quick else range(1, 11)
+    n = 40 if args.quick else 500
+    for k in ks:
+        ov = {"N": n, "users_m": [list(u) for u in paper_users_k(k)]}
+        specs.append(sweep.RunSpec(scenario=ov, scheme="ps", options={"gain": "surrogate"},
+                                   tags={"label": f"K={k}", "study": "users"}))
+        labels.append(f"K={k}")
+    records = _common.run(specs, args)
+    runs = []
+    for rec, label in zip(records, labels, strict=True):
+        res = _common.result_of(rec)
+        runs.append({**_common.run_summary(rec), "label": label,
+                     "history": res.history if res is not None else []})
+    return {"study": NAME, "quick": bool(args.quick), "runs": runs}
+
+
+def draw(data: dict[str, Any], out: Path) -> list[Path]:
+    """Two PNGs: schemes (Fig. convergence) and K = 1..10 (Fig. converge_diff_k)."""
+    paths = []
+    for study, fname, title in (("schemes", "convergence.png", "PS and baselines"),
+                                ("users", "converge_diff_k.png", "PS, different K")):
+        runs = [r for r in data["runs"] if r["tags"].get("study") == study and r["history"]]
+        fig, ax = _common.figure()
+        if runs:
+            plotting.plot_convergence({r["label"]: r["history"] for r in runs}, ax)
+        ax.set_title(f"convergence: {title}")
+        ax.set_ylabel("average total power (W)")
+        paths.append(_common.save_png(fig, out / fname))
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI."""
+    return _common.main_for(NAME, __doc__, compute, draw, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

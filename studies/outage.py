@@ -1,0 +1,58 @@
+"""Outage probability against slot per user (caption of Fig. ``outage``): PS, OMA and NI
+at T = 100 s, 1,000 Monte-Carlo realizations per slot over the full vector channel.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from irs_casadi import evaluation, plotting, sweep
+from studies import _common
+
+NAME = "outage"
+
+
+def compute(args: argparse.Namespace) -> dict[str, Any]:
+    """Solve PS, OMA, NI and evaluate their per-slot outage by Monte-Carlo."""
+    ov = {"T_s": 50.0, "N": 40} if args.quick else {"T_s": 100.0, "N": 1000}
+    n_real = 300 if args.quick else 1000
+    specs = [sweep.RunSpec(scenario=ov, scheme=s, options={"gain": _common.gain_for(ov)},
+                           tags={"scheme": s}) for s in ("ps", "oma", "ni")]
+    runs = []
+    for rec in _common.run(specs, args):
+        entry = _common.run_summary(rec)
+        res = _common.result_of(rec)
+        if res is not None:
+            rep = evaluation.outage_monte_carlo(res.scenario_obj(), res.trajectory_m,
+                                                res.schedule, res.power_w, res.rate_bps_hz,
+                                                n_real, np.random.default_rng(1))
+            entry.update({"per_slot": rep.per_slot, "pooled": rep.pooled,
+                          "threshold_pooled": rep.threshold_pooled, "n_real": n_real,
+                          "eps": float(np.nanmax(rep.eps)), "tau_s": res.scenario_obj().tau_s})
+        runs.append(entry)
+    return {"study": NAME, "quick": bool(args.quick), "runs": runs}
+
+
+def draw(data: dict[str, Any], out: Path) -> list[Path]:
+    """One panel per scheme: outage of every served user against time."""
+    runs = [r for r in data["runs"] if "per_slot" in r]
+    fig, axes = _common.figure(ncols=max(len(runs), 1))
+    axes = axes if isinstance(axes, list) else [axes]
+    for ax, r in zip(axes, runs, strict=False):
+        tab = np.array([[np.nan if v is None else v for v in row] for row in r["per_slot"]])
+        plotting.plot_outage_vs_slot({r["scheme"].upper(): tab}, ax, eps=r["eps"],
+                                     dt_s=r["tau_s"])
+    return [_common.save_png(fig, out / "outage.png")]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI."""
+    return _common.main_for(NAME, __doc__, compute, draw, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

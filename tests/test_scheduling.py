@@ -1,0 +1,347 @@
+"""Subproblem 1 (scheduling and power allocation): optimality, constraints, failures."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy import optimize
+
+from irs_casadi import noma, outage
+from irs_casadi import scheduling as sp1
+from irs_casadi.scenario import Scenario
+
+ROLES = ("sic", "nsic", "oma")
+
+
+def gain_table(sc: Scenario, traj: np.ndarray) -> dict[str, np.ndarray]:
+    return {r: np.stack([outage.guaranteed_gain(sc, traj, k, r) for k in range(sc.K)], axis=1)
+            for r in ROLES}
+
+
+def line(sc: Scenario, z_m: float = 120.0) -> np.ndarray:
+    t = np.linspace(sc.t0_m, sc.tF_m, sc.N)
+    t[:, 2] = z_m
+    return t
+
+
+def random_instance(seed: int, N: int = 3, K: int = 2) -> tuple[Scenario, dict[str, np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    users = tuple((float(x), float(y), 0.0) for x, y in rng.uniform(0, 500, (K, 2)))
+    sc = Scenario(N=N, users_m=users, rmin_bps_hz=float(rng.uniform(1.5, 5.0)))
+    traj = np.stack([rng.uniform(0, 500, N), rng.uniform(0, 500, N),
+                     rng.uniform(100, 300, N)], axis=1)
+    return sc, gain_table(sc, traj)
+
+
+# ---------------------------------------------------------------------- independent reference
+def reference_power_w(sc: Scenario, g: dict[str, np.ndarray], sch: np.ndarray) -> float:
+    """Minimum average power of a fixed schedule, by SLSQP in the per-slot rates.
+
+    Written from the rate formulas directly (not the module's helpers): the SIC/OMA
+    user needs p1 = (2^r1 - 1) s2 / f, the non-SIC user p2 = (2^r2 - 1)(p1 g + s2)/g
+    with g = min(f_k'^nsic, f_k^sic).
+    """
+    N, K, s2, pk, R = sc.N, sc.K, sc.noise_w, sc.p_peak_w, sc.rmin
+    served = sch[:, 0] >= 0
+    nom = served & (sch[:, 0] != sch[:, 1])
+    for k in range(K):
+        if not np.any(sch == k):
+            return np.inf
+
+    def powers(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p1, p2 = np.zeros(N), np.zeros(N)
+        for n in range(N):
+            k, j = sch[n]
+            if k < 0:
+                continue
+            if k == j:
+                p1[n] = (2 ** x[n] - 1) * s2 / g["oma"][n, k]
+            else:
+                f = g["sic"][n, k]
+                gg = min(g["nsic"][n, j], f)
+                p1[n] = (2 ** x[n] - 1) * s2 / f
+                p2[n] = (2 ** x[N + n] - 1) * (p1[n] * gg + s2) / gg
+        return p1, p2
+
+    ref = (2 ** R.max() - 1) * s2 / np.median(g["oma"])
+    cons = [{"type": "ineq", "fun": lambda x: (pk - sum(powers(x))) / ref}]
+    for k in range(K):
+        a = np.concatenate([(sch[:, 0] == k).astype(float), ((sch[:, 1] == k) & nom) * 1.0])
+        cons.append({"type": "ineq", "fun": lambda x, a=a, k=k: a @ x / N - R[k]})
+    ub = np.concatenate([np.where(served, 40.0, 0.0), np.where(nom, 40.0, 0.0)])
+    best = np.inf
+    rng = np.random.default_rng(0)
+    for _ in range(2):
+        x0 = np.where(ub > 0, R.max() * K * rng.uniform(0.5, 1.5, 2 * N), 0.0)
+        res = optimize.minimize(lambda x: sum(p.sum() for p in powers(x)) / N / ref, x0,
+                                method="SLSQP", bounds=list(zip(np.zeros(2 * N), ub, strict=True)),
+                                constraints=cons, options={"ftol": 1e-12, "maxiter": 500})
+        if res.success and all(np.all(c["fun"](res.x) >= -1e-7) for c in cons):
+            best = min(best, res.fun * ref)
+    return best
+
+
+def brute_force_w(sc: Scenario, g: dict[str, np.ndarray], allow_noma: bool) -> float:
+    K = sc.K
+    opts = [(-1, -1)] + [(k, k) for k in range(K)]
+    if allow_noma:
+        opts += [(k, j) for k in range(K) for j in range(K) if k != j]
+    return min(reference_power_w(sc, g, np.array([opts[c] for c in combo]))
+               for combo in itertools.product(range(len(opts)), repeat=sc.N))
+
+
+def check_allocation(sc: Scenario, g: dict[str, np.ndarray], res: sp1.SchedulingResult) -> None:
+    """Binary schedule, C3, C4, C5 and SIC stage I at the returned powers."""
+    assert res.status == "solved", res.message
+    sch, p, s2 = res.schedule, res.power_w, sc.noise_w
+    N, K = sc.N, sc.K
+    assert sch.shape == (N, 2) and sch.dtype.kind == "i"
+    assert np.all((sch >= -1) & (sch < K))
+    assert np.all((sch[:, 0] < 0) == (sch[:, 1] < 0))
+    served = np.zeros((N, K), dtype=bool)
+    on = sch[:, 0] >= 0
+    served[np.flatnonzero(on), sch[on, 0]] = True
+    served[np.flatnonzero(on), sch[on, 1]] = True
+    assert np.all(p >= 0) and np.all(p[~served] == 0)
+    assert np.all(p.sum(axis=1) <= sc.p_peak_w * (1 + 1e-9))                         # C4
+    n = np.arange(N)
+    rate = np.zeros((N, K))
+    oma = on & (sch[:, 0] == sch[:, 1])
+    nom = on & (sch[:, 0] != sch[:, 1])
+    k, j = sch[:, 0], sch[:, 1]
+    rate[n[oma], k[oma]] = np.log2(1 + p[n[oma], k[oma]] * g["oma"][n[oma], k[oma]] / s2)
+    fk = g["sic"][n[nom], k[nom]]
+    pk, pj = p[n[nom], k[nom]], p[n[nom], j[nom]]
+    rate[n[nom], k[nom]] = np.log2(1 + pk * fk / s2)
+    own = noma.rate_interfered_bps_hz(pj, pk, g["nsic"][n[nom], j[nom]], s2)
+    stage1 = np.log2(1 + pj * fk / (pk * fk + s2))
+    rate[n[nom], j[nom]] = np.minimum(own, stage1)
+    np.testing.assert_allclose(res.rate_bps_hz, rate, rtol=1e-9, atol=1e-12)
+    # SIC stage I: the SIC user decodes the non-SIC user's message first
+    assert np.all(res.rate_bps_hz[n[nom], j[nom]] <= stage1 * (1 + 1e-12) + 1e-12)
+    assert np.all(res.rate_bps_hz[n[nom], j[nom]] <= own * (1 + 1e-12) + 1e-12)
+    assert np.all(rate.mean(axis=0) >= sc.rmin)                                      # C5
+    assert res.comm_power_w == pytest.approx(p.sum(axis=1).mean(), rel=1e-12)
+
+
+# ---------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def paper60() -> tuple[Scenario, dict[str, np.ndarray]]:
+    sc = Scenario(N=60)
+    return sc, gain_table(sc, line(sc))
+
+
+@pytest.fixture(scope="module")
+def paper60_result(paper60) -> sp1.SchedulingResult:
+    sc, g = paper60
+    return sp1.solve_scheduling(sc, g)
+
+
+# ---------------------------------------------------------------------- tests
+def test_settings_validate_and_name_the_field():
+    for kw, field in ((dict(zeta=0.0), "zeta"), (dict(eta=-1.0), "eta"),
+                      (dict(max_sca_iter=0), "max_sca_iter"), (dict(tol=0.0), "tol"),
+                      (dict(method="cvx"), "method"), (dict(rounding="random"), "rounding"),
+                      (dict(idle_threshold=1.0), "idle_threshold"),
+                      (dict(max_options_per_slot=0), "max_options_per_slot"),
+                      (dict(prune_margin=-1.0), "prune_margin"),
+                      (dict(allow_noma="yes"), "allow_noma"),
+                      (dict(ipopt_print_level=20), "ipopt_print_level")):
+        with pytest.raises(ValueError, match=f"^{field}"):
+            sp1.SchedulingSettings(**kw)
+
+
+def test_gains_are_validated(paper60):
+    sc, g = paper60
+    with pytest.raises(ValueError, match=r"^gains"):
+        sp1.solve_scheduling(sc, {**g, "oma": g["oma"][:-1]})
+    with pytest.raises(ValueError, match=r"^gains"):
+        sp1.solve_scheduling(sc, {"oma": g["oma"]})            # NOMA needs sic and nsic
+    with pytest.raises(ValueError, match=r"^gains"):
+        sp1.solve_scheduling(sc, {**g, "sic": -g["sic"]})
+
+
+def test_option_response_is_the_minimum_over_a_fine_grid():
+    rng = np.random.default_rng(3)
+    grid = np.linspace(0.0, 25.0, 801)
+    r1g, r2g = np.meshgrid(grid, grid, indexing="ij")
+    for _ in range(60):
+        a = 10 ** rng.uniform(0, 4)
+        b = a * rng.uniform(0.3, 1.0)
+        lam1, lam2 = 10 ** rng.uniform(-3, 1, 2)
+        xp = 10 ** rng.uniform(-1, 2)
+        r1, r2, p, lagr = sp1._option_response(np.array(lam1), np.array(lam2), np.array(a),
+                                               np.array(b), xp)
+        p1, p2 = sp1.slot_power_from_rates(r1g, r2g, a, b)
+        lg = np.where(p1 + p2 <= xp, p1 + p2 - lam1 * r1g - lam2 * r2g, np.inf).min()
+        q1, q2 = sp1.slot_power_from_rates(r1, r2, a, b)
+        assert q1 + q2 == pytest.approx(float(p), rel=1e-9, abs=1e-12)
+        assert p <= xp * (1 + 1e-12)
+        assert lagr <= lg + 1e-12 * max(1.0, abs(lg))
+
+
+@pytest.mark.parametrize("seed, allow_noma", [(11, True), (12, True), (4, False)])
+def test_matches_brute_force_on_tiny_instances(seed, allow_noma):
+    sc, g = random_instance(seed)
+    best = brute_force_w(sc, g, allow_noma)
+    res = sp1.solve_scheduling(sc, g, sp1.SchedulingSettings(allow_noma=allow_noma))
+    check_allocation(sc, g, res)
+    assert np.isfinite(best)
+    assert res.comm_power_w >= best * (1 - 1e-6)          # cannot beat the optimum
+    assert res.comm_power_w <= best * 1.02                 # and is within 2 % of it
+    assert res.lower_bound_w <= best * (1 + 1e-6)         # the dual bound is a bound
+
+
+def test_local_search_repairs_a_bad_rounding():
+    # OMA-only instance where argmax rounding and the heuristic pick [1, 0, 1]
+    # (2.03x the optimum [0, 0, 1]); the gap-triggered local search finds the optimum
+    rng = np.random.default_rng(2)
+    for N in (3, 4, 3):                      # the third draw of this seeded sequence
+        users = tuple((float(x), float(y), 0.0) for x, y in rng.uniform(0, 500, (2, 2)))
+        R = float(rng.uniform(1, 6))
+        sc = Scenario(N=N, users_m=users, rmin_bps_hz=R)
+        traj = np.stack([rng.uniform(0, 500, N), rng.uniform(0, 500, N),
+                         rng.uniform(100, 300, N)], axis=1)
+    g = gain_table(sc, traj)
+    opt = reference_power_w(sc, g, np.array([[0, 0], [0, 0], [1, 1]]))
+    res = sp1.solve_scheduling(sc, g, sp1.SchedulingSettings(allow_noma=False))
+    off = sp1.solve_scheduling(sc, g, sp1.SchedulingSettings(allow_noma=False,
+                                                             local_search_evals=0))
+    check_allocation(sc, g, res)
+    assert off.comm_power_w > 1.5 * opt
+    assert res.comm_power_w == pytest.approx(opt, rel=1e-4)
+    assert "local search" in res.source
+
+
+def test_allocation_is_binary_and_feasible(paper60, paper60_result):
+    sc, g = paper60
+    res = paper60_result
+    check_allocation(sc, g, res)
+    assert res.history and all(h["ipopt_status"] == "Solve_Succeeded" for h in res.history)
+    assert res.history[-1]["max_frac"] < 1e-3                # the SCA's s ends binary
+    assert np.any(res.schedule[:, 0] != res.schedule[:, 1])  # NOMA is used
+    # certified near-optimal: within 0.1 % of the Lagrangian lower bound
+    assert res.lower_bound_w <= res.comm_power_w <= res.lower_bound_w * (1 + 1e-3)
+    assert res.rounding_loss_w == pytest.approx(res.comm_power_w - res.relaxed_comm_power_w)
+
+
+def test_oma_only_never_schedules_noma_and_noma_is_not_worse(paper60, paper60_result):
+    sc, g = paper60
+    oma = sp1.solve_scheduling(sc, {"oma": g["oma"]}, sp1.SchedulingSettings(allow_noma=False))
+    check_allocation(sc, g, oma)
+    on = oma.schedule[:, 0] >= 0
+    assert np.all(oma.schedule[on, 0] == oma.schedule[on, 1])
+    assert paper60_result.comm_power_w <= oma.comm_power_w * (1 + 1e-6)
+
+
+def test_warm_start_and_dual_method_agree(paper60, paper60_result):
+    sc, g = paper60
+    warm = sp1.solve_scheduling(sc, g, warm=paper60_result)
+    dual = sp1.solve_scheduling(sc, g, sp1.SchedulingSettings(method="dual"))
+    check_allocation(sc, g, warm)
+    check_allocation(sc, g, dual)
+    assert dual.history == []
+    for res in (warm, dual):
+        assert res.comm_power_w == pytest.approx(paper60_result.comm_power_w, rel=1e-4)
+
+
+def test_infeasible_user_is_named():
+    sc = Scenario(N=40, rmin_bps_hz=(2.0, 40.0, 2.0))
+    res = sp1.solve_scheduling(sc, gain_table(sc, line(sc)))
+    assert res.status == "infeasible"
+    assert res.message.startswith("user 1: R_min = 40 bit/s/Hz cannot be met")
+    assert np.all(res.schedule == -1) and np.isnan(res.comm_power_w)
+
+
+def test_jointly_infeasible_targets_are_detected():
+    # each user alone reaches 8 bit/s/Hz, the three together cannot (time-sharing bound)
+    sc = Scenario(N=40, rmin_bps_hz=8.0)
+    res = sp1.solve_scheduling(sc, gain_table(sc, line(sc)))
+    assert res.status == "infeasible"
+    assert "jointly" in res.message and "users [0, 1, 2]" in res.message
+
+
+def test_solver_failure_is_reported_not_hidden(paper60):
+    sc, g = paper60
+    res = sp1.solve_scheduling(sc, g, sp1.SchedulingSettings(ipopt_max_iter=1))
+    assert res.status == "solver_failure"
+    assert "Maximum_Iterations_Exceeded" in res.message
+
+
+def test_peak_power_binds_with_1_mhz_bandwidth():
+    sc = Scenario(N=80, bandwidth_hz=1e6, rmin_bps_hz=0.03)
+    g = gain_table(sc, line(sc))
+    res = sp1.solve_scheduling(sc, g)
+    check_allocation(sc, g, res)
+    slot = res.power_w.sum(axis=1)
+    assert np.sum(slot >= sc.p_peak_w * (1 - 1e-6)) >= 5     # C4 is active in some slots
+    assert res.comm_power_w > 0.5                             # watts, not milliwatts
+    assert res.comm_power_w <= res.lower_bound_w * (1 + 1e-2)
+
+
+def test_zero_rate_user_is_never_served():
+    sc = Scenario(N=30, rmin_bps_hz=(3.0, 0.0, 3.0))
+    g = gain_table(sc, line(sc))
+    res = sp1.solve_scheduling(sc, g)
+    check_allocation(sc, g, res)
+    assert not np.any(res.schedule == 1) and np.all(res.power_w[:, 1] == 0)
+
+
+def test_more_users_with_pruned_options():
+    sc = Scenario(N=40, users_m=((300.0, 150.0, 0.0), (50.0, 400.0, 0.0), (100.0, 450.0, 0.0),
+                                 (200.0, 100.0, 0.0), (150.0, 350.0, 0.0)), rmin_bps_hz=1.0)
+    g = gain_table(sc, line(sc))
+    res = sp1.solve_scheduling(sc, g, sp1.SchedulingSettings(max_options_per_slot=4))
+    check_allocation(sc, g, res)
+    assert res.comm_power_w <= res.lower_bound_w * (1 + 1e-2)
+
+
+def test_solve_power_matches_reference_and_names_unserved_user():
+    sc, g = random_instance(5)
+    sch = np.array([[0, 1], [1, 1], [0, 0]])
+    res = sp1.solve_power(sc, g, sch)
+    check_allocation(sc, g, res)
+    assert res.comm_power_w == pytest.approx(reference_power_w(sc, g, sch), rel=1e-4)
+    bad = sp1.solve_power(sc, g, np.array([[0, 0], [0, 0], [-1, -1]]))
+    assert bad.status == "infeasible" and bad.message.startswith("user 1")
+
+
+def test_rounding_that_starves_a_user_at_peak_power_is_repaired():
+    # 1 MHz, R_min = 0.02: user 1 runs at peak power in all its slots, and the
+    # Lagrangian argmin schedule leaves it 0.7 % short, which no power can restore
+    sc = Scenario(N=80, bandwidth_hz=1e6, rmin_bps_hz=0.02)
+    g = gain_table(sc, line(sc))
+    prob = sp1._build_problem(sc, g, True)
+    dual = sp1._dual_heuristic(prob)
+    value, _, deficient = sp1._fixed_value(prob, dual.choice, dual.p_unit_w, dual.lam)
+    assert not np.isfinite(value) and list(deficient) == [1]
+    res = sp1.solve_scheduling(sc, g)
+    check_allocation(sc, g, res)
+    assert res.timings_s["repair_moves"] >= 1
+    assert res.comm_power_w <= res.lower_bound_w * (1 + 1e-2)
+
+
+def test_sic_stage_one_limits_the_non_sic_rate():
+    # synthetic gains: the non-SIC user 1 hears the UAV 4x better than the SIC user 0,
+    # so decoding user 1's message at user 0 (stage I) is the binding constraint
+    sc = Scenario(N=4, users_m=((300.0, 150.0, 0.0), (50.0, 400.0, 0.0)), rmin_bps_hz=4.0)
+    f0, f1 = 1e-14, 4e-14
+    g = {"sic": np.tile([f0, f1], (4, 1)), "oma": np.tile([f0, f1], (4, 1)),
+         "nsic": np.tile([f0, f1], (4, 1))}
+    res = sp1.solve_power(sc, g, np.tile([0, 1], (4, 1)))
+    check_allocation(sc, g, res)
+    p0, p1, s2 = res.power_w[:, 0], res.power_w[:, 1], sc.noise_w
+    stage1 = np.log2(1 + p1 * f0 / (p0 * f0 + s2))
+    own = np.log2(1 + p1 * f1 / (p0 * f1 + s2))
+    np.testing.assert_allclose(res.rate_bps_hz[:, 1], stage1, rtol=1e-12)
+    assert np.all(own > stage1 + 0.01)              # own decoding alone would allow more
+
+
+def test_sca_is_monotone_from_the_heuristic_start(paper60_result):
+    res = paper60_result
+    objs = [h["objective_w"] for h in res.history]
+    assert objs[0] <= res.heuristic_comm_power_w * (1 + 1e-6)
+    assert all(b <= a * (1 + 1e-6) for a, b in itertools.pairwise(objs))
+    assert all(h["ipopt_iter"] > 0 and h["wall_time_s"] > 0 for h in res.history)
