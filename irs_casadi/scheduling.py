@@ -31,8 +31,13 @@ Pipeline of :func:`solve_scheduling` (``method="sca"``, the paper's Algorithm 1)
 5. **Rounding** (argmax of s per slot) and the exact power re-solve; the better of
    the rounded SCA schedule and the heuristic's is returned (``source``).
 6. If the certified gap to ``lower_bound_w`` still exceeds ``gap_tol`` (happens at
-   small N, mostly OMA-only), a 1-opt local search over slots improves the schedule,
-   screening moves by the exact fixed-schedule dual value (:func:`_fixed_value`).
+   small N per user, mostly OMA-only), a local search (one-slot changes, two-slot
+   swaps) improves the schedule; moves are screened exactly by weak duality and
+   evaluated by the fixed-schedule dual value (:func:`_fixed_value`).
+
+A schedule that cannot meet the targets (rounding can starve a user when peak power
+binds) is repaired before any IPOPT solve (:func:`_repair`): IPOPT is never asked to
+prove infeasibility, which it does poorly.
 
 Rates (outage-guaranteed, eqs. ``r_kn``, ``r_kn_2``) of a slot [k, k'] (k SIC):
 r_k = log2(1 + p_k f_k^sic / s2), r_k' = log2(1 + p_k' g / (p_k g + s2)) with
@@ -48,7 +53,6 @@ communication power), gains as P_u f / s2 (with the literal 1 Hz bandwidth f / s
 
 from __future__ import annotations
 
-import itertools
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -105,8 +109,8 @@ class SchedulingSettings:
         moving any s onto them raises the Lagrangian (measured: 0.3 keeps about 3
         of 9 options per slot at K = 3 and 7 of 100 at K = 10).
     gap_tol : if the returned power exceeds the dual lower bound by more than this
-        fraction, a 1-opt local search over the schedule runs (small N, OMA-only).
-    local_search_evals : budget of fixed-schedule evaluations of that search.
+        fraction, a local search over the schedule runs (small N per user, OMA-only).
+    local_search_evals : budget of exact fixed-schedule evaluations of that search.
     perspective_guard : delta in the perspective rates (s + delta) log2(1 + p~ a / (s + delta)),
         which keeps them smooth at s = 0 (relative rate error delta at s = 1).
     rate_margin_bps_hz : the exact power re-solve asks for R_min + margin, so C5 holds
@@ -596,55 +600,57 @@ def _repair(prob: _Problem, choice: np.ndarray, dual: _DualSolution,
 
 def _local_search(prob: _Problem, choice: np.ndarray, dual: _DualSolution,
                   budget: int) -> tuple[np.ndarray, int, int]:
-    """Local search over binary schedules, moves screened by the exact fixed-schedule value.
+    """Local search over binary schedules: one-slot changes and two-slot swaps.
 
-    Moves: (1) one slot to another option or idle (all options when there are at most
-    10, else the 8 best by the Lagrangian); (2) swap the options of two slots among
-    the 40 most ambiguous ones (smallest Lagrangian margin between their best two
-    options). OMA needs (2): giving a slot to another user breaks the first user's
-    rate target unless it gets a slot back. First improvement, passes repeated until
-    none improves or ``budget`` evaluations are spent. Returns (choice, evals, moves).
+    Exact screening: with lambda* the current schedule's optimal prices, a schedule
+    that changes some slots has optimal value >= current + Delta / N, where Delta is
+    the change of the slots' Lagrangians P - lambda* . r (weak duality). So only
+    moves with Delta < 0 can improve; they are evaluated exactly
+    (:func:`_fixed_value`) from the most negative Delta on, the first improvement is
+    taken, and the Lagrangian table is rebuilt. Swaps matter for OMA: giving a slot to
+    another user breaks the first user's target unless it gets a slot back. Stops when
+    no candidate improves or after ``budget`` evaluations. Returns (choice, evals, moves).
     """
     pu = dual.p_unit_w
     cur, lam, _ = _fixed_value(prob, choice, pu, dual.lam.copy())
-    full = np.concatenate([np.zeros((prob.N, 1)), dual.lagr], axis=1)   # idle first
-    order = np.argsort(full, axis=1, kind="stable")
-    margin = np.take_along_axis(full, order[:, 1:2], axis=1)[:, 0] - full.min(axis=1)
-    slots = np.argsort(margin, kind="stable")
-    n_alt = prob.n_opt + 1 if prob.n_opt <= 10 else 8
-    alts = order[:, :n_alt] - 1                                          # -1 = idle
-    pairs = list(itertools.combinations(slots[:40].tolist(), 2))
+    n = np.arange(prob.N)
+    margin = np.sort(np.concatenate([np.zeros((prob.N, 1)), dual.lagr], axis=1), axis=1)
+    swap_slots = np.argsort(margin[:, 1] - margin[:, 0], kind="stable")[:400]
     evals = moves = 0
-    improved = True
-    while improved and evals < budget:
-        improved = False
-        trials = ((n, o) for n in slots for o in alts[n])
-        for n, o in trials:
+    while evals < budget and np.isfinite(cur):
+        table = np.concatenate([np.zeros((prob.N, 1)), _responses(prob, lam, pu)[3]], axis=1)
+        cur_l = table[n, choice + 1]
+        scale = 1e-12 * max(float(np.abs(cur_l).max()), 1e-300)
+        d1 = table - cur_l[:, None]                              # (N, n_opt + 1)
+        s1, o1 = np.nonzero(d1 < -scale)
+        cands = [(float(d1[a, b]), int(a), int(b) - 1, -1, 0) for a, b in zip(s1, o1, strict=True)]
+        ss = swap_slots
+        cs = choice[ss] + 1
+        d2 = table[ss[:, None], cs[None, :]] + table[ss[None, :], cs[:, None]] \
+            - cur_l[ss][:, None] - cur_l[ss][None, :]
+        iu, ju = np.nonzero(np.triu(d2 < -scale, k=1))
+        cands += [(float(d2[a, b]), int(ss[a]), int(choice[ss[b]]), int(ss[b]),
+                   int(choice[ss[a]])) for a, b in zip(iu, ju, strict=True)]
+        cands.sort(key=lambda c: c[0])
+        accepted = False
+        for _, n1, o1_, n2, o2 in cands:
             if evals >= budget:
                 break
-            if o == choice[n]:
-                continue
             trial = choice.copy()
-            trial[n] = o
+            trial[n1] = o1_
+            if n2 >= 0:
+                trial[n2] = o2
+            if np.array_equal(trial, choice):
+                continue
             val, lam_t, _ = _fixed_value(prob, trial, pu, lam)
             evals += 1
             if val < cur * (1.0 - 1e-9):
                 choice, cur, lam = trial, val, lam_t
                 moves += 1
-                improved = True
-        for n, m in pairs:
-            if evals >= budget:
+                accepted = True
                 break
-            if choice[n] == choice[m]:
-                continue
-            trial = choice.copy()
-            trial[n], trial[m] = choice[m], choice[n]
-            val, lam_t, _ = _fixed_value(prob, trial, pu, lam)
-            evals += 1
-            if val < cur * (1.0 - 1e-9):
-                choice, cur, lam = trial, val, lam_t
-                moves += 1
-                improved = True
+        if not accepted:
+            break
     return choice, evals, moves
 
 
@@ -987,7 +993,8 @@ def _violation(prob: _Problem, power_w: np.ndarray, rate: np.ndarray) -> str:
 
 # ====================================================================== SCA model (sub_1_final)
 def _sparse(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray) -> ca.DM:
-    sp = ca.Sparsity.triplet(nrow, ncol, [int(r) for r in rows], [int(c) for c in cols])
+    sp = ca.Sparsity.triplet(nrow, ncol, np.asarray(rows, dtype=int).tolist(),
+                             np.asarray(cols, dtype=int).tolist())
     return ca.DM(sp, 1.0)
 
 
@@ -1023,9 +1030,7 @@ class _ScaModel:
         r_prim = sg * ca.log(1.0 + y1 * self.a / sg) / LN2            # R~SIC, R~OMA
         S_slot = _sparse(N, ncol, col_slot, np.arange(ncol))
         G1 = _sparse(ncol, N * K, np.arange(ncol), col_slot * K + col_u1)
-        row_of = {int(k): i for i, k in enumerate(active)}
-        U1 = _sparse(active.size, ncol, np.array([row_of[int(k)] for k in col_u1], dtype=int),
-                     np.arange(ncol))
+        U1 = _sparse(active.size, ncol, np.searchsorted(active, col_u1), np.arange(ncol))
         user_rate = ca.mtimes(U1, r_prim)
         power_sum = ca.mtimes(S_slot, y1)
         total = ca.sum1(y1)
@@ -1046,9 +1051,7 @@ class _ScaModel:
             ds = ca.log(q / sl) / LN2 - yl * self.b / (q * LN2)
             dy = sl * self.b / (q * LN2)
             r_two_up = h0 + ds * (sgn - sl) + dy * (y1n - yl)
-            U2 = _sparse(active.size, nn,
-                         np.array([row_of[int(k)] for k in col_u2[nidx]], dtype=int),
-                         np.arange(nn))
+            U2 = _sparse(active.size, nn, np.searchsorted(active, col_u2[nidx]), np.arange(nn))
             user_rate = user_rate + ca.mtimes(U2, r_one - r_two_up)
             power_sum = power_sum + ca.mtimes(_sparse(N, nn, col_slot[nidx], np.arange(nn)), y2)
             total = total + ca.sum1(y2)
@@ -1401,8 +1404,8 @@ def _run_sca(prob: _Problem, init: _PowerSolution, dual: _DualSolution,
     opti.set_initial(model.p, p0)
     if model.nn:
         opti.set_initial(model.y2, y2)
-    if model.warm_lam is not None:
-        opti.set_initial(opti.lam_g, model.warm_lam)
+    if settings.warm_start and model.warm_lam is not None:
+        opti.set_initial(opti.lam_g, model.warm_lam)   # same structure, previous call
     history: list[dict[str, Any]] = []
     # Algorithm 1 starts from the initial objective value (binary start: no penalty)
     prev = settings.eta * init.comm_power_w / p_unit
@@ -1432,8 +1435,8 @@ def _run_sca(prob: _Problem, init: _PowerSolution, dual: _DualSolution,
         entry.update({"objective_w": obj * p_unit, "comm_power_w": comm * p_unit,
                       "penalty": pen, "max_frac": frac})
         history.append(entry)
+        opti.set_initial(opti.x, sol.value(opti.x))     # next SCA iteration starts here
         if settings.warm_start:
-            opti.set_initial(opti.x, sol.value(opti.x))
             lam = sol.value(opti.lam_g)
             opti.set_initial(opti.lam_g, lam)
             model.warm_lam = np.asarray(lam).reshape(-1)

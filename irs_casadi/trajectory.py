@@ -47,6 +47,7 @@ shortfall left at the end gives status "infeasible".
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -101,13 +102,15 @@ class TrajectorySettings:
     curvature : add the secant curvature term 0.5 kappa |t - t_j|^2 (kappa >= 0, from
         the affine model's error at the last candidate) to the affine model of u
         ("affine" only); keeps each model convex and makes full steps acceptable where
-        u = 1/f bends upward.
+        u = 1/f bends upward. The first estimate is a radial second difference of
+        step ``curvature_probe_m`` (m).
     flight_majorize : model the flight power by its convex majorizer
         B(|v_h|) + I(d_j . v_h) (induced term at the projection of v_h on the current
         direction d_j; tight at t_j), so each SCA model is convex (default); False
         uses the exact, nonconvex P_h(|v_h|).
-    expand : expand the MX model to SX before solving; None = True for "affine" (no
-        network inside), False for "bigm" (CASADI-NOTES: never expand a network).
+    expand : expand the MX model to SX before solving (default False: the MX matrix
+        model builds faster and evaluates fast enough; never with "bigm", whose network
+        would blow up in SX, CASADI-NOTES).
     warm_start : warm-start IPOPT re-solves (primal and dual values, small mu_init).
     linear_solver : IPOPT linear solver ("mumps"; "ma27"/"ma57" need ``hsllib``).
     hsllib : path of a user's HSL library, optional.
@@ -133,9 +136,10 @@ class TrajectorySettings:
     bigm_rho_growth: float = 10.0
     speed_smoothing_mps: float = 1e-3
     curvature: bool = True
+    curvature_probe_m: float = 10.0
     flight_majorize: bool = True
     velocity_variables: bool = True
-    expand: bool | None = None
+    expand: bool = False
     warm_start: bool = False
     linear_solver: str = "mumps"
     hsllib: str | None = None
@@ -143,7 +147,7 @@ class TrajectorySettings:
     ipopt_tol: float = 1e-6
     ipopt_options: Any = field(default=())
 
-    def __post_init__(self) -> None:  # noqa: C901 - one check per field
+    def __post_init__(self) -> None:
         set_ = object.__setattr__
         if self.formulation not in FORMULATIONS:
             raise ValueError(f"formulation: must be one of {FORMULATIONS}, "
@@ -155,6 +159,7 @@ class TrajectorySettings:
             set_(self, name, int(v))
         for name in ("tol", "trust_radius_m", "trust_radius_min_m", "trust_radius_max_m",
                      "rate_tol_bps_hz", "rate_penalty_w", "bigm_rho", "bigm_rho_growth",
+                     "curvature_probe_m",
                      "speed_smoothing_mps",
                      "ipopt_tol"):
             v = getattr(self, name)
@@ -179,7 +184,7 @@ class TrajectorySettings:
             raise ValueError(f"backtrack: expected step fractions, got {self.backtrack!r}") \
                 from exc
         if (not bt or bt[0] != 1.0 or any(not 0.0 < a <= 1.0 for a in bt)
-                or any(b >= a for a, b in zip(bt, bt[1:], strict=False))):
+                or any(b >= a for a, b in itertools.pairwise(bt))):
             raise ValueError(f"backtrack: must start at 1.0 and decrease within (0, 1], "
                              f"got {self.backtrack!r}")
         set_(self, "backtrack", bt)
@@ -196,8 +201,10 @@ class TrajectorySettings:
                     or not math.isfinite(float(v)):
                 raise ValueError(f"fixed_altitude_m: expected None or a finite number, got {v!r}")
             set_(self, "fixed_altitude_m", float(v))
-        if self.expand is not None and not isinstance(self.expand, (bool, np.bool_)):
-            raise ValueError(f"expand: expected None, true or false, got {self.expand!r}")
+        if not isinstance(self.expand, (bool, np.bool_)):
+            raise ValueError(f"expand: expected true or false, got {self.expand!r}")
+        if self.expand and self.formulation == "bigm":
+            raise ValueError("expand: must be false with formulation 'bigm' (CASADI-NOTES)")
         if not isinstance(self.flight_majorize, (bool, np.bool_)):
             raise ValueError(f"flight_majorize: expected true or false, "
                              f"got {self.flight_majorize!r}")
@@ -217,11 +224,6 @@ class TrajectorySettings:
             raise ValueError(f"ipopt_options: expected a mapping or (name, value) pairs, "
                              f"got {opts!r}") from exc
         set_(self, "ipopt_options", pairs)
-
-    @property
-    def use_expand(self) -> bool:
-        """Whether the model is expanded to SX (see ``expand``)."""
-        return (self.formulation == "affine") if self.expand is None else bool(self.expand)
 
 
 # ---------------------------------------------------------------------- result
@@ -476,7 +478,7 @@ def flight_violation(scenario: Scenario, trajectory_m: ArrayLike,
 
 def _flyable(scenario: Scenario, traj: np.ndarray, fixed_alt: float | None) -> bool:
     viol = flight_violation(scenario, traj, fixed_alt)
-    scale = {"start_m": 1e-6, "end_m": 1e-6, "box_m": 1e-3, "altitude_m": 1e-6,
+    scale = {"start_m": 1e-6, "end_m": 1e-6, "box_m": 1e-6, "altitude_m": 1e-6,
              "speed_mps": _FEAS_TOL * scenario.vmax_mps,
              "acc_mps2": _FEAS_TOL * scenario.amax_mps2 + 1e-6}
     return all(viol[key] <= scale[key] for key in viol)
@@ -717,7 +719,7 @@ class _Model:
             ip.update({"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
                        "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-6})
         ip.update(dict(st.ipopt_options))
-        self.opti.solver("ipopt", {"print_time": False, "expand": st.use_expand,
+        self.opti.solver("ipopt", {"print_time": False, "expand": bool(st.expand),
                                    "error_on_fail": False, "detect_simple_bounds": True}, ip)
         self.warm = warm
 
@@ -761,7 +763,8 @@ class _Model:
             d = _unit_directions(sc, traj)
             opti.set_value(self.dir_h, d)
             ell = np.sum(d * np.diff(traj[:, :2], axis=0).T, axis=0) / sc.tau_s
-            opti.set_initial(self.nu, np.maximum(ell, 2 * self.settings.speed_smoothing_mps)[None, :])
+            nu0 = np.maximum(ell, 2 * self.settings.speed_smoothing_mps)
+            opti.set_initial(self.nu, nu0[None, :])
         opti.set_value(self.s_ub, np.full((sc.K, 1), 1e6 if elastic else 0.0))
         opti.set_value(self.w_pen, w_pen)
         # initial primal values
@@ -845,6 +848,23 @@ def _bigm_report(model: _Model, out: dict[str, Any], scenario: Scenario, terms: 
     return {"rho": rho, "n_indicators": n_ind, "n_fixed_neurons": n_fixed,
             "fractional_fraction": frac, "indicators_binary": frac == 0.0,
             "max_model_error": err, "max_model_rel_error": rel}
+
+
+def _probe_curvature(scenario: Scenario, terms: _Terms, groups: dict[str, np.ndarray],
+                     provider: Any, traj: np.ndarray, u: np.ndarray, h_m: float) -> np.ndarray:
+    """Initial curvature estimate (E,) of u per m^2: the second difference
+    (u(t + h r) + u(t - h r) - 2 u(t)) / h^2 along the user-to-UAV direction r, floored
+    at 0 (for u ~ d^alpha the radial direction is the most curved one)."""
+    t = traj[terms.ev_slot]
+    r = t - scenario.users[terms.ev_user]
+    r = r / np.maximum(np.linalg.norm(r, axis=1), 1e-9)[:, None]
+    up = np.empty(len(u))
+    dn = np.empty(len(u))
+    for role, idx in groups.items():
+        up[idx] = provider.inv_gain(t[idx] + h_m * r[idx], terms.ev_user[idx], role)
+        dn[idx] = provider.inv_gain(t[idx] - h_m * r[idx], terms.ev_user[idx], role)
+    kap = (up + dn - 2.0 * u) / (h_m * h_m)
+    return np.where(np.isfinite(kap), np.maximum(kap, 0.0), 0.0)
 
 
 def _acceptable(cur: _Eval, ev: _Eval, elastic: bool, rtol: float) -> bool:
@@ -931,6 +951,9 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
         delta = settings.trust_radius_m
         a_model = None
         kappa = np.zeros(len(terms.ev_slot))
+        if settings.curvature and settings.formulation == "affine" and len(terms.ev_slot):
+            kappa = _probe_curvature(scenario, terms, groups, provider, traj, cur.u,
+                                     settings.curvature_probe_m)
         fails = 0
         stop = "iteration limit"
         w = settings.rate_penalty_w
@@ -1048,7 +1071,8 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
     v = flight.segment_velocities_mps(scenario, traj)
     vel = np.vstack([v, v[-1:]])
     return TrajectoryResult(
-        trajectory_m=traj, velocity_mps=vel, fly_power_w=float(flight.average_power(scenario, traj)),
+        trajectory_m=traj, velocity_mps=vel,
+        fly_power_w=float(flight.average_power(scenario, traj)),
         rates_bps_hz=_rates_table(scenario, terms, cur), avg_rates_bps_hz=cur.avg.copy(),
         rate_shortfall_bps_hz=float(cur.shortfall), status=status, message=message,
         history=history, wall_time_s=time.perf_counter() - t_start, init_fly_power_w=init_fly,

@@ -1,1 +1,4 @@
-"""One entry point per figure of the paper: ``python -m studies.<name> [--quick] [--out DIR] [--from DATA]``."""
+"""One entry point per figure of the paper.
+
+Each is ``python -m studies.<name> [--quick] [--out DIR] [--from DATA]``.
+"""

@@ -284,3 +284,20 @@ def test_loading_works_without_torch() -> None:
                          env=env, cwd=REPO, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("ok")
+
+
+def test_comparison_study_quick(tmp_path: Path) -> None:
+    from studies import surrogate_comparison as study
+
+    assert study.main(["--quick", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "data.json").read_text())
+    for role in ("sic", "nsic"):
+        for row in data["summary"][role].values():
+            assert row["nmse_inv_gain"] < sur.NMSE_TARGET
+            assert row["max_rel_err_gain"] < 0.3
+    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert pngs == ["comparisons_xy_nsic.png", "comparisons_xy_sic.png", "comparisons_z.png"]
+    for p in tmp_path.glob("*.png"):
+        p.unlink()
+    assert study.main(["--from", str(tmp_path / "data.json"), "--out", str(tmp_path)]) == 0
+    assert len(list(tmp_path.glob("*.png"))) == 3

@@ -1,0 +1,157 @@
+"""Benchmark of subproblem 2 (``irs_casadi.trajectory.solve_trajectory``).
+
+Prints one table row per run: wall time, SCA iterations, IPOPT iterations, flight
+power in/out and the physical lower bound, on a fixed feasible schedule and power:
+
+- ``affine`` at N = 250/500/1000/2000 (K = 3, Table II users, exact gains), two cases:
+  ``binding`` (bandwidth 1 MHz, OMA round robin with powers giving 1.02 R_min on the
+  input trajectory, so C5 binds and the trajectory must stay near the users) and
+  ``literal`` (Table II read literally, 1 Hz, powers giving 1.2 R_min on the straight
+  line: C5 is loose);
+- ``bigm`` at N = 10/20 (K = 2) with a 6-200-100-1 ReLU network (random features,
+  output layer fitted to the exact 1/f), against ``affine`` on the same network.
+
+The input trajectory is a smooth flyable curve t0 -> tF bulging 100 m sideways towards
+the IRS-side users and 30 m down (a stand-in for the lead's projected initial path).
+
+Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_trajectory.py`` (about 3 minutes on
+2 cores); ``--quick`` runs N = 250/500 and bigm N = 10 only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+from scipy.optimize import nnls
+
+from irs_casadi import flight, gains
+from irs_casadi.network import ReluNetwork, stack_inputs
+from irs_casadi.scenario import Scenario
+from irs_casadi.trajectory import TrajectorySettings, solve_trajectory
+
+USERS2 = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0))
+
+
+def bumped(sc: Scenario, amp_xy_m: float = 100.0, amp_z_m: float = -30.0) -> np.ndarray:
+    """Flyable curve t0 -> tF with a half-sine bulge (N, 3) (m)."""
+    s = np.linspace(0.0, 1.0, sc.N)[:, None]
+    t0, tf = np.asarray(sc.t0_m), np.asarray(sc.tF_m)
+    d = tf - t0
+    perp = np.array([-d[1], d[0], 0.0]) / np.hypot(d[0], d[1])
+    b = np.sin(np.pi * s)
+    return t0 + s * d + amp_xy_m * b * perp + amp_z_m * b * np.array([0.0, 0.0, 1.0])
+
+
+def round_robin(sc: Scenario, traj: np.ndarray, prov, margin: float):
+    """OMA round robin; powers give every user margin * R_min on ``traj``."""
+    n, k = sc.N, sc.K
+    users = np.arange(n) % k
+    slots = np.bincount(users, minlength=k)
+    r = margin * sc.rmin[users] * n / slots[users]
+    p = np.zeros((n, k))
+    p[np.arange(n), users] = np.expm1(r * np.log(2.0)) * sc.noise_w / prov.gain(traj, users, "oma")
+    return np.stack([users, users], axis=1), p
+
+
+def noma_schedule(sc: Scenario, traj: np.ndarray, prov, margin: float):
+    """K = 2: NOMA slots [0, 1] alternating with OMA slots of user 1."""
+    n = sc.N
+    sched = np.zeros((n, 2), dtype=int)
+    sched[0::2] = [0, 1]
+    sched[1::2] = [1, 1]
+    a, b = np.arange(0, n, 2), np.arange(1, n, 2)
+    p = np.zeros((n, 2))
+    f_sic = prov.gain(traj[a], np.zeros(len(a), int), "sic")
+    g = np.minimum(f_sic, prov.gain(traj[a], np.ones(len(a), int), "nsic"))
+    p[a, 0] = np.expm1(margin * sc.rmin[0] * n / len(a) * np.log(2.0)) * sc.noise_w / f_sic
+    p[a, 1] = (p[a, 0] + sc.noise_w / g)                     # 1 bit/s/Hz in NOMA slots
+    r1 = (margin * sc.rmin[1] * n - len(a)) / len(b)
+    p[b, 1] = np.expm1(r1 * np.log(2.0)) * sc.noise_w / prov.gain(traj[b], np.ones(len(b), int),
+                                                                  "oma")
+    return sched, p
+
+
+def fitted_network(sc: Scenario, rng: np.random.Generator, sizes=(200, 100),
+                   n: int = 4000) -> ReluNetwork:
+    """6-h1-h2-1 ReLU network: random features, NNLS output layer on clipped exact 1/f."""
+    t = sc.tmin + (sc.tmax - sc.tmin) * rng.random((n, 3))
+    users = rng.integers(0, sc.K, n)
+    y = gains.ExactGains(sc).inv_gain(t, users, "sic")
+    q = stack_inputs(t, sc.users[users])
+    mu, sd = q.mean(0), q.std(0)
+    sd[sd == 0] = 1.0
+    h = (q - mu) / sd
+    ws, bs, n_in = [], [], 6
+    for m in sizes:
+        ws.append(rng.standard_normal((m, n_in)) * np.sqrt(2.0 / n_in))
+        bs.append(0.3 * rng.standard_normal(m))
+        h = np.maximum(h @ ws[-1].T + bs[-1], 0.0)
+        n_in = m
+    yref = float(np.median(y))
+    coef, _ = nnls(np.hstack([h, np.ones((n, 1))]), np.clip(y / yref, 0.2, 5.0))
+    ws.append(coef[None, :-1])
+    bs.append(np.array([max(coef[-1], 0.05)]))
+    return ReluNetwork(tuple(ws), tuple(bs)).with_affine_io(mu, sd, 0.0, yref)
+
+
+def run(label: str, sc: Scenario, sched, p, prov, init, settings: TrajectorySettings) -> dict:
+    t0 = time.perf_counter()
+    res = solve_trajectory(sc, sched, p, prov, init, settings)
+    wall = time.perf_counter() - t0
+    row = {"case": label, "form": settings.formulation, "N": sc.N, "K": sc.K,
+           "sca": res.sca_iterations,
+           "ipopt": sum(max(h["ipopt_iterations"], 0) for h in res.history),
+           "wall_s": wall, "fly_in_w": res.init_fly_power_w, "fly_out_w": res.fly_power_w,
+           "lb_w": flight.lower_bound_w(sc), "status": res.status}
+    if res.bigm:
+        row["extra"] = (f"rho={res.bigm['rho']:g} ind={res.bigm['n_indicators']} "
+                        f"binary={res.bigm['indicators_binary']} "
+                        f"relerr={res.bigm['max_model_rel_error']:.1e}")
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="N = 250/500 and bigm N = 10 only")
+    args = ap.parse_args()
+    if os.environ.get("OMP_NUM_THREADS") != "1":
+        print("note: set OMP_NUM_THREADS=1 for representative timings")
+    sizes = (250, 500) if args.quick else (250, 500, 1000, 2000)
+    bigm_sizes = (10,) if args.quick else (10, 20)
+    rows = []
+    for n in sizes:
+        sc = Scenario(N=n, bandwidth_hz=1e6)
+        prov = gains.ExactGains(sc)
+        init = bumped(sc)
+        sched, p = round_robin(sc, init, prov, 1.02)
+        rows.append(run("binding", sc, sched, p, prov, init, TrajectorySettings()))
+        sc = Scenario(N=n)
+        prov = gains.ExactGains(sc)
+        init = bumped(sc)
+        sched, p = round_robin(sc, bumped(sc, 0.0, 0.0), prov, 1.2)
+        rows.append(run("literal", sc, sched, p, prov, init, TrajectorySettings()))
+    rng = np.random.default_rng(0)
+    net = fitted_network(Scenario(N=10, users_m=USERS2), rng)
+    for n in bigm_sizes:
+        sc = Scenario(N=n, users_m=USERS2, bandwidth_hz=1e6)
+        prov = gains.SurrogateGains(sc, {"sic": net, "nsic": net, "oma": net})
+        init = bumped(sc)
+        sched, p = noma_schedule(sc, init, prov, 1.02)
+        rows.append(run("net200x100", sc, sched, p, prov, init, TrajectorySettings()))
+        rows.append(run("net200x100", sc, sched, p, prov, init,
+                        TrajectorySettings(formulation="bigm")))
+    head = (f"{'case':<11} {'form':<6} {'N':>5} {'K':>2} {'SCA':>4} {'IPOPT':>6} "
+            f"{'wall s':>7} {'fly in W':>9} {'fly out W':>9} {'bound W':>8}  status")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['case']:<11} {r['form']:<6} {r['N']:>5} {r['K']:>2} {r['sca']:>4} "
+              f"{r['ipopt']:>6} {r['wall_s']:>7.2f} {r['fly_in_w']:>9.3f} {r['fly_out_w']:>9.3f} "
+              f"{r['lb_w']:>8.3f}  {r['status']} {r.get('extra', '')}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,300 @@
+"""Subproblem 2: trajectory for a fixed schedule and power (affine and big-M SCA)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import nnls
+
+from irs_casadi import flight, gains, noma
+from irs_casadi.network import ReluNetwork, stack_inputs
+from irs_casadi.scenario import Scenario
+from irs_casadi.trajectory import TrajectorySettings, solve_trajectory
+
+USERS2 = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0))
+
+
+# ---------------------------------------------------------------------- helpers
+def bumped(sc: Scenario, amp_xy_m: float = 100.0, amp_z_m: float = -30.0) -> np.ndarray:
+    """A smooth flyable trajectory t0 -> tF bulging sideways (and down) by a half sine."""
+    s = np.linspace(0.0, 1.0, sc.N)[:, None]
+    t0, tf = np.asarray(sc.t0_m), np.asarray(sc.tF_m)
+    d = tf - t0
+    perp = np.array([-d[1], d[0], 0.0]) / np.hypot(d[0], d[1])
+    b = np.sin(np.pi * s)
+    return t0 + s * d + amp_xy_m * b * perp + amp_z_m * b * np.array([0.0, 0.0, 1.0])
+
+
+def rr_powers(sc: Scenario, traj: np.ndarray, prov, margin: float):
+    """OMA round robin with powers that give every user margin * R_min on ``traj``."""
+    n, k = sc.N, sc.K
+    users = np.arange(n) % k
+    sched = np.stack([users, users], axis=1)
+    slots = np.bincount(users, minlength=k)
+    r = margin * sc.rmin[users] * n / slots[users]
+    p = np.zeros((n, k))
+    p[np.arange(n), users] = np.expm1(r * np.log(2.0)) * sc.noise_w / prov.gain(traj, users, "oma")
+    return sched, p
+
+
+def noma_powers(sc: Scenario, traj: np.ndarray, prov, margin: float):
+    """K = 2: NOMA slots [0, 1] alternating with OMA slots of user 1 (rates margin R_min)."""
+    n = sc.N
+    sched = np.zeros((n, 2), dtype=int)
+    sched[0::2] = [0, 1]
+    sched[1::2] = [1, 1]
+    noma_slots = np.arange(0, n, 2)
+    oma_slots = np.arange(1, n, 2)
+    p = np.zeros((n, 2))
+    r0 = margin * sc.rmin[0] * n / len(noma_slots)
+    f_sic = prov.gain(traj[noma_slots], np.zeros(len(noma_slots), int), "sic")
+    f_ns = prov.gain(traj[noma_slots], np.ones(len(noma_slots), int), "nsic")
+    g = np.minimum(f_sic, f_ns)
+    p[noma_slots, 0] = np.expm1(r0 * np.log(2.0)) * sc.noise_w / f_sic
+    r1_noma = 1.0
+    x = np.expm1(r1_noma * np.log(2.0))
+    p[noma_slots, 1] = x * (p[noma_slots, 0] + sc.noise_w / g)
+    r1_oma = (margin * sc.rmin[1] * n - r1_noma * len(noma_slots)) / len(oma_slots)
+    f_oma = prov.gain(traj[oma_slots], np.ones(len(oma_slots), int), "oma")
+    p[oma_slots, 1] = np.expm1(r1_oma * np.log(2.0)) * sc.noise_w / f_oma
+    return sched, p
+
+
+def true_avg_rates(sc: Scenario, sched: np.ndarray, p: np.ndarray, prov, traj: np.ndarray):
+    """Average rates (K,) recomputed from the provider's gains (independent of the solver)."""
+    tot = np.zeros(sc.K)
+    for n in range(sc.N):
+        a, b = sched[n]
+        if a < 0:
+            continue
+        t = traj[n:n + 1]
+        if a == b:
+            tot[a] += noma.rate_direct_bps_hz(p[n, a], prov.gain(t, [a], "oma")[0], sc.noise_w)
+        else:
+            fs = prov.gain(t, [a], "sic")[0]
+            tot[a] += noma.rate_direct_bps_hz(p[n, a], fs, sc.noise_w)
+            g = min(fs, prov.gain(t, [b], "nsic")[0])
+            tot[b] += noma.rate_interfered_bps_hz(p[n, b], p[n, a], g, sc.noise_w)
+    return tot / sc.N
+
+
+def assert_flyable(sc: Scenario, traj: np.ndarray, tol: float = 1e-6) -> None:
+    """C10-C14 checked directly from the positions."""
+    np.testing.assert_allclose(traj[0], sc.t0_m, atol=1e-9)
+    np.testing.assert_allclose(traj[-1], sc.tF_m, atol=1e-9)
+    assert np.all(traj >= np.asarray(sc.tmin) - tol)
+    assert np.all(traj <= np.asarray(sc.tmax) + tol)
+    v = np.diff(traj, axis=0) / sc.tau_s
+    assert np.all(np.sqrt(np.sum(v**2, axis=1)) <= sc.vmax_mps * (1 + tol))
+    acc = np.sqrt(np.sum(np.diff(v, axis=0) ** 2, axis=1)) / sc.tau_s
+    assert np.all(acc <= sc.amax_mps2 * (1 + tol) + tol)
+
+
+def fitted_network(sc: Scenario, rng: np.random.Generator, sizes=(8, 6),
+                   n: int = 2000) -> ReluNetwork:
+    """A small 6-h1-h2-1 network: random ReLU features, output layer fitted by nonnegative
+    least squares to the (clipped) exact 1/f of user-role "sic" over the box (u > 0)."""
+    t = sc.tmin + (sc.tmax - sc.tmin) * rng.random((n, 3))
+    users = rng.integers(0, sc.K, n)
+    y = gains.ExactGains(sc).inv_gain(t, users, "sic")
+    q = stack_inputs(t, sc.users[users])
+    mu, sd = q.mean(0), q.std(0)
+    sd[sd == 0] = 1.0
+    h = (q - mu) / sd
+    ws, bs, n_in = [], [], 6
+    for m in sizes:
+        w = rng.standard_normal((m, n_in)) * np.sqrt(2.0 / n_in)
+        b = 0.3 * rng.standard_normal(m)
+        ws.append(w)
+        bs.append(b)
+        h = np.maximum(h @ w.T + b, 0.0)
+        n_in = m
+    yref = float(np.median(y))
+    coef, _ = nnls(np.hstack([h, np.ones((n, 1))]), np.clip(y / yref, 0.2, 5.0))
+    ws.append(coef[None, :-1])
+    bs.append(np.array([max(coef[-1], 0.05)]))
+    return ReluNetwork(tuple(ws), tuple(bs)).with_affine_io(mu, sd, 0.0, yref)
+
+
+# ---------------------------------------------------------------------- affine SCA
+def test_binding_rates_constraints_hold_and_power_drops() -> None:
+    sc = Scenario(N=30, users_m=USERS2, bandwidth_hz=1e6)
+    prov = gains.ExactGains(sc)
+    init = bumped(sc)
+    sched, p = rr_powers(sc, init, prov, 1.01)
+    assert np.all(true_avg_rates(sc, sched, p, prov, init) >= sc.rmin)
+    res = solve_trajectory(sc, sched, p, prov, init)
+    assert res.status == "solved", res.message
+    traj = res.trajectory_m
+    assert_flyable(sc, traj)
+    avg = true_avg_rates(sc, sched, p, prov, traj)
+    assert np.all(avg >= sc.rmin - 1e-6)
+    np.testing.assert_allclose(res.avg_rates_bps_hz, avg, rtol=1e-9)
+    np.testing.assert_allclose(res.rates_bps_hz.mean(axis=0), avg, rtol=1e-9)
+    fly = flight.average_power(sc, traj)
+    assert res.fly_power_w == pytest.approx(fly, rel=1e-12)
+    assert fly < flight.average_power(sc, init) - 0.1
+    assert fly >= flight.lower_bound_w(sc) - 1e-9
+    # C5 binds: with these powers the straight line is not feasible
+    straight = bumped(sc, 0.0, 0.0)
+    assert np.any(true_avg_rates(sc, sched, p, prov, straight) < sc.rmin)
+    assert np.min(avg - sc.rmin) < 1e-3
+    np.testing.assert_allclose(res.velocity_mps[:-1], np.diff(traj, axis=0) / sc.tau_s)
+    np.testing.assert_array_equal(res.velocity_mps[-1], res.velocity_mps[-2])
+    assert res.history and all("ipopt_status" in h and "trust_radius_m" in h
+                               for h in res.history)
+
+
+def test_loose_rates_reach_the_physical_lower_bound() -> None:
+    sc = Scenario(N=40, users_m=USERS2)
+    prov = gains.ExactGains(sc)
+    init = bumped(sc)
+    sched, p = rr_powers(sc, init, prov, 3.0)
+    res = solve_trajectory(sc, sched, p, prov, init)
+    assert res.status == "solved", res.message
+    lb = flight.lower_bound_w(sc)
+    assert lb <= res.fly_power_w <= lb * 1.001
+    assert flight.average_power(sc, init) > lb * 1.005
+
+
+def test_full_flight_model_and_vertical_term_nets_to_zero() -> None:
+    # the end point is 60 m lower: the vertical term is fixed by the endpoints
+    sc = Scenario(N=30, users_m=USERS2, tF_m=(500.0, 500.0, 120.0), flight_model="full")
+    prov = gains.ExactGains(sc)
+    init = bumped(sc, amp_z_m=-10.0)
+    sched, p = rr_powers(sc, init, prov, 3.0)
+    res = solve_trajectory(sc, sched, p, prov, init)
+    assert res.status == "solved", res.message
+    v = np.diff(res.trajectory_m, axis=0) / sc.tau_s
+    p_h = flight.horizontal_power_w(sc.uav, np.hypot(v[:, 0], v[:, 1]), "full")
+    vertical = sc.uav.weight_n * (sc.tF_m[2] - sc.t0_m[2]) / ((sc.N - 1) * sc.tau_s)
+    assert res.fly_power_w == pytest.approx(np.mean(p_h) + vertical, rel=1e-12)
+    assert res.fly_power_w >= flight.lower_bound_w(sc) - 1e-9
+    assert res.fly_power_w <= flight.lower_bound_w(sc) * 1.001
+
+
+def test_fixed_altitude_keeps_z_constant() -> None:
+    sc = Scenario(N=30, users_m=USERS2, bandwidth_hz=1e6, t0_m=(0.0, 0.0, 100.0),
+                  tF_m=(500.0, 500.0, 100.0))
+    prov = gains.ExactGains(sc)
+    init = bumped(sc, amp_z_m=0.0)
+    sched, p = rr_powers(sc, init, prov, 1.01)
+    res = solve_trajectory(sc, sched, p, prov, init, TrajectorySettings(fixed_altitude_m=100.0))
+    assert res.status == "solved", res.message
+    np.testing.assert_array_equal(res.trajectory_m[:, 2], 100.0)
+    assert res.fly_power_w < flight.average_power(sc, init)
+    assert np.all(true_avg_rates(sc, sched, p, prov, res.trajectory_m) >= sc.rmin - 1e-6)
+    with pytest.raises(ValueError, match=r"^fixed_altitude_m"):
+        solve_trajectory(sc, sched, p, prov, init, TrajectorySettings(fixed_altitude_m=150.0))
+
+
+def test_noma_rates_use_the_min_of_nsic_and_sic_gains() -> None:
+    sc = Scenario(N=30, users_m=USERS2, bandwidth_hz=1e6)
+    prov = gains.ExactGains(sc)
+    init = bumped(sc)
+    sched, p = noma_powers(sc, init, prov, 1.01)
+    assert np.all(true_avg_rates(sc, sched, p, prov, init) >= sc.rmin)
+    res = solve_trajectory(sc, sched, p, prov, init)
+    assert res.status == "solved", res.message
+    traj = res.trajectory_m
+    assert_flyable(sc, traj)
+    assert np.all(true_avg_rates(sc, sched, p, prov, traj) >= sc.rmin - 1e-6)
+    n = np.arange(0, sc.N, 2)
+    fs = prov.gain(traj[n], np.zeros(len(n), int), "sic")
+    fn = prov.gain(traj[n], np.ones(len(n), int), "nsic")
+    expected = noma.rate_interfered_bps_hz(p[n, 1], p[n, 0], np.minimum(fs, fn), sc.noise_w)
+    np.testing.assert_allclose(res.rates_bps_hz[n, 1], expected, rtol=1e-10)
+    assert res.fly_power_w < flight.average_power(sc, init)
+
+
+def test_restores_rates_when_the_provider_is_more_pessimistic_than_the_design() -> None:
+    sc = Scenario(N=30, users_m=USERS2, bandwidth_hz=1e6)
+    exact = gains.ExactGains(sc)
+
+    class Pessimistic(gains.ExactGains):
+        """Exact gains 3 % lower (a surrogate that differs from the design gains)."""
+
+        def gain(self, t_m, users, role):
+            return 0.97 * super().gain(t_m, users, role)
+
+        def inv_gain_affine(self, t_m, users, role):
+            u, du = super().inv_gain_affine(t_m, users, role)
+            return u / 0.97, du / 0.97
+
+    prov = Pessimistic(sc)
+    init = bumped(sc)
+    sched, p = rr_powers(sc, init, exact, 1.0)
+    assert np.any(true_avg_rates(sc, sched, p, prov, init) < sc.rmin)
+    res = solve_trajectory(sc, sched, p, prov, init)
+    assert res.history[0]["elastic"]
+    assert res.status == "solved", res.message
+    assert res.rate_shortfall_bps_hz <= 1e-6
+    assert np.all(true_avg_rates(sc, sched, p, prov, res.trajectory_m) >= sc.rmin - 1e-6)
+    assert_flyable(sc, res.trajectory_m)
+
+
+def test_unreachable_rates_are_reported_infeasible() -> None:
+    sc = Scenario(N=20, users_m=USERS2, bandwidth_hz=1e6)
+    prov = gains.ExactGains(sc)
+    init = bumped(sc)
+    sched, p = rr_powers(sc, init, prov, 1.0)
+    p = 0.01 * p            # 20 dB less power: R_min cannot be met anywhere
+    res = solve_trajectory(sc, sched, p, prov, init, TrajectorySettings(max_sca_iter=4))
+    assert res.status == "infeasible"
+    assert res.rate_shortfall_bps_hz > 0.1
+    assert_flyable(sc, res.trajectory_m)
+
+
+def test_settings_and_input_validation() -> None:
+    with pytest.raises(ValueError, match=r"^formulation"):
+        TrajectorySettings(formulation="milp")
+    with pytest.raises(ValueError, match=r"^max_sca_iter"):
+        TrajectorySettings(max_sca_iter=0)
+    with pytest.raises(ValueError, match=r"^trust_radius_m"):
+        TrajectorySettings(trust_radius_m=1e-6)
+    with pytest.raises(ValueError, match=r"^backtrack"):
+        TrajectorySettings(backtrack=(0.5, 1.0))
+    with pytest.raises(ValueError, match=r"^ipopt_options"):
+        TrajectorySettings(ipopt_options=3)
+    st = TrajectorySettings(ipopt_options={"max_cpu_time": 5.0})
+    assert st.ipopt_options == (("max_cpu_time", 5.0),)
+    sc = Scenario(N=10, users_m=USERS2)
+    prov = gains.ExactGains(sc)
+    init = bumped(sc)
+    sched, p = rr_powers(sc, init, prov, 1.5)
+    with pytest.raises(ValueError, match=r"^schedule"):
+        solve_trajectory(sc, sched[:5], p, prov, init)
+    with pytest.raises(ValueError, match=r"^power_w"):
+        solve_trajectory(sc, sched, -p, prov, init)
+    bad = init.copy()
+    bad[5, 0] += 100.0
+    with pytest.raises(ValueError, match=r"^init_trajectory_m"):
+        solve_trajectory(sc, sched, p, prov, bad)
+    with pytest.raises(ValueError, match=r"^formulation"):
+        solve_trajectory(sc, sched, p, prov, init, TrajectorySettings(formulation="bigm"))
+
+
+# ---------------------------------------------------------------------- big-M vs affine
+def test_bigm_matches_the_forward_pass_and_the_affine_formulation() -> None:
+    rng = np.random.default_rng(7)
+    sc = Scenario(N=10, users_m=USERS2, bandwidth_hz=1e6)
+    net = fitted_network(sc, rng)
+    prov = gains.SurrogateGains(sc, {"sic": net, "nsic": net, "oma": net})
+    init = bumped(sc)
+    sched, p = noma_powers(sc, init, prov, 1.02)
+    assert np.all(true_avg_rates(sc, sched, p, prov, init) >= sc.rmin)
+    aff = solve_trajectory(sc, sched, p, prov, init)
+    big = solve_trajectory(sc, sched, p, prov, init,
+                           TrajectorySettings(formulation="bigm", bigm_rho=100.0))
+    for res in (aff, big):
+        assert res.status == "solved", res.message
+        assert_flyable(sc, res.trajectory_m)
+        assert np.all(true_avg_rates(sc, sched, p, prov, res.trajectory_m) >= sc.rmin - 1e-6)
+        assert res.fly_power_w < flight.average_power(sc, init)
+    info = big.bigm
+    assert info["rho"] == 100.0 and info["n_indicators"] > 0
+    assert info["indicators_binary"], info
+    assert info["max_model_rel_error"] < 1e-5, info
+    diff = (big.fly_power_w - aff.fly_power_w) / aff.fly_power_w
+    print(f"bigm {big.fly_power_w:.4f} W vs affine {aff.fly_power_w:.4f} W ({100 * diff:+.3f} %)")
+    assert abs(diff) < 0.01
