@@ -8,8 +8,12 @@ power in/out and the physical lower bound, on a fixed feasible schedule and powe
   input trajectory, so C5 binds and the trajectory must stay near the users) and
   ``literal`` (Table II read literally, 1 Hz, powers giving 1.2 R_min on the straight
   line: C5 is loose);
-- ``bigm`` at N = 10/20 (K = 2) with a 6-200-100-1 ReLU network (random features,
-  output layer fitted to the exact 1/f), against ``affine`` on the same network.
+- ``surr-bind``: the binding case with the shipped surrogates (powers designed on the
+  exact gains, so C5 may first need restoring at the surrogate's values), N = 500/1000;
+- ``bigm`` at N = 10/20 (K = 3, NOMA [0, 1] slots alternating with OMA slots of user
+  2) with the shipped 6-200-100-1 networks (or, without them, a network with random
+  features and an output layer fitted to the exact 1/f), against ``affine`` on the
+  same networks; ``/tr`` rows use big-M bounds over the trust region.
 
 The input trajectory is a smooth flyable curve t0 -> tF bulging 100 m sideways towards
 the IRS-side users and 30 m down (a stand-in for the lead's projected initial path).
@@ -57,20 +61,23 @@ def round_robin(sc: Scenario, traj: np.ndarray, prov, margin: float):
 
 
 def noma_schedule(sc: Scenario, traj: np.ndarray, prov, margin: float):
-    """K = 2: NOMA slots [0, 1] alternating with OMA slots of user 1."""
-    n = sc.N
+    """NOMA slots [0, 1] alternating with OMA slots of user K-1 (K = 2 or 3); powers give
+    every user margin * R_min on ``traj`` (the non-SIC rate uses min(f_nsic, f_sic))."""
+    n, k = sc.N, sc.K
     sched = np.zeros((n, 2), dtype=int)
     sched[0::2] = [0, 1]
-    sched[1::2] = [1, 1]
+    sched[1::2] = [k - 1, k - 1]
     a, b = np.arange(0, n, 2), np.arange(1, n, 2)
-    p = np.zeros((n, 2))
+    ln2 = np.log(2.0)
+    p = np.zeros((n, k))
     f_sic = prov.gain(traj[a], np.zeros(len(a), int), "sic")
     g = np.minimum(f_sic, prov.gain(traj[a], np.ones(len(a), int), "nsic"))
-    p[a, 0] = np.expm1(margin * sc.rmin[0] * n / len(a) * np.log(2.0)) * sc.noise_w / f_sic
-    p[a, 1] = (p[a, 0] + sc.noise_w / g)                     # 1 bit/s/Hz in NOMA slots
-    r1 = (margin * sc.rmin[1] * n - len(a)) / len(b)
-    p[b, 1] = np.expm1(r1 * np.log(2.0)) * sc.noise_w / prov.gain(traj[b], np.ones(len(b), int),
-                                                                  "oma")
+    p[a, 0] = np.expm1(margin * sc.rmin[0] * n / len(a) * ln2) * sc.noise_w / f_sic
+    r1_noma = margin * sc.rmin[1] * n / len(a) if k == 3 else 1.0
+    p[a, 1] = np.expm1(r1_noma * ln2) * (p[a, 0] + sc.noise_w / g)
+    r_last = (margin * sc.rmin[k - 1] * n - (0.0 if k == 3 else len(a))) / len(b)
+    f_oma = prov.gain(traj[b], np.full(len(b), k - 1), "oma")
+    p[b, k - 1] = np.expm1(r_last * ln2) * sc.noise_w / f_oma
     return sched, p
 
 
@@ -133,16 +140,34 @@ def main() -> None:
         init = bumped(sc)
         sched, p = round_robin(sc, bumped(sc, 0.0, 0.0), prov, 1.2)
         rows.append(run("literal", sc, sched, p, prov, init, TrajectorySettings()))
-    rng = np.random.default_rng(0)
-    net = fitted_network(Scenario(N=10, users_m=USERS2), rng)
+    try:
+        shipped = gains.SurrogateGains.from_models(Scenario(N=10))
+    except (FileNotFoundError, ValueError, ImportError) as exc:
+        print(f"note: no shipped surrogate ({exc}); using a fitted 6-200-100-1 network")
+        shipped = None
+    for n in () if shipped is None else ((500,) if args.quick else (500, 1000)):
+        sc = Scenario(N=n, bandwidth_hz=1e6)
+        prov = gains.SurrogateGains.from_models(sc)
+        init = bumped(sc)
+        sched, p = round_robin(sc, init, gains.ExactGains(sc), 1.02)
+        rows.append(run("surr-bind", sc, sched, p, prov, init, TrajectorySettings()))
+    if shipped is None:
+        sc0 = Scenario(N=10, users_m=USERS2)
+        net = fitted_network(sc0, np.random.default_rng(0))
+        nets = {"sic": net, "nsic": net, "oma": net}
+        users, label = USERS2, "fit200x100"
+    else:
+        nets = {r: shipped.network(r) for r in ("sic", "nsic", "oma")}
+        users, label = Scenario().users_m, "shipped"
     for n in bigm_sizes:
-        sc = Scenario(N=n, users_m=USERS2, bandwidth_hz=1e6)
-        prov = gains.SurrogateGains(sc, {"sic": net, "nsic": net, "oma": net})
+        sc = Scenario(N=n, users_m=users, bandwidth_hz=1e6)
+        prov = gains.SurrogateGains(sc, nets)
         init = bumped(sc)
         sched, p = noma_schedule(sc, init, prov, 1.02)
-        rows.append(run("net200x100", sc, sched, p, prov, init, TrajectorySettings()))
-        rows.append(run("net200x100", sc, sched, p, prov, init,
-                        TrajectorySettings(formulation="bigm")))
+        rows.append(run(label, sc, sched, p, prov, init, TrajectorySettings()))
+        rows.append(run(label, sc, sched, p, prov, init, TrajectorySettings(formulation="bigm")))
+        rows.append(run(label + "/tr", sc, sched, p, prov, init,
+                        TrajectorySettings(formulation="bigm", bigm_bounds="trust")))
     head = (f"{'case':<11} {'form':<6} {'N':>5} {'K':>2} {'SCA':>4} {'IPOPT':>6} "
             f"{'wall s':>7} {'fly in W':>9} {'fly out W':>9} {'bound W':>8}  status")
     print(head)

@@ -232,11 +232,6 @@ class SchedulingResult:
     prices_w: np.ndarray | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
 
-    @property
-    def objective_w(self) -> float:
-        """The communication part of the objective, eta-free (W)."""
-        return self.comm_power_w
-
 
 # ====================================================================== problem data
 @dataclass

@@ -17,23 +17,31 @@ SCA (Algorithm 2). At the current trajectory t_j each rate is replaced by its ta
 in u at the true u_j (``data_rate_lower_bound``, a global lower bound because the
 rate is convex in u), and u by a model of the gain source:
 
-- ``formulation="affine"`` (default): u(t) ~ u_j + du/dt_j (t - t_j), from the
-  provider (for a ReLU surrogate: its local affine map, exact inside the activation
-  region), inside the trust region |t - t_j|_inf <= Delta.
+- ``formulation="affine"`` (default): u(t) ~ u_j + du/dt_j (t - t_j)
+  + 0.5 kappa_j |t - t_j|^2 from the provider's value and gradient (for a ReLU
+  surrogate: its local affine map, exact inside the activation region) plus a secant
+  curvature kappa_j >= 0 (``curvature``; u = 1/f bends upward, so a purely affine
+  model overestimates the rates), inside the trust region |t - t_j|_inf <= Delta.
 - ``formulation="bigm"``: the paper's big-M model of the ReLU network (C23, C26-C33)
   with relaxed indicators and the SCA-linearized penalties C24a/C25a
   (``indicator_upper_bound``) of weight ``bigm_rho``; big-M constants from interval
   arithmetic over the flight box with the user fixed (PAPER-NOTES 10); neurons that
-  the bounds prove always on or off get no indicator.
+  the bounds prove always on or off get no indicator. Small N only.
 
-The non-smooth max of the non-SIC user is an epigraph variable. The flight power is
-the exact model of ``flight.horizontal_power_w`` (``scenario.flight_model``) of the
-horizontal speed sqrt(v_x^2 + v_y^2 + delta^2) (delta = ``speed_smoothing_mps``),
-a smooth equivalent of the paper's slack nu (C21, C22). Each model is solved by IPOPT
-(MUMPS); candidates are accepted on the TRUE provider values (network forward pass or
-exact gain) with backtracking along t_j + alpha (t - t_j) (the flight constraints are
-convex, so the segment stays flyable); the trust radius shrinks after a rejection and
-grows after a good step.
+Both give convex models: the rate tangents are linear and decreasing in u, the model
+of u is convex in t, the non-smooth max of the non-SIC user is an epigraph variable,
+and the flight power is the convex majorizer B(|v_h|) + I(nu) with
+nu <= d_j . v_h, nu >= delta (``flight_majorize``): blade and parasite power B at the
+(smoothed) horizontal speed, the decreasing convex induced term I at the projection of
+v_h on the current direction d_j (tight at t_j); this is the paper's slack nu with
+C21 linearized (``velocity_lower_bound``), for either ``scenario.flight_model``. The
+velocities are variables tied to the positions by C9 (linear equalities), which keeps
+the stiff C13 rows well conditioned. Each model is one Opti (built once per call, MX
+matrix expressions over all slots, parameters changed with ``set_value``) solved by
+IPOPT (MUMPS). Candidates are accepted on the TRUE provider values (network forward
+pass or exact gain) and the exact flight power, with backtracking along
+t_j + alpha (t - t_j) (the flight constraints are convex, so the segment stays
+flyable); the trust radius shrinks after a rejection and grows after a good step.
 
 C5 at the input. If the input trajectory violates C5 at the provider's values (e.g. a
 surrogate that differs slightly from the exact gains the powers were designed on),
@@ -78,8 +86,8 @@ class TrajectorySettings:
     formulation : "affine" (trust-region SCA on the provider's affine model of u) or
         "bigm" (the paper's big-M model of the ReLU network; small N only).
     max_sca_iter : I_2,max, SCA iterations (IPOPT solves) per call.
-    tol : epsilon_2, stop when an accepted step changes the flight power by at most
-        tol relative (and C5 holds).
+    tol : epsilon_2: stop (C5 holding) when a full step inside the trust region changes
+        the flight power, or the model predicts a change, of at most tol relative.
     trust_radius_m : initial trust radius Delta of |t - t_j|_inf (m).
     trust_radius_min_m, trust_radius_max_m : limits of Delta (m); below the minimum
         the loop stops.
@@ -98,6 +106,10 @@ class TrajectorySettings:
         iteration up to ``bigm_rho`` (continuation: relaxed indicators first, binary at
         the end).
     bigm_rho_growth : factor of the continuation (>= 1).
+    bigm_bounds : big-M constants from interval bounds over the flight box ("box",
+        PAPER-NOTES 10; one model per call) or over each slot's trust region within the
+        box ("trust": most neurons are then provably on or off and get no indicator;
+        the model is rebuilt every SCA iteration).
     speed_smoothing_mps : delta of sqrt(v_x^2 + v_y^2 + delta^2) in the model (m/s).
     curvature : add the secant curvature term 0.5 kappa |t - t_j|^2 (kappa >= 0, from
         the affine model's error at the last candidate) to the affine model of u
@@ -111,7 +123,11 @@ class TrajectorySettings:
     expand : expand the MX model to SX before solving (default False: the MX matrix
         model builds faster and evaluates fast enough; never with "bigm", whose network
         would blow up in SX, CASADI-NOTES).
-    warm_start : warm-start IPOPT re-solves (primal and dual values, small mu_init).
+    warm_start : warm-start IPOPT re-solves (dual values, small mu_init). Off by default:
+        each re-solve starts at the centre of a new trust region, and the measured
+        warm re-solves took more iterations than cold ones.
+    velocity_variables : keep the velocities as variables tied to the positions by C9
+        (default; False substitutes v = diff(t)/tau, which IPOPT handled badly).
     linear_solver : IPOPT linear solver ("mumps"; "ma27"/"ma57" need ``hsllib``).
     hsllib : path of a user's HSL library, optional.
     ipopt_max_iter, ipopt_tol : IPOPT max_iter and tol per solve.
@@ -132,8 +148,9 @@ class TrajectorySettings:
     rate_tol_bps_hz: float = 1e-6
     rate_penalty_w: float = 1e4
     bigm_rho: float = 100.0
-    bigm_rho_start: float | None = 1.0
+    bigm_rho_start: float | None = 0.01
     bigm_rho_growth: float = 10.0
+    bigm_bounds: str = "box"
     speed_smoothing_mps: float = 1e-3
     curvature: bool = True
     curvature_probe_m: float = 10.0
@@ -149,6 +166,8 @@ class TrajectorySettings:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        if self.bigm_bounds not in ("box", "trust"):
+            raise ValueError(f"bigm_bounds: must be 'box' or 'trust', got {self.bigm_bounds!r}")
         if self.formulation not in FORMULATIONS:
             raise ValueError(f"formulation: must be one of {FORMULATIONS}, "
                              f"got {self.formulation!r}")
@@ -159,7 +178,7 @@ class TrajectorySettings:
             set_(self, name, int(v))
         for name in ("tol", "trust_radius_m", "trust_radius_min_m", "trust_radius_max_m",
                      "rate_tol_bps_hz", "rate_penalty_w", "bigm_rho", "bigm_rho_growth",
-                     "curvature_probe_m",
+                     "curvature_probe_m", "trust_expand", "trust_shrink",
                      "speed_smoothing_mps",
                      "ipopt_tol"):
             v = getattr(self, name)
@@ -205,13 +224,10 @@ class TrajectorySettings:
             raise ValueError(f"expand: expected true or false, got {self.expand!r}")
         if self.expand and self.formulation == "bigm":
             raise ValueError("expand: must be false with formulation 'bigm' (CASADI-NOTES)")
-        if not isinstance(self.flight_majorize, (bool, np.bool_)):
-            raise ValueError(f"flight_majorize: expected true or false, "
-                             f"got {self.flight_majorize!r}")
-        if not isinstance(self.curvature, (bool, np.bool_)):
-            raise ValueError(f"curvature: expected true or false, got {self.curvature!r}")
-        if not isinstance(self.warm_start, (bool, np.bool_)):
-            raise ValueError(f"warm_start: expected true or false, got {self.warm_start!r}")
+        for name in ("flight_majorize", "curvature", "warm_start", "velocity_variables"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"{name}: expected true or false, got {getattr(self, name)!r}")
+            set_(self, name, bool(getattr(self, name)))
         if not isinstance(self.linear_solver, str) or not self.linear_solver:
             raise ValueError(f"linear_solver: expected a name, got {self.linear_solver!r}")
         if self.hsllib is not None and not isinstance(self.hsllib, str):
@@ -518,8 +534,10 @@ class _Model:
     """One Opti model per call, re-solved with new parameters in the SCA loop."""
 
     def __init__(self, scenario: Scenario, terms: _Terms, groups: dict[str, np.ndarray],
-                 provider: Any, settings: TrajectorySettings) -> None:
+                 provider: Any, settings: TrajectorySettings,
+                 bigm_box_m: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.scenario, self.terms, self.groups = scenario, terms, groups
+        self.bigm_box_m = bigm_box_m
         self.settings = settings
         n, k, tau = scenario.N, scenario.K, scenario.tau_s
         self.n_int = n - 2
@@ -626,10 +644,14 @@ class _Model:
         pieces = []
         order = []
         rho = self.rho_par = opti.parameter()
-        lo_t = np.asarray(sc.tmin, dtype=float).copy()
-        hi_t = np.asarray(sc.tmax, dtype=float).copy()
+        n_all = len(terms.ev_slot)
+        if self.bigm_box_m is None:          # the flight box (PAPER-NOTES 10)
+            lo_all = np.broadcast_to(np.asarray(sc.tmin, dtype=float), (n_all, 3)).copy()
+            hi_all = np.broadcast_to(np.asarray(sc.tmax, dtype=float), (n_all, 3)).copy()
+        else:                                # per evaluation: trust region within the box
+            lo_all, hi_all = (np.array(a, dtype=float) for a in self.bigm_box_m)
         if self.settings.fixed_altitude_m is not None:
-            lo_t[2] = hi_t[2] = self.settings.fixed_altitude_m
+            lo_all[:, 2] = hi_all[:, 2] = self.settings.fixed_altitude_m
         for role, idx in self.groups.items():
             net = provider.network(role)
             if not isinstance(net, ReluNetwork):
@@ -641,8 +663,8 @@ class _Model:
                                  "have at least one hidden layer")
             b = len(idx)
             users_m = sc.users[terms.ev_user[idx]]                       # (B, 3)
-            lo = np.concatenate([np.broadcast_to(lo_t, (b, 3)), users_m], axis=1)
-            hi = np.concatenate([np.broadcast_to(hi_t, (b, 3)), users_m], axis=1)
+            lo = np.concatenate([lo_all[idx], users_m], axis=1)
+            hi = np.concatenate([hi_all[idx], users_m], axis=1)
             bounds = net.interval_bounds(lo, hi)
             Tsel = self.T[:, terms.ev_slot[idx].tolist()]
             w1 = net.weights[0]
@@ -664,7 +686,7 @@ class _Model:
                                                      list(range(idx_on.size))), 1.0)
                     xvec = xvec + ca.mtimes(p_on, zvec[idx_on.tolist()])
                 part: dict[str, Any] = {"n_free": int(idx_free.size), "shape": (h, b),
-                                        "idx_free": idx_free}
+                                        "idx_free": idx_free, "on": on}
                 if idx_free.size:
                     nf = int(idx_free.size)
                     xf = opti.variable(nf, 1)
@@ -713,6 +735,8 @@ class _Model:
                               "max_iter": st.ipopt_max_iter, "tol": st.ipopt_tol,
                               "constr_viol_tol": 1e-8, "acceptable_tol": 1e-4,
                               "acceptable_iter": 5}
+        if st.linear_solver == "mumps":
+            ip["mumps_pivot_order"] = 2      # AMF: fastest ordering measured here
         if st.hsllib:
             ip["hsllib"] = st.hsllib
         if warm:
@@ -775,8 +799,9 @@ class _Model:
             opti.set_initial(self.omega, np.ones((1, len(terms.i_ev_nsic))))
 
     def set_bigm_point(self, traj: np.ndarray, a_model: list[list[np.ndarray]] | None) -> None:
-        """Indicator linearization points (the model's last values, or the true activation
-        pattern at ``traj``) and initial values of the big-M variables at ``traj``."""
+        """Indicator linearization points (the model's last values, full column-major
+        (h * B,) vectors per layer so they survive a change of the free set, or the true
+        activation pattern at ``traj``) and initial values of the big-M variables."""
         terms, sc = self.terms, self.scenario
         for pi_, part in enumerate(self.bigm_parts):
             idx, net = part["idx"], part["net"]
@@ -787,7 +812,7 @@ class _Model:
                     continue
                 zf = pre[li].T.ravel(order="F")[lay["idx_free"]]
                 pattern = (zf > 0).astype(float)
-                aj = pattern if a_model is None else a_model[pi_][li]
+                aj = pattern if a_model is None else a_model[pi_][li][lay["idx_free"]]
                 self.opti.set_value(lay["a_j"], aj[:, None])
                 self.opti.set_initial(lay["a"], pattern[:, None])
                 self.opti.set_initial(lay["x"], np.maximum(zf, 0.0)[:, None])
@@ -816,9 +841,19 @@ class _Model:
         out["model_merit_w"] = float(sol.value(self.merit))
         out["model_shortfall_bps_hz"] = float(np.sum(sol.value(self.s)))
         if self.bigm_parts:
-            out["a_model"] = [[np.atleast_1d(np.asarray(sol.value(lay["a"]), dtype=float))
-                               if lay["n_free"] else None for lay in part["layers"]]
-                              for part in self.bigm_parts]
+            out["a_free"], out["a_model"] = [], []
+            for part in self.bigm_parts:
+                frees, fulls = [], []
+                for lay in part["layers"]:
+                    full = lay["on"].astype(float)
+                    af = None
+                    if lay["n_free"]:
+                        af = np.atleast_1d(np.asarray(sol.value(lay["a"]), dtype=float))
+                        full[lay["idx_free"]] = af
+                    frees.append(af)
+                    fulls.append(full)
+                out["a_free"].append(frees)
+                out["a_model"].append(fulls)
             out["u_model"] = [np.atleast_1d(np.asarray(sol.value(part["u_model"]), dtype=float))
                               for part in self.bigm_parts]
         if self.settings.warm_start and out["ok"]:
@@ -830,7 +865,7 @@ class _Model:
 # ---------------------------------------------------------------------- the SCA loop
 def _bigm_report(model: _Model, out: dict[str, Any], scenario: Scenario, terms: _Terms,
                  rho: float) -> dict[str, Any]:
-    a_all = [a for part in out.get("a_model", []) for a in part if a is not None]
+    a_all = [a for part in out.get("a_free", []) for a in part if a is not None]
     a_cat = np.concatenate(a_all) if a_all else np.zeros(0)
     frac = float(np.mean(np.minimum(a_cat, 1.0 - a_cat) > _FRACTIONAL_TOL)) if a_cat.size else 0.0
     err, rel = 0.0, 0.0
@@ -865,6 +900,16 @@ def _probe_curvature(scenario: Scenario, terms: _Terms, groups: dict[str, np.nda
         dn[idx] = provider.inv_gain(t[idx] - h_m * r[idx], terms.ev_user[idx], role)
     kap = (up + dn - 2.0 * u) / (h_m * h_m)
     return np.where(np.isfinite(kap), np.maximum(kap, 0.0), 0.0)
+
+
+def _trust_box(scenario: Scenario, terms: _Terms, traj: np.ndarray,
+               delta_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per gain evaluation (E, 3) lower and upper corners of the trust region within the
+    flight box (the big-M bounds of ``bigm_bounds="trust"``)."""
+    t = traj[terms.ev_slot]
+    lo = np.minimum(np.maximum(np.asarray(scenario.tmin), t - delta_m), t)
+    hi = np.maximum(np.minimum(np.asarray(scenario.tmax), t + delta_m), t)
+    return lo, hi
 
 
 def _acceptable(cur: _Eval, ev: _Eval, elastic: bool, rtol: float) -> bool:
@@ -947,7 +992,9 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
     status, message = "solved", ""
     bigm_info: dict[str, Any] | None = None
     if scenario.N >= 3:
-        model = _Model(scenario, terms, groups, provider, settings)
+        box = (_trust_box(scenario, terms, traj, settings.trust_radius_m)
+               if settings.formulation == "bigm" and settings.bigm_bounds == "trust" else None)
+        model = _Model(scenario, terms, groups, provider, settings, box)
         delta = settings.trust_radius_m
         a_model = None
         kappa = np.zeros(len(terms.ev_slot))
@@ -970,6 +1017,9 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
                                                         terms.ev_user[idx], role)
                     du_dt[idx] = g_r
                     cur.u[idx] = u_r
+            if it > 1 and settings.formulation == "bigm" and settings.bigm_bounds == "trust":
+                model = _Model(scenario, terms, groups, provider, settings,
+                               _trust_box(scenario, terms, traj, delta))
             model.set_point(traj, cur, du_dt, kappa if settings.curvature else None, delta,
                             elastic, w)
             rho_it = settings.bigm_rho
@@ -993,7 +1043,7 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
             cand = out["trajectory_m"]
             if not out["ok"] or not _flyable(scenario, cand, fixed):
                 fails += 1
-                entry.update({"accepted": False, "alpha": 0.0,
+                entry.update({"accepted": False, "alpha": 0.0, "objective_w": cur.fly_w,
                               "fly_power_w": cur.fly_w, "shortfall_bps_hz": cur.shortfall,
                               "wall_time_s": time.perf_counter() - t_it})
                 history.append(entry)
@@ -1049,7 +1099,8 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
                     delta = settings.trust_shrink * max(min(delta, step_inf), 1e-12)
                 converged = not elastic and small
             first_kappa = False
-            entry.update({"fly_power_w": cur.fly_w, "shortfall_bps_hz": cur.shortfall,
+            entry.update({"objective_w": cur.fly_w, "fly_power_w": cur.fly_w,
+                          "shortfall_bps_hz": cur.shortfall,
                           "wall_time_s": time.perf_counter() - t_it})
             history.append(entry)
             if converged and rho_it < settings.bigm_rho:

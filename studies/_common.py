@@ -157,7 +157,7 @@ def save_data(data: dict[str, Any], path: Path) -> None:
     """Write a study's data as JSON atomically (NaN -> null)."""
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
     with os.fdopen(fd, "w") as fh:
-        json.dump(_clean(data), fh, indent=1, allow_nan=False)
+        json.dump(_clean(data), fh, separators=(",", ":"), allow_nan=False)
     os.replace(tmp, path)
 
 

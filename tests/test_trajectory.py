@@ -298,3 +298,11 @@ def test_bigm_matches_the_forward_pass_and_the_affine_formulation() -> None:
     diff = (big.fly_power_w - aff.fly_power_w) / aff.fly_power_w
     print(f"bigm {big.fly_power_w:.4f} W vs affine {aff.fly_power_w:.4f} W ({100 * diff:+.3f} %)")
     assert abs(diff) < 0.01
+    # big-M constants over the trust region: far fewer indicators, same validity
+    tight = solve_trajectory(sc, sched, p, prov, init,
+                             TrajectorySettings(formulation="bigm", bigm_bounds="trust"))
+    assert tight.status == "solved", tight.message
+    assert tight.bigm["n_indicators"] < info["n_indicators"]
+    assert tight.bigm["indicators_binary"]
+    assert np.all(true_avg_rates(sc, sched, p, prov, tight.trajectory_m) >= sc.rmin - 1e-6)
+    assert tight.fly_power_w < flight.average_power(sc, init)
