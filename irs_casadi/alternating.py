@@ -24,7 +24,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from irs_casadi import flight
+from irs_casadi import flight, interrupt
 from irs_casadi.scenario import Scenario
 from irs_casadi.scheduling import SchedulingResult, SchedulingSettings, solve_scheduling
 from irs_casadi.trajectory import TrajectorySettings, solve_trajectory
@@ -185,6 +185,7 @@ def project_flight_constraints(scenario: Scenario, trajectory_m: np.ndarray,
     try:
         sol = opti.solve()
     except RuntimeError as exc:
+        interrupt.check()
         raise RuntimeError(f"initial trajectory projection failed: "
                            f"{opti.stats().get('return_status')}") from exc
     return np.asarray(sol.value(x)).reshape(n, 3)
@@ -265,6 +266,7 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
     traj = np.asarray(init_trajectory_m, dtype=float)
 
     sp1 = solve_scheduling(scenario, sp1_provider.gain_table(traj), settings.scheduling)
+    interrupt.check()
     entry = _sp1_entry(0, sp1, t_start)
     if sp1.status != "solved":
         history.append(entry)
@@ -295,6 +297,7 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
             cur_traj, cur_sp1, _ = best
             sp2 = solve_trajectory(scenario, cur_sp1.schedule, cur_sp1.power_w, sp2_provider,
                                    cur_traj, settings.trajectory)
+            interrupt.check()
             entry = {"iteration": it, "sp2": _sp2_summary(sp2)}
             if sp2.status != "solved":
                 entry.update({"accepted": False, "wall_time_s": time.perf_counter() - t_iter})
@@ -307,6 +310,7 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
             new_traj = np.asarray(sp2.trajectory_m, dtype=float)
             new_sp1 = solve_scheduling(scenario, sp1_provider.gain_table(new_traj),
                                        settings.scheduling, warm=cur_sp1)
+            interrupt.check()
             entry["sp1"] = _sp1_entry(it, new_sp1, t_iter)["sp1"]
             entry["wall_time_s"] = time.perf_counter() - t_iter
             if new_sp1.status != "solved":

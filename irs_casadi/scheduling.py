@@ -63,7 +63,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy import optimize
 
-from irs_casadi import noma
+from irs_casadi import interrupt, noma
 from irs_casadi.scenario import Scenario
 
 LN2 = float(np.log(2.0))
@@ -729,6 +729,7 @@ def _solve(opti: ca.Opti) -> tuple[Any, str, int]:
         sol = opti.solve_limited()
     except RuntimeError:
         sol = None
+    interrupt.check()   # a Ctrl-C inside IPOPT surfaces here, not as a solver failure
     try:
         stats = opti.stats()
     except RuntimeError:

@@ -80,8 +80,11 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     parser = build_parser()
     args = parser.parse_args(argv)
+    from irs_casadi import interrupt
+
     try:
-        return _run(args)
+        with interrupt.catching_sigint():
+            return _run(args)
     except KeyboardInterrupt:
         print("interrupted: nothing written", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from irs_casadi import __version__
+from irs_casadi import __version__, interrupt
 
 RECORD = "record.json"
 RESULT_SCHEMA = "irs-casadi/result/v1"
@@ -137,6 +137,15 @@ def run_spec(spec: RunSpec, cache_dir: str | Path) -> RunRecord:
     t0 = time.perf_counter()
     opts = spec.resolved_options()
     record = RunRecord(key=key, spec=spec.to_dict(), status="error")
+    with interrupt.catching_sigint():
+        _execute(spec, opts, run_dir, record)
+        interrupt.check()   # an interrupted run is never recorded
+    record.wall_time_s = time.perf_counter() - t0
+    _atomic_write_json(run_dir / RECORD, asdict(record))
+    return record
+
+
+def _execute(spec: RunSpec, opts: dict[str, Any], run_dir: Path, record: RunRecord) -> None:
     try:
         from irs_casadi import alternating, evaluation, schemes
         from irs_casadi.scenario import Scenario
@@ -166,9 +175,6 @@ def run_spec(spec: RunSpec, cache_dir: str | Path) -> RunRecord:
         record.status = "error"
         record.message = f"{type(exc).__name__}: {exc}"
         (run_dir / "error.txt").write_text(traceback.format_exc())
-    record.wall_time_s = time.perf_counter() - t0
-    _atomic_write_json(run_dir / RECORD, asdict(record))
-    return record
 
 
 class _Progress:

@@ -86,8 +86,9 @@ class TrajectorySettings:
     formulation : "affine" (trust-region SCA on the provider's affine model of u) or
         "bigm" (the paper's big-M model of the ReLU network; small N only).
     max_sca_iter : I_2,max, SCA iterations (IPOPT solves) per call.
-    tol : epsilon_2: stop (C5 holding) when a full step inside the trust region changes
-        the flight power, or the model predicts a change, of at most tol relative.
+    tol : epsilon_2: stop (C5 holding) when the model predicts a decrease of the flight
+        power of at most tol relative, or a full step inside the trust region changes it
+        by at most tol relative.
     trust_radius_m : initial trust radius Delta of |t - t_j|_inf (m).
     trust_radius_min_m, trust_radius_max_m : limits of Delta (m); below the minimum
         the loop stops.
@@ -1091,8 +1092,8 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
                     a_model = None
                     delta = max(settings.trust_radius_min_m, alpha * step_inf)
                 entry["ratio"] = ratio
-                converged = (not elastic and cur.shortfall <= rtol and alpha == 1.0 and inside
-                             and (small or rel_change <= settings.tol))
+                converged = not elastic and cur.shortfall <= rtol and (
+                    small or (alpha == 1.0 and inside and rel_change <= settings.tol))
             else:
                 a_model = None     # re-linearize the indicators at the true pattern
                 if not (first_kappa and du_dt is not None):

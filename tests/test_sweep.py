@@ -17,6 +17,7 @@ from irs_casadi import sweep
 
 BASE = {"N": 16, "users_m": [[300.0, 150.0, 0.0], [50.0, 400.0, 0.0]]}
 OPTS = {"gain": "exact", "max_iter": 2, "realizations": 200}
+SLOW = {**BASE, "N": 150}   # each run takes ~1 s: slow enough to interrupt a sweep midway
 
 
 def four_specs() -> list[sweep.RunSpec]:
@@ -67,20 +68,20 @@ def test_interrupted_sweep_resumes_without_recomputing(tmp_path):
     script.write_text(textwrap.dedent(f"""
         import sys
         from irs_casadi import sweep
-        specs = sweep.grid_specs({BASE!r}, {{"rmin_bps_hz": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}},
-                                 ["oma"], {OPTS!r})
+        specs = sweep.grid_specs({SLOW!r}, {{"rmin_bps_hz": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}},
+                                 ["ps"], {OPTS!r})
         sweep.run_sweep(specs, {str(cache)!r}, executor="serial", progress=False)
     """))
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     proc = subprocess.Popen([sys.executable, str(script)], env=env)
     deadline = time.time() + 200
-    while time.time() < deadline and len(list(cache.rglob("record.json"))) < 2:
-        time.sleep(0.2)
+    while time.time() < deadline and len(list(cache.rglob("record.json"))) < 1:
+        time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=60)
     done = {p.parent.name: p.stat().st_mtime_ns for p in cache.rglob("record.json")}
-    assert 2 <= len(done) < 6, "interrupt came too late to test resuming"
-    specs = sweep.grid_specs(BASE, {"rmin_bps_hz": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}, ["oma"],
+    assert 1 <= len(done) < 6, "interrupt came too late to test resuming"
+    specs = sweep.grid_specs(SLOW, {"rmin_bps_hz": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}, ["ps"],
                              OPTS)
     recs = sweep.run_sweep(specs, cache, executor="serial", progress=False)
     assert all(r.status == "solved" for r in recs)
