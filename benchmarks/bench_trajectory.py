@@ -18,8 +18,10 @@ power in/out and the physical lower bound, on a fixed feasible schedule and powe
 The input trajectory is a smooth flyable curve t0 -> tF bulging 100 m sideways towards
 the IRS-side users and 30 m down (a stand-in for the lead's projected initial path).
 
-Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_trajectory.py`` (about 3 minutes on
-2 cores); ``--quick`` runs N = 250/500 and bigm N = 10 only.
+Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_trajectory.py`` (about 3-4 minutes on
+2 cores); ``--quick`` runs N = 250/500 and bigm N = 10 only. ``--alternating`` instead
+runs Algorithm 3 end to end (``schemes.run_scheme``, scheme "ps", shipped surrogates)
+with subproblem 2's powers fixed (the paper) and optimized (``optimize_power``).
 """
 
 from __future__ import annotations
@@ -120,10 +122,43 @@ def run(label: str, sc: Scenario, sched, p, prov, init, settings: TrajectorySett
     return row
 
 
+def alternating_table() -> None:
+    """Algorithm 3 end to end with ``optimize_power`` off (the paper's subproblem 2) and on."""
+    from irs_casadi import alternating, schemes
+
+    cases = [("1 Hz, R=3", Scenario(N=500)),
+             ("1 MHz, R=0.03", Scenario(N=500, bandwidth_hz=1e6, rmin_bps_hz=0.03)),
+             ("T=100, 1 MHz", Scenario(N=1000, T_s=100.0, bandwidth_hz=1e6, rmin_bps_hz=0.03))]
+    head = (f"{'case':<14} {'N':>5} {'SP2 powers':<10} {'outer':>5} {'wall s':>7} "
+            f"{'total W':>9} {'fly W':>9} {'comm W':>9} {'fly bound W':>11}  status")
+    print(head)
+    print("-" * len(head))
+    for label, sc in cases:
+        for joint in (False, True):
+            alt = alternating.AlternatingSettings(
+                trajectory=TrajectorySettings(optimize_power=joint))
+            t0 = time.perf_counter()
+            out = schemes.run_scheme(sc, "ps", schemes.RunOptions(alternating=alt))
+            wall = time.perf_counter() - t0
+            fly = flight.average_power(sc, out.trajectory_m)
+            comm = float(np.sum(out.power_w)) / sc.N
+            outer = sum(1 for h in out.history if h.get("iteration", 0) >= 1)
+            print(f"{label:<14} {sc.N:>5} {'optimized' if joint else 'fixed':<10} "
+                  f"{outer:>5} {wall:>7.1f} {fly + comm:>9.3f} {fly:>9.3f} "
+                  f"{comm:>9.4f} {flight.lower_bound_w(sc):>11.3f}  "
+                  f"{out.solver.get('status')}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 250/500 and bigm N = 10 only")
+    ap.add_argument("--alternating", action="store_true",
+                    help="only: Algorithm 3 (schemes.run_scheme, 'ps', surrogate gains) with "
+                         "fixed-power and joint-power subproblem 2")
     args = ap.parse_args()
+    if args.alternating:
+        alternating_table()
+        return
     if os.environ.get("OMP_NUM_THREADS") != "1":
         print("note: set OMP_NUM_THREADS=1 for representative timings")
     sizes = (250, 500) if args.quick else (250, 500, 1000, 2000)

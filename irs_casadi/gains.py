@@ -13,8 +13,8 @@ A provider answers, for UAV positions and user indices in a role ("sic", "nsic",
 
 Implementations:
 
-- ``ExactGains``: ``outage.guaranteed_gain`` (ncx2 inverse); gradient by central
-  differences (``outage.guaranteed_gain_and_grad``). The "--gain exact" mode.
+- ``ExactGains``: ``outage.guaranteed_gain`` (ncx2 inverse); gradient from
+  ``outage.guaranteed_gain_and_grad`` (step ``step_m``). The "--gain exact" mode.
 - ``SurrogateGains``: a trained ReLU network per role mapping q = [t; l_k] (m) to
   u = 1/f (SI). The gradient is the network's local affine map, exact inside the
   activation region of the point.
@@ -175,8 +175,8 @@ class ExactGains(_TableMixin):
 
     def inv_gain_affine(self, t_m: ArrayLike, users: ArrayLike,
                         role: str) -> tuple[np.ndarray, np.ndarray]:
-        """u = 1/f (B,) and du/dt = -grad f / f^2 (B, 3) (per metre), f's gradient by
-        central differences of step ``step_m``."""
+        """u = 1/f (B,) and du/dt = -grad f / f^2 (B, 3) (per metre), f's gradient from
+        ``outage.guaranteed_gain_and_grad`` with step ``step_m``."""
         _check_role(role)
         t = _positions(t_m)
         idx = _user_indices(self.scenario, users, t.shape[0])

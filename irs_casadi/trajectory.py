@@ -73,7 +73,8 @@ FORMULATIONS = ("affine", "bigm")
 STATUSES = ("solved", "solver_failure", "infeasible")
 _IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _FEAS_TOL = 1e-6          # relative tolerance of the NumPy flight-constraint check
-_FRACTIONAL_TOL = 1e-4    # an indicator a is fractional when min(a, 1 - a) > this
+_FRACTIONAL_TOL = 1e-6    # an indicator a is fractional when min(a, 1 - a) > this
+_U_LIN_FLOOR = 0.05       # joint powers: the affine model of u / u_j stays above this
 
 
 # ---------------------------------------------------------------------- settings
@@ -127,6 +128,11 @@ class TrajectorySettings:
     warm_start : warm-start IPOPT re-solves (dual values, small mu_init). Off by default:
         each re-solve starts at the centre of a new trust region, and the measured
         warm re-solves took more iterations than cold ones.
+    optimize_power : also optimize the transmit powers of the fixed schedule (C3, C4,
+        C5 with concave rate bounds in (t, p)); the objective adds ``comm_weight`` times
+        the average communication power (the paper's P_comm term). Off by default (the
+        paper's subproblem 2 fixes the powers). "affine" only.
+    comm_weight : weight of the communication power in the joint objective.
     velocity_variables : keep the velocities as variables tied to the positions by C9
         (default; False substitutes v = diff(t)/tau, which IPOPT handled badly).
     linear_solver : IPOPT linear solver ("mumps"; "ma27"/"ma57" need ``hsllib``).
@@ -157,6 +163,8 @@ class TrajectorySettings:
     curvature_probe_m: float = 10.0
     flight_majorize: bool = True
     velocity_variables: bool = True
+    optimize_power: bool = False
+    comm_weight: float = 1.0
     expand: bool = False
     warm_start: bool = False
     linear_solver: str = "mumps"
@@ -167,6 +175,8 @@ class TrajectorySettings:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        if self.optimize_power and self.formulation != "affine":
+            raise ValueError("optimize_power: needs formulation 'affine'")
         if self.bigm_bounds not in ("box", "trust"):
             raise ValueError(f"bigm_bounds: must be 'box' or 'trust', got {self.bigm_bounds!r}")
         if self.formulation not in FORMULATIONS:
@@ -180,7 +190,7 @@ class TrajectorySettings:
         for name in ("tol", "trust_radius_m", "trust_radius_min_m", "trust_radius_max_m",
                      "rate_tol_bps_hz", "rate_penalty_w", "bigm_rho", "bigm_rho_growth",
                      "curvature_probe_m", "trust_expand", "trust_shrink",
-                     "speed_smoothing_mps",
+                     "speed_smoothing_mps", "comm_weight",
                      "ipopt_tol"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
@@ -225,7 +235,8 @@ class TrajectorySettings:
             raise ValueError(f"expand: expected true or false, got {self.expand!r}")
         if self.expand and self.formulation == "bigm":
             raise ValueError("expand: must be false with formulation 'bigm' (CASADI-NOTES)")
-        for name in ("flight_majorize", "curvature", "warm_start", "velocity_variables"):
+        for name in ("flight_majorize", "curvature", "warm_start", "velocity_variables",
+                     "optimize_power"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"{name}: expected true or false, got {getattr(self, name)!r}")
             set_(self, name, bool(getattr(self, name)))
@@ -263,9 +274,13 @@ class TrajectoryResult:
     history : one dict per SCA iteration (IPOPT solve).
     wall_time_s : wall time of the call (s).
     init_fly_power_w : flight power of the input trajectory (W).
+    power_w : (N, K) transmit powers (W): the input, or the optimized ones with
+        ``optimize_power``.
+    comm_power_w : (1/N) sum of ``power_w`` (W).
     bigm : for formulation "bigm", about the last IPOPT solve: ``rho``, number of
-        indicators and of neurons fixed by their bounds, ``fractional_fraction``,
-        ``indicators_binary``, ``max_model_error`` / ``max_model_rel_error`` (max
+        indicators and of neurons fixed by their bounds, ``fractional_fraction`` (share
+        with min(a, 1 - a) > 1e-6), ``indicators_binary``, ``max_fractionality``,
+        ``max_model_error`` / ``max_model_rel_error`` (max
         |network value in the model - true forward pass| at the model's solution), and
         ``returned_is_model_solution`` (the returned trajectory is that solution); else
         None.
@@ -282,6 +297,8 @@ class TrajectoryResult:
     history: list[dict[str, Any]]
     wall_time_s: float
     init_fly_power_w: float
+    power_w: np.ndarray
+    comm_power_w: float
     bigm: dict[str, Any] | None = None
 
     @property
@@ -322,19 +339,35 @@ def rate_interfered_slope(p_w: ArrayLike, p_interf_w: ArrayLike, u: ArrayLike,
 # ---------------------------------------------------------------------- problem data
 @dataclass
 class _Terms:
-    """The (slot, user, role) gain evaluations and rate terms a schedule uses."""
+    """The (slot, user, role) gain evaluations and rate terms a schedule uses.
+
+    Powers are a vector over the served (slot, user) pairs (``pair_slot``,
+    ``pair_user``); rate terms refer to it by index.
+    """
 
     ev_slot: np.ndarray        # (E,) slots of the gain evaluations
     ev_user: np.ndarray        # (E,) users
     ev_role: np.ndarray        # (E,) roles ("sic" | "nsic" | "oma")
+    pair_slot: np.ndarray      # (P,) served (slot, user) pairs
+    pair_user: np.ndarray      # (P,)
     d_ev: np.ndarray           # (D,) evaluation index of each direct rate term
     d_user: np.ndarray         # (D,)
-    d_p: np.ndarray            # (D,) powers (W)
+    d_pair: np.ndarray         # (D,) pair index of the term's power
     i_ev_nsic: np.ndarray      # (I,) evaluation index of u^nsic of the non-SIC user
     i_ev_sic: np.ndarray       # (I,) evaluation index of u^sic of the SIC partner
     i_user: np.ndarray         # (I,)
-    i_p: np.ndarray            # (I,) non-SIC user's power (W)
-    i_pint: np.ndarray         # (I,) SIC user's power (W)
+    i_pair: np.ndarray         # (I,) pair index of the non-SIC user's power
+    i_spair: np.ndarray        # (I,) pair index of the SIC partner's power (interference)
+
+    def power_vector(self, power_w: np.ndarray) -> np.ndarray:
+        """Powers (P,) of the served pairs from an (N, K) array (W)."""
+        return np.asarray(power_w, dtype=float)[self.pair_slot, self.pair_user]
+
+    def power_matrix(self, pv: np.ndarray, n: int, k: int) -> np.ndarray:
+        """(N, K) power array (W) from the pair powers (P,); zero elsewhere."""
+        out = np.zeros((n, k))
+        out[self.pair_slot, self.pair_user] = pv
+        return out
 
 
 def _check_inputs(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike,
@@ -364,12 +397,15 @@ def _check_inputs(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike,
     return sch, p, t
 
 
-def _build_terms(schedule: np.ndarray, power_w: np.ndarray) -> _Terms:
+def _build_terms(schedule: np.ndarray, power_w: np.ndarray, include_zero: bool) -> _Terms:
+    """Gain evaluations and rate terms of a schedule; terms whose power is zero are left
+    out unless ``include_zero`` (powers optimized)."""
     n_idx = np.arange(schedule.shape[0])
     s0, s1 = schedule[:, 0], schedule[:, 1]
     oma = (s0 >= 0) & (s0 == s1)
     nomas = (s0 >= 0) & (s0 != s1)
     ev: dict[tuple[int, int, str], int] = {}
+    pairs: dict[tuple[int, int], int] = {}
 
     def ev_index(slot: int, user: int, role: str) -> int:
         key = (int(slot), int(user), role)
@@ -377,32 +413,36 @@ def _build_terms(schedule: np.ndarray, power_w: np.ndarray) -> _Terms:
             ev[key] = len(ev)
         return ev[key]
 
-    d_ev, d_user, d_p = [], [], []
+    for slot in n_idx[s0 >= 0]:
+        for user in {int(s0[slot]), int(s1[slot])}:
+            pairs[(int(slot), user)] = len(pairs)
+    d_ev, d_user, d_pair = [], [], []
     for role, mask in (("oma", oma), ("sic", nomas)):
         for slot in n_idx[mask]:
             user = s0[slot]
-            if power_w[slot, user] > 0:
+            if include_zero or power_w[slot, user] > 0:
                 d_ev.append(ev_index(slot, user, role))
                 d_user.append(user)
-                d_p.append(power_w[slot, user])
-    i_n, i_s, i_user, i_p, i_pint = [], [], [], [], []
+                d_pair.append(pairs[(int(slot), int(user))])
+    i_n, i_s, i_user, i_pair, i_spair = [], [], [], [], []
     for slot in n_idx[nomas]:
         k_sic, k_ns = s0[slot], s1[slot]
-        if power_w[slot, k_ns] > 0:
+        if include_zero or power_w[slot, k_ns] > 0:
             i_n.append(ev_index(slot, k_ns, "nsic"))
             i_s.append(ev_index(slot, k_sic, "sic"))
             i_user.append(k_ns)
-            i_p.append(power_w[slot, k_ns])
-            i_pint.append(power_w[slot, k_sic])
+            i_pair.append(pairs[(int(slot), int(k_ns))])
+            i_spair.append(pairs[(int(slot), int(k_sic))])
     keys = list(ev)
+    pkeys = list(pairs)
     as_int = lambda x: np.asarray(x, dtype=int)  # noqa: E731
-    as_float = lambda x: np.asarray(x, dtype=float)  # noqa: E731
     return _Terms(
         ev_slot=as_int([kk[0] for kk in keys]), ev_user=as_int([kk[1] for kk in keys]),
         ev_role=np.asarray([kk[2] for kk in keys], dtype=object),
-        d_ev=as_int(d_ev), d_user=as_int(d_user), d_p=as_float(d_p),
+        pair_slot=as_int([kk[0] for kk in pkeys]), pair_user=as_int([kk[1] for kk in pkeys]),
+        d_ev=as_int(d_ev), d_user=as_int(d_user), d_pair=as_int(d_pair),
         i_ev_nsic=as_int(i_n), i_ev_sic=as_int(i_s), i_user=as_int(i_user),
-        i_p=as_float(i_p), i_pint=as_float(i_pint))
+        i_pair=as_int(i_pair), i_spair=as_int(i_spair))
 
 
 def _role_groups(terms: _Terms) -> dict[str, np.ndarray]:
@@ -429,6 +469,8 @@ class _Eval:
     """True values at one trajectory."""
 
     fly_w: float
+    comm_w: float              # (1/N) sum of the powers (W)
+    pv: np.ndarray             # (P,) pair powers (W)
     u: np.ndarray              # (E,) inverse gains
     valid: bool                # every u > 0 and finite
     d_rate: np.ndarray         # (D,)
@@ -436,9 +478,13 @@ class _Eval:
     avg: np.ndarray            # (K,)
     shortfall: float
 
+    def total_w(self, comm_weight: float) -> float:
+        """Flight power plus weighted communication power (W)."""
+        return self.fly_w + comm_weight * self.comm_w
+
 
 def _evaluate(scenario: Scenario, terms: _Terms, groups: dict[str, np.ndarray],
-              provider: Any, traj: np.ndarray) -> _Eval:
+              provider: Any, traj: np.ndarray, pv: np.ndarray) -> _Eval:
     u = np.empty(len(terms.ev_slot))
     for role, idx in groups.items():
         u[idx] = provider.inv_gain(traj[terms.ev_slot[idx]], terms.ev_user[idx], role)
@@ -446,16 +492,17 @@ def _evaluate(scenario: Scenario, terms: _Terms, groups: dict[str, np.ndarray],
     s2 = scenario.noise_w
     with np.errstate(divide="ignore", invalid="ignore"):
         uu = np.where(u > 0, u, np.nan)
-        d_rate = noma.rate_direct_bps_hz(terms.d_p, 1.0 / uu[terms.d_ev], s2)
+        d_rate = noma.rate_direct_bps_hz(pv[terms.d_pair], 1.0 / uu[terms.d_ev], s2)
         ui = np.maximum(uu[terms.i_ev_nsic], uu[terms.i_ev_sic])
-        i_rate = noma.rate_interfered_bps_hz(terms.i_p, terms.i_pint, 1.0 / ui, s2)
+        i_rate = noma.rate_interfered_bps_hz(pv[terms.i_pair], pv[terms.i_spair], 1.0 / ui, s2)
     k, n = scenario.K, scenario.N
     tot = np.bincount(terms.d_user, weights=d_rate, minlength=k) \
         + np.bincount(terms.i_user, weights=i_rate, minlength=k)
     avg = tot / n
     shortfall = float(np.sum(np.maximum(scenario.rmin - avg, 0.0))) if valid else math.inf
     fly = flight.average_power(scenario, traj)
-    return _Eval(fly, u, valid, d_rate, i_rate, avg, shortfall)
+    comm = float(np.sum(pv)) / n
+    return _Eval(fly, comm, pv.copy(), u, valid, d_rate, i_rate, avg, shortfall)
 
 
 def _rates_table(scenario: Scenario, terms: _Terms, ev: _Eval) -> np.ndarray:
@@ -536,9 +583,12 @@ class _Model:
 
     def __init__(self, scenario: Scenario, terms: _Terms, groups: dict[str, np.ndarray],
                  provider: Any, settings: TrajectorySettings,
-                 bigm_box_m: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+                 bigm_box_m: tuple[np.ndarray, np.ndarray] | None = None,
+                 p_unit_w: float = 1.0, joint: bool = False) -> None:
         self.scenario, self.terms, self.groups = scenario, terms, groups
         self.bigm_box_m = bigm_box_m
+        self.p_unit = float(p_unit_w)
+        self.joint = joint
         self.settings = settings
         n, k, tau = scenario.N, scenario.K, scenario.tau_s
         self.n_int = n - 2
@@ -602,31 +652,36 @@ class _Model:
             if n_ev:
                 Tsel = self.T[:, terms.ev_slot.tolist()]
                 dT = Tsel - self.t_lin
-                u_til = self.h_lin + ca.sum1(self.g_lin * Tsel) \
-                    + 0.5 * self.kappa * ca.sum1(dT * dT)
+                self.u_lin = self.h_lin + ca.sum1(self.g_lin * Tsel)
+                u_til = self.u_lin + 0.5 * self.kappa * ca.sum1(dT * dT)
             else:
-                u_til = ca.MX(1, 0)
+                self.u_lin = u_til = ca.MX(1, 0)
         else:
             u_til = self._bigm(provider, n_ev)
         self.u_til = u_til
-        # rate tangents: direct r = r0 + w (u~ - 1)
         nd, ni = len(terms.d_ev), len(terms.i_ev_nsic)
-        self.r0_d = opti.parameter(1, nd)
-        self.w_d = opti.parameter(1, nd)
-        self.r0_i = opti.parameter(1, ni)
-        self.w_i = opti.parameter(1, ni)
-        self.rho_n = opti.parameter(1, ni)
-        self.rho_s = opti.parameter(1, ni)
-        tot = ca.MX.zeros(k, 1)
-        if nd:
-            r_d = self.r0_d + self.w_d * (u_til[:, terms.d_ev.tolist()] - 1)
-            tot = tot + ca.mtimes(_selection(terms.d_user, k), r_d.T)
         self.omega = None
         if ni:
+            # epigraph of the non-SIC user's max(u^nsic, u^sic), normalized by u_j
             self.omega = opti.variable(1, ni)
+            self.rho_n = opti.parameter(1, ni)
+            self.rho_s = opti.parameter(1, ni)
             opti.subject_to(self.omega >= self.rho_n * u_til[:, terms.i_ev_nsic.tolist()])
             opti.subject_to(self.omega >= self.rho_s * u_til[:, terms.i_ev_sic.tolist()])
-            r_i = self.r0_i + self.w_i * (self.omega - 1)
+        if self.joint:
+            r_d, r_i = self._joint_rates(nd, ni, n)
+        else:
+            # rate tangents in u at u_j (data_rate_lower_bound): r = r0 + w (u~ - 1)
+            self.r0_d = opti.parameter(1, nd)
+            self.w_d = opti.parameter(1, nd)
+            self.r0_i = opti.parameter(1, ni)
+            self.w_i = opti.parameter(1, ni)
+            r_d = self.r0_d + self.w_d * (u_til[:, terms.d_ev.tolist()] - 1) if nd else None
+            r_i = self.r0_i + self.w_i * (self.omega - 1) if ni else None
+        tot = ca.MX.zeros(k, 1)
+        if nd:
+            tot = tot + ca.mtimes(_selection(terms.d_user, k), r_d.T)
+        if ni:
             tot = tot + ca.mtimes(_selection(terms.i_user, k), r_i.T)
         self.s = opti.variable(k, 1)
         self.s_ub = opti.parameter(k, 1)
@@ -635,9 +690,70 @@ class _Model:
         opti.subject_to(tot / n + self.s >= ca.DM(self.rmin))
         self.w_pen = opti.parameter()
         self.merit = self.fly_sum / (n - 1) + self.w_pen * ca.sum1(self.s)
+        if self.joint:
+            self.merit = self.merit + (settings.comm_weight * self.p_unit / n) * ca.sum2(self.xp)
         opti.minimize(self.obj_factor * (self.merit + self.penalty))
         self._solver_opts(warm=False)
         self.solved_once = False
+
+    # -------------------------------------------------------------- joint powers
+    def _joint_rates(self, nd: int, ni: int, n: int) -> tuple[Any, Any]:
+        """Concave lower bounds of the rates in (t, p) (``optimize_power``).
+
+        Direct: log2(1 + p / (s2 u)) = log2(s2 u + p) - log2(s2 u)
+        >= log2(s2 u_j u~_lin + p) - log2(s2 u_j) - (u~ - 1) / ln 2, using the affine
+        model (a lower bound of the convex one) inside the increasing log and the tangent
+        of the convex -log2(u). Interfered: log2(p' + p_s + s2 u) - log2(p_s + s2 u), the
+        first term with the active affine model, the second by its tangent plane in
+        (p_s, u). Powers in units of ``p_unit`` (x = p / p_unit).
+        """
+        opti, terms, sc = self.opti, self.terms, self.scenario
+        n_pairs = len(terms.pair_slot)
+        self.xp = opti.variable(1, n_pairs)
+        opti.subject_to(opti.bounded(0, self.xp, np.inf))                           # C3
+        slots = np.unique(terms.pair_slot)
+        row = np.searchsorted(slots, terms.pair_slot)
+        a_peak = ca.DM(ca.Sparsity.triplet(len(slots), n_pairs, row.tolist(),
+                                           list(range(n_pairs))), 1.0)
+        opti.subject_to(ca.mtimes(a_peak, self.xp.T) <= sc.p_peak_w / self.p_unit)  # C4
+        if len(terms.ev_slot):
+            opti.subject_to(self.u_lin >= _U_LIN_FLOOR)
+        ln2 = math.log(2.0)
+        r_d = r_i = None
+        if nd:
+            self.a_d = opti.parameter(1, nd)          # p_unit / (s2 u_j)
+            u_lin_d = self.u_lin[:, terms.d_ev.tolist()]
+            u_d = self.u_til[:, terms.d_ev.tolist()]
+            r_d = ca.log(u_lin_d + self.a_d * self.xp[:, terms.d_pair.tolist()]) / ln2 \
+                - (u_d - 1) / ln2
+        if ni:
+            self.gam = opti.parameter(1, ni)          # s2 u_j / p_unit
+            self.xs_j = opti.parameter(1, ni)         # SIC partner's power at the point
+            self.mu_n = opti.parameter(1, ni)         # weights of the active affine model
+            self.mu_s = opti.parameter(1, ni)
+            ell = self.mu_n * self.u_lin[:, terms.i_ev_nsic.tolist()] \
+                + self.mu_s * self.u_lin[:, terms.i_ev_sic.tolist()]
+            x_ns = self.xp[:, terms.i_pair.tolist()]
+            x_s = self.xp[:, terms.i_spair.tolist()]
+            den = self.xs_j + self.gam
+            r_i = ca.log(x_ns + x_s + self.gam * ell) / ln2 - ca.log(den) / ln2 \
+                - ((x_s - self.xs_j) + self.gam * (self.omega - 1)) / (den * ln2)
+        return r_d, r_i
+
+    def _set_joint_point(self, ev: _Eval) -> None:
+        opti, terms, s2 = self.opti, self.terms, self.scenario.noise_w
+        u, pv = ev.u, ev.pv
+        if len(terms.d_ev):
+            opti.set_value(self.a_d, (self.p_unit / (s2 * u[terms.d_ev]))[None, :])
+        if len(terms.i_ev_nsic):
+            un, us = u[terms.i_ev_nsic], u[terms.i_ev_sic]
+            ui = np.maximum(un, us)
+            act_n = un >= us
+            opti.set_value(self.gam, (s2 * ui / self.p_unit)[None, :])
+            opti.set_value(self.xs_j, (pv[terms.i_spair] / self.p_unit)[None, :])
+            opti.set_value(self.mu_n, np.where(act_n, un / ui, 0.0)[None, :])
+            opti.set_value(self.mu_s, np.where(act_n, 0.0, us / ui)[None, :])
+        opti.set_initial(self.xp, (pv / self.p_unit)[None, :])
 
     # -------------------------------------------------------------- big-M network
     def _bigm(self, provider: Any, n_ev: int) -> ca.MX:
@@ -771,17 +887,23 @@ class _Model:
             opti.set_value(self.kappa, kap[None, :])
         for part in self.bigm_parts:
             opti.set_value(part["inv_uj"], (1.0 / u[part["idx"]])[None, :])
-        ud = u[terms.d_ev]
-        opti.set_value(self.r0_d, ev.d_rate[None, :])
-        opti.set_value(self.w_d, (rate_direct_slope(terms.d_p, ud, s2) * ud)[None, :])
+        pv = ev.pv
         if len(terms.i_ev_nsic):
             un, us = u[terms.i_ev_nsic], u[terms.i_ev_sic]
             ui = np.maximum(un, us)
-            opti.set_value(self.r0_i, ev.i_rate[None, :])
-            opti.set_value(self.w_i, (rate_interfered_slope(terms.i_p, terms.i_pint, ui, s2)
-                                      * ui)[None, :])
             opti.set_value(self.rho_n, (un / ui)[None, :])
             opti.set_value(self.rho_s, (us / ui)[None, :])
+        if self.joint:
+            self._set_joint_point(ev)
+        else:
+            ud = u[terms.d_ev]
+            opti.set_value(self.r0_d, ev.d_rate[None, :])
+            opti.set_value(self.w_d, (rate_direct_slope(pv[terms.d_pair], ud, s2)
+                                      * ud)[None, :])
+            if len(terms.i_ev_nsic):
+                opti.set_value(self.r0_i, ev.i_rate[None, :])
+                opti.set_value(self.w_i, (rate_interfered_slope(
+                    pv[terms.i_pair], pv[terms.i_spair], ui, s2) * ui)[None, :])
         if self.V is not None:
             opti.set_initial(self.V, np.diff(traj, axis=0).T / sc.tau_s)
         if self.dir_h is not None:
@@ -840,6 +962,9 @@ class _Model:
             traj[1:-1, 2] = self.settings.fixed_altitude_m
         out["trajectory_m"] = traj
         out["model_merit_w"] = float(sol.value(self.merit))
+        if self.joint:
+            out["pv"] = self.p_unit * np.maximum(
+                np.atleast_1d(np.asarray(sol.value(self.xp), dtype=float)).reshape(-1), 0.0)
         out["model_shortfall_bps_hz"] = float(np.sum(sol.value(self.s)))
         if self.bigm_parts:
             out["a_free"], out["a_model"] = [], []
@@ -868,7 +993,8 @@ def _bigm_report(model: _Model, out: dict[str, Any], scenario: Scenario, terms: 
                  rho: float) -> dict[str, Any]:
     a_all = [a for part in out.get("a_free", []) for a in part if a is not None]
     a_cat = np.concatenate(a_all) if a_all else np.zeros(0)
-    frac = float(np.mean(np.minimum(a_cat, 1.0 - a_cat) > _FRACTIONAL_TOL)) if a_cat.size else 0.0
+    dist = np.minimum(a_cat, 1.0 - a_cat) if a_cat.size else np.zeros(1)
+    frac = float(np.mean(dist > _FRACTIONAL_TOL)) if a_cat.size else 0.0
     err, rel = 0.0, 0.0
     traj = out["trajectory_m"]
     for part, u_mod in zip(model.bigm_parts, out.get("u_model", []), strict=True):
@@ -883,6 +1009,7 @@ def _bigm_report(model: _Model, out: dict[str, Any], scenario: Scenario, terms: 
                   for part in model.bigm_parts for lay in part["layers"])
     return {"rho": rho, "n_indicators": n_ind, "n_fixed_neurons": n_fixed,
             "fractional_fraction": frac, "indicators_binary": frac == 0.0,
+            "max_fractionality": float(np.max(dist)),
             "max_model_error": err, "max_model_rel_error": rel}
 
 
@@ -913,13 +1040,14 @@ def _trust_box(scenario: Scenario, terms: _Terms, traj: np.ndarray,
     return lo, hi
 
 
-def _acceptable(cur: _Eval, ev: _Eval, elastic: bool, rtol: float) -> bool:
+def _acceptable(cur: _Eval, ev: _Eval, elastic: bool, rtol: float, cw: float) -> bool:
     """Acceptance on true values: while C5 is violated, reduce the shortfall (or keep it
-    and lower the power); once it holds, keep C5 and lower the power."""
+    and lower the power); once it holds, keep C5 and lower the power (flight plus
+    ``cw`` times communication)."""
     if elastic:
         return ev.shortfall < cur.shortfall - 1e-12 or (
-            ev.shortfall <= cur.shortfall and ev.fly_w < cur.fly_w)
-    return ev.shortfall <= rtol and ev.fly_w < cur.fly_w
+            ev.shortfall <= cur.shortfall and ev.total_w(cw) < cur.total_w(cw))
+    return ev.shortfall <= rtol and ev.total_w(cw) < cur.total_w(cw)
 
 
 def _secant_curvature(kappa: np.ndarray, u_j: np.ndarray, du_dt: np.ndarray,
@@ -938,6 +1066,18 @@ def _secant_curvature(kappa: np.ndarray, u_j: np.ndarray, du_dt: np.ndarray,
     ok = (d2 > 1e-12) & np.isfinite(u_c) & (u_c > 0)
     out = kappa.copy()
     out[ok] = np.maximum(2.0 * err[ok] / d2[ok], 0.0)
+    return out
+
+
+def _bigm_summary(returned: dict[str, Any] | None,
+                  last: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The big-M report of the solve whose solution was returned (else of the last solve),
+    with the last solve's report under ``last_solve``."""
+    if last is None:
+        return None
+    out = dict(returned if returned is not None else last)
+    out["returned_is_model_solution"] = returned is not None
+    out["last_solve"] = dict(last)
     return out
 
 
@@ -977,10 +1117,19 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
             raise ValueError(f"fixed_altitude_m: the input trajectory is not at {fixed} m")
         traj = traj.copy()
         traj[:, 2] = fixed
-    terms = _build_terms(sch, p)
+    joint = settings.optimize_power
+    if joint and np.max(np.sum(p, axis=1)) > scenario.p_peak_w * (1 + 1e-9):
+        raise ValueError(f"power_w: a slot's total power {np.max(np.sum(p, axis=1)):.4g} W "
+                         f"exceeds p_peak_w = {scenario.p_peak_w:.4g} W (C4); optimize_power "
+                         "needs a feasible start")
+    terms = _build_terms(sch, p, include_zero=joint)
+    joint = joint and len(terms.pair_slot) > 0      # nothing to optimize when all idle
     groups = _role_groups(terms)
-    cur = _evaluate(scenario, terms, groups, provider, traj)
+    cur = _evaluate(scenario, terms, groups, provider, traj, terms.power_vector(p))
     init_fly = cur.fly_w
+    cw = settings.comm_weight if joint else 0.0
+    p_pos = p[p > 0]
+    p_unit = float(np.mean(p_pos)) if p_pos.size else scenario.noise_w
     history: list[dict[str, Any]] = []
     rtol = settings.rate_tol_bps_hz
     if not cur.valid:
@@ -991,11 +1140,12 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
         raise ValueError(f"init_trajectory_m: violates the flight constraints C10-C14: {viol}")
 
     status, message = "solved", ""
-    bigm_info: dict[str, Any] | None = None
+    bigm_last: dict[str, Any] | None = None        # report of the last big-M solve
+    bigm_returned: dict[str, Any] | None = None    # ... of the solve that gave the result
     if scenario.N >= 3:
         box = (_trust_box(scenario, terms, traj, settings.trust_radius_m)
                if settings.formulation == "bigm" and settings.bigm_bounds == "trust" else None)
-        model = _Model(scenario, terms, groups, provider, settings, box)
+        model = _Model(scenario, terms, groups, provider, settings, box, p_unit, joint)
         delta = settings.trust_radius_m
         a_model = None
         kappa = np.zeros(len(terms.ev_slot))
@@ -1020,7 +1170,7 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
                     cur.u[idx] = u_r
             if it > 1 and settings.formulation == "bigm" and settings.bigm_bounds == "trust":
                 model = _Model(scenario, terms, groups, provider, settings,
-                               _trust_box(scenario, terms, traj, delta))
+                               _trust_box(scenario, terms, traj, delta), p_unit, joint)
             model.set_point(traj, cur, du_dt, kappa if settings.curvature else None, delta,
                             elastic, w)
             rho_it = settings.bigm_rho
@@ -1038,13 +1188,13 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
                 "model_merit_w": out["model_merit_w"],
                 "fly_power_before_w": cur.fly_w, "shortfall_before_bps_hz": cur.shortfall}
             if model.bigm_parts:
-                bigm_info = _bigm_report(model, out, scenario, terms, rho_it)
-                entry["bigm"] = dict(bigm_info)
-                bigm_info["returned_is_model_solution"] = False
+                bigm_last = _bigm_report(model, out, scenario, terms, rho_it)
+                entry["bigm"] = dict(bigm_last)
             cand = out["trajectory_m"]
             if not out["ok"] or not _flyable(scenario, cand, fixed):
                 fails += 1
-                entry.update({"accepted": False, "alpha": 0.0, "objective_w": cur.fly_w,
+                entry.update({"accepted": False, "alpha": 0.0,
+                              "objective_w": cur.total_w(cw),
                               "fly_power_w": cur.fly_w, "shortfall_bps_hz": cur.shortfall,
                               "wall_time_s": time.perf_counter() - t_it})
                 history.append(entry)
@@ -1057,39 +1207,41 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
                 delta = max(settings.trust_radius_min_m, delta * settings.trust_shrink)
                 continue
             fails = 0
-            merit_cur = cur.fly_w + (w * cur.shortfall if elastic else 0.0)
+            merit_cur = cur.total_w(cw) + (w * cur.shortfall if elastic else 0.0)
             predicted = merit_cur - out["model_merit_w"]
             step = cand - traj
             step_inf = float(np.max(np.abs(step)))
+            p_step = (out["pv"] - cur.pv) if joint else np.zeros_like(cur.pv)
             accepted, alpha, new = False, 0.0, None
             for a in settings.backtrack:
                 trial = cand if a == 1.0 else traj + a * step
-                ev = _evaluate(scenario, terms, groups, provider, trial)
+                ev = _evaluate(scenario, terms, groups, provider, trial, cur.pv + a * p_step)
                 if a == 1.0 and du_dt is not None:
                     kappa = _secant_curvature(kappa, cur.u, du_dt, ev.u,
                                               step[terms.ev_slot])
-                if ev.valid and _acceptable(cur, ev, elastic, rtol):
+                if ev.valid and _acceptable(cur, ev, elastic, rtol, cw):
                     accepted, alpha, new = True, a, (trial, ev)
                     break
             entry.update({"accepted": accepted, "alpha": alpha, "step_inf_m": step_inf,
                           "predicted_decrease_w": predicted})
             converged = False
             inside = step_inf < 0.99 * delta       # the trust region did not bind
-            small = predicted <= settings.tol * cur.fly_w
+            small = predicted <= settings.tol * cur.total_w(cw)
             if accepted:
                 trial, ev = new
-                merit_new = ev.fly_w + (w * ev.shortfall if elastic else 0.0)
+                merit_new = ev.total_w(cw) + (w * ev.shortfall if elastic else 0.0)
                 ratio = (merit_cur - merit_new) / predicted if predicted > 0 else 0.0
-                rel_change = abs(cur.fly_w - ev.fly_w) / max(ev.fly_w, 1e-12)
+                rel_change = abs(cur.total_w(cw) - ev.total_w(cw)) / max(ev.total_w(cw), 1e-12)
                 traj, cur = trial, ev
                 if alpha == 1.0:
                     a_model = out.get("a_model")
-                    if bigm_info is not None:
-                        bigm_info["returned_is_model_solution"] = True
+                    if model.bigm_parts:
+                        bigm_returned = dict(bigm_last)
                     if ratio > 0.5 and not inside:
                         delta = min(settings.trust_radius_max_m, delta * settings.trust_expand)
                 else:
                     a_model = None
+                    bigm_returned = None          # the result is not a model solution
                     delta = max(settings.trust_radius_min_m, alpha * step_inf)
                 entry["ratio"] = ratio
                 converged = not elastic and cur.shortfall <= rtol and (
@@ -1100,8 +1252,8 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
                     delta = settings.trust_shrink * max(min(delta, step_inf), 1e-12)
                 converged = not elastic and small
             first_kappa = False
-            entry.update({"objective_w": cur.fly_w, "fly_power_w": cur.fly_w,
-                          "shortfall_bps_hz": cur.shortfall,
+            entry.update({"objective_w": cur.total_w(cw), "fly_power_w": cur.fly_w,
+                          "comm_power_w": cur.comm_w, "shortfall_bps_hz": cur.shortfall,
                           "wall_time_s": time.perf_counter() - t_it})
             history.append(entry)
             if converged and rho_it < settings.bigm_rho:
@@ -1128,4 +1280,5 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
         rates_bps_hz=_rates_table(scenario, terms, cur), avg_rates_bps_hz=cur.avg.copy(),
         rate_shortfall_bps_hz=float(cur.shortfall), status=status, message=message,
         history=history, wall_time_s=time.perf_counter() - t_start, init_fly_power_w=init_fly,
-        bigm=bigm_info)
+        power_w=terms.power_matrix(cur.pv, scenario.N, scenario.K) if joint else p.copy(),
+        comm_power_w=float(cur.comm_w), bigm=_bigm_summary(bigm_returned, bigm_last))

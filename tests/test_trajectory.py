@@ -306,3 +306,33 @@ def test_bigm_matches_the_forward_pass_and_the_affine_formulation() -> None:
     assert tight.bigm["indicators_binary"]
     assert np.all(true_avg_rates(sc, sched, p, prov, tight.trajectory_m) >= sc.rmin - 1e-6)
     assert tight.fly_power_w < flight.average_power(sc, init)
+
+
+# ---------------------------------------------------------------------- joint powers
+def test_optimize_power_trades_comm_power_for_flight_power() -> None:
+    sc = Scenario(N=30, users_m=USERS2)
+    prov = gains.ExactGains(sc)
+    init = bumped(sc)
+    sched, p = noma_powers(sc, init, prov, 1.0)       # C5 tight: the minimal-power design
+    fixed = solve_trajectory(sc, sched, p, prov, init)
+    joint = solve_trajectory(sc, sched, p, prov, init, TrajectorySettings(optimize_power=True))
+    assert joint.status == "solved", joint.message
+    pw = joint.power_w
+    assert pw.shape == (sc.N, sc.K)
+    served = np.zeros_like(pw, dtype=bool)
+    served[np.arange(sc.N), sched[:, 0]] = True
+    served[np.arange(sc.N), sched[:, 1]] = True
+    assert np.all(pw[~served] == 0.0) and np.all(pw >= 0.0)                    # C3
+    assert np.all(pw.sum(axis=1) <= sc.p_peak_w * (1 + 1e-9))                   # C4
+    assert np.all(true_avg_rates(sc, sched, pw, prov, joint.trajectory_m) >= sc.rmin - 1e-6)
+    assert_flyable(sc, joint.trajectory_m)
+    assert joint.comm_power_w == pytest.approx(pw.sum() / sc.N, rel=1e-12)
+    total_fixed = fixed.fly_power_w + p.sum() / sc.N
+    total_joint = joint.fly_power_w + joint.comm_power_w
+    assert total_joint < total_fixed - 0.1
+    assert joint.fly_power_w < fixed.fly_power_w - 0.1   # the fixed powers held it back
+    np.testing.assert_array_equal(fixed.power_w, p)
+    with pytest.raises(ValueError, match=r"^optimize_power"):
+        TrajectorySettings(optimize_power=True, formulation="bigm")
+    with pytest.raises(ValueError, match=r"^power_w"):     # C4 violated by the start
+        solve_trajectory(sc, sched, p * 1e4, prov, init, TrajectorySettings(optimize_power=True))
