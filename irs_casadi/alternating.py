@@ -162,11 +162,13 @@ def project_flight_constraints(scenario: Scenario, trajectory_m: np.ndarray,
     """
     n = scenario.N
     tau = scenario.tau_s
+    ref_np = np.asarray(trajectory_m, dtype=float)
     opti = ca.Opti()
     x = opti.variable(n, 3)
-    ref = ca.DM(trajectory_m)
+    v = opti.variable(n - 1, 3)      # C9 as linear equalities keeps C13 well scaled
+    ref = ca.DM(ref_np)
     scale = max(float(np.max(scenario.tmax - scenario.tmin)), 1.0)
-    opti.minimize(ca.sumsqr((x - ref) / scale))
+    opti.minimize(ca.sumsqr((x - ref) / scale) / n)
     opti.subject_to(x[0, :] == ca.DM(scenario.t0_m).T)
     opti.subject_to(x[n - 1, :] == ca.DM(scenario.tF_m).T)
     lo = ca.repmat(ca.DM(scenario.tmin).T, n, 1)
@@ -174,12 +176,13 @@ def project_flight_constraints(scenario: Scenario, trajectory_m: np.ndarray,
     opti.subject_to(opti.bounded(lo, x, hi))
     if fixed_altitude_m is not None:
         opti.subject_to(x[:, 2] == fixed_altitude_m)
-    v = (x[1:, :] - x[:-1, :]) / tau
-    opti.subject_to(ca.sum2(v**2) <= scenario.vmax_mps**2)
+    opti.subject_to(ca.vec(x[1:, :] - x[:-1, :] - tau * v) / scale == 0)
+    opti.subject_to(ca.sum2(v**2) / scenario.vmax_mps**2 <= 1)
     if n >= 3:
         dv = v[1:, :] - v[:-1, :]
-        opti.subject_to(ca.sum2(dv**2) <= (scenario.amax_mps2 * tau) ** 2)
+        opti.subject_to(ca.sum2(dv**2) / (scenario.amax_mps2 * tau) ** 2 <= 1)
     opti.set_initial(x, ref)
+    opti.set_initial(v, np.diff(ref_np, axis=0) / tau)
     opti.solver("ipopt", {"print_time": False},
                 {"print_level": 0, "sb": "yes", "max_iter": 3000, "tol": 1e-9})
     try:
@@ -214,7 +217,10 @@ class AlternatingSettings:
     """Settings of Algorithm 3 and of its two subproblems."""
 
     scheduling: SchedulingSettings = field(default_factory=SchedulingSettings)
-    trajectory: TrajectorySettings = field(default_factory=TrajectorySettings)
+    #: SP2 re-optimizes the powers of the fixed schedule by default (docs/deviations.md);
+    #: ``TrajectorySettings(optimize_power=False)`` is the paper's SP2 (powers fixed).
+    trajectory: TrajectorySettings = field(
+        default_factory=lambda: TrajectorySettings(optimize_power=True))
     stopping: StoppingRule = field(default_factory=default_stopping)
     optimize_trajectory: bool = True
 

@@ -37,6 +37,9 @@ CASES: dict[str, dict[str, Any]] = {
     "st_k3": {"scenario": {"N": 30}, "scheme": "st", "options": {}},
     "ps_k3_1mhz_exact": {"scenario": {"N": 30, "bandwidth_hz": 1e6, "rmin_bps_hz": 0.05},
                          "scheme": "ps", "options": {"gain": "exact", "max_iter": 5}},
+    "ps_k2_fixed_power": {"scenario": {"N": 30, "users_m": [[300, 150, 0], [50, 400, 0]]},
+                          "scheme": "ps", "options": {"gain": "exact", "max_iter": 5,
+                                                      "sp2_power": "fixed"}},
 }
 REALIZATIONS = 300
 TRAJECTORY_STRIDE = 3
@@ -52,7 +55,8 @@ def solve_case(case: Mapping[str, Any]) -> Any:
                 | alternating.MaxIterations(opts.get("max_iter", 10)))
     options = schemes.RunOptions(
         formulation=opts.get("formulation", "affine"), gain=opts.get("gain", "surrogate"),
-        alternating=alternating.AlternatingSettings(stopping=stopping))
+        alternating=alternating.AlternatingSettings(stopping=stopping),
+        sp2_power=opts.get("sp2_power", "joint"))
     result = schemes.run_scheme(Scenario().replace(**case["scenario"]), case["scheme"], options)
     if result.solver.get("status") == "solved":
         cert = evaluation.certify(result, n_real=REALIZATIONS, seed=0)
@@ -115,8 +119,9 @@ def compare(reference: Mapping[str, Any], obs: Mapping[str, Any]) -> list[str]:
             err = np.abs(g - w)
             if np.any(err > tol):
                 i = int(np.argmax(err - tol))
+                tol_i = np.ravel(tol)[i % tol.size]
                 failures.append(f"{key}: |{g.ravel()[i]:.6g} - {w.ravel()[i]:.6g}| = "
-                                f"{err.ravel()[i]:.3g} > tolerance {np.ravel(tol)[i % tol.size]:.3g}")
+                                f"{err.ravel()[i]:.3g} > tolerance {tol_i:.3g}")
         elif got != want:
             failures.append(f"{key}: expected {want!r}, got {got!r}")
     return failures

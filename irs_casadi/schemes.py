@@ -70,6 +70,10 @@ SCHEMES: dict[str, Scheme] = {
 
 GAIN_SOURCES = ("surrogate", "exact")
 FORMULATIONS = ("affine", "bigm")
+SP2_POWER = ("joint", "fixed")
+#: the big-M formulation builds ~300 indicators per scheduled (slot, user): beyond this
+#: N it does not fit the machine (docs/performance.md).
+BIGM_MAX_N = 60
 
 
 def get_scheme(name: str) -> Scheme:
@@ -91,10 +95,14 @@ class RunOptions:
     alternating: alternating.AlternatingSettings = dataclasses.field(
         default_factory=alternating.AlternatingSettings)
     save_phases: bool = False
+    sp2_power: str = "joint"
 
     def __post_init__(self) -> None:
+        if self.sp2_power not in SP2_POWER:
+            raise ValueError(f"sp2_power: must be one of {SP2_POWER}, got {self.sp2_power!r}")
         if self.formulation not in FORMULATIONS:
-            raise ValueError(f"formulation: must be one of {FORMULATIONS}, got {self.formulation!r}")
+            raise ValueError(f"formulation: must be one of {FORMULATIONS}, "
+                             f"got {self.formulation!r}")
         if self.gain not in GAIN_SOURCES:
             raise ValueError(f"gain: must be one of {GAIN_SOURCES}, got {self.gain!r}")
 
@@ -118,12 +126,19 @@ def run_scheme(base: Scenario, scheme_name: str = "ps", options: RunOptions | No
     options = options or RunOptions()
     scheme = get_scheme(scheme_name)
     scenario = scheme.scenario(base)
+    if options.formulation == "bigm" and scenario.N > BIGM_MAX_N:
+        raise ValueError(f"formulation: bigm builds ~300 indicators per scheduled slot and "
+                         f"is limited to N <= {BIGM_MAX_N} (got N = {scenario.N})")
     t0 = time.perf_counter()
     sched_settings = dataclasses.replace(options.alternating.scheduling,
                                          allow_noma=scheme.allow_noma)
+    joint = options.sp2_power == "joint" and options.formulation == "affine"
     traj_settings = dataclasses.replace(options.alternating.trajectory,
                                         formulation=options.formulation,
-                                        fixed_altitude_m=scheme.fixed_altitude_m)
+                                        fixed_altitude_m=scheme.fixed_altitude_m,
+                                        optimize_power=joint)
+    if options.formulation == "bigm":
+        traj_settings = dataclasses.replace(traj_settings, bigm_bounds="trust")
     alt_settings = dataclasses.replace(options.alternating, scheduling=sched_settings,
                                        trajectory=traj_settings,
                                        optimize_trajectory=scheme.optimize_trajectory)
@@ -176,6 +191,8 @@ def build_result(scheme: Scheme, scenario: Scenario, options: RunOptions,
         settings={
             "scheme": scheme.name, "scheme_description": scheme.description,
             "formulation": options.formulation if scheme.optimize_trajectory else None,
+            "sp2_power": (("joint" if options.formulation == "affine" else "fixed")
+                          if options.sp2_power == "joint" else "fixed"),
             "gain": ("pcsi" if scheme.perfect_csi else options.gain)
             if scheme.optimize_trajectory else None,
             "sp1_gain": "pcsi" if scheme.perfect_csi else "exact",

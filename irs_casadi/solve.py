@@ -33,6 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheme", default="ps", help="ps | oma | ni | cfa | pcsi | st")
     p.add_argument("--formulation", default="affine", help="affine (default) | bigm")
     p.add_argument("--gain", default="surrogate", help="surrogate (default) | exact")
+    p.add_argument("--sp2-power", default="joint",
+                   help="joint (default: SP2 also re-optimizes the powers of the fixed "
+                        "schedule) | fixed (the paper's SP2)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default out/<scheme>)")
     p.add_argument("--max-iter", type=int, default=10, help="outer iterations (I_3,max)")
     p.add_argument("--rel-tol", type=float, default=1e-4, help="outer relative-change tolerance")
@@ -108,7 +111,7 @@ def _run(args: argparse.Namespace) -> int:
             formulation=args.formulation, gain=args.gain, models_dir=args.models,
             allow_model_mismatch=args.allow_model_mismatch,
             alternating=alternating.AlternatingSettings(stopping=stopping),
-            save_phases=args.phases)
+            save_phases=args.phases, sp2_power=args.sp2_power)
         schemes.get_scheme(args.scheme)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -116,7 +119,8 @@ def _run(args: argparse.Namespace) -> int:
 
     out = args.out if args.out is not None else Path("out") / args.scheme
     if not args.quiet:
-        print(f"scheme {args.scheme}, formulation {args.formulation}, gain {args.gain}: "
+        print(f"scheme {args.scheme}, formulation {args.formulation}, gain {args.gain}, "
+              f"SP2 power {args.sp2_power}: "
               f"K = {scenario.K}, N = {scenario.N}, T = {scenario.T_s:g} s", flush=True)
 
     def progress(entry: dict[str, Any]) -> None:
@@ -128,6 +132,9 @@ def _run(args: argparse.Namespace) -> int:
     except ValueError as exc:  # e.g. no surrogate for this scenario
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except RuntimeError as exc:  # e.g. the initial-trajectory projection failed
+        print(f"solver failure: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
 
     status = result.solver.get("status")
     if status == "infeasible":

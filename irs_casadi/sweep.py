@@ -83,7 +83,7 @@ class RunSpec:
 OPTION_DEFAULTS: dict[str, Any] = {
     "formulation": "affine", "gain": "surrogate", "max_iter": 10, "rel_tol": 1e-4,
     "time_budget_s": None, "realizations": 1000, "seed": 0, "models_dir": None,
-    "allow_model_mismatch": False, "certify": True,
+    "allow_model_mismatch": False, "certify": True, "sp2_power": "joint",
 }
 
 
@@ -158,7 +158,8 @@ def _execute(spec: RunSpec, opts: dict[str, Any], run_dir: Path, record: RunReco
         options = schemes.RunOptions(
             formulation=opts["formulation"], gain=opts["gain"], models_dir=opts["models_dir"],
             allow_model_mismatch=opts["allow_model_mismatch"],
-            alternating=alternating.AlternatingSettings(stopping=stopping))
+            alternating=alternating.AlternatingSettings(stopping=stopping),
+            sp2_power=opts["sp2_power"])
         result = schemes.run_scheme(scenario, spec.scheme, options)
         record.status = str(result.solver.get("status"))
         record.message = str(result.solver.get("message", ""))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -24,9 +26,9 @@ def test_stopping_rules_compose_and_name_themselves():
     budget = alternating.MaxIterations(10) | alternating.TimeBudget(5.0)
     assert budget.reason([1.0, 0.5], 4.9) is None
     assert "time budget" in budget.reason([1.0, 0.5], 5.1)
-    with pytest.raises(ValueError, match="^tol"):
+    with pytest.raises(ValueError, match=r"^tol"):
         alternating.RelativeChange(0.0)
-    with pytest.raises(ValueError, match="^n"):
+    with pytest.raises(ValueError, match=r"^n"):
         alternating.MaxIterations(0)
 
 
@@ -69,7 +71,7 @@ def test_alternating_objective_monotone_and_above_bound():
     assert out.status == "solved", out.message
     accepted = [h["objective"]["total_w"] for h in out.history if h.get("accepted")]
     assert len(accepted) >= 2
-    assert all(b <= a + 1e-12 for a, b in zip(accepted, accepted[1:]))
+    assert all(b <= a + 1e-12 for a, b in itertools.pairwise(accepted))
     assert out.objective_w["fly_w"] >= flight.lower_bound_w(s) * (1 - 1e-9)
     # the optimizer improves on the detour through all users
     assert accepted[-1] < accepted[0]

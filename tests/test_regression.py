@@ -17,7 +17,7 @@ REF_DIR = Path(__file__).parent / "reference"
 REFS = sorted(REF_DIR.glob("*.json"))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def solved(name: str) -> dict:
     ref = regression.load_reference(REF_DIR / f"{name}.json")
     return regression.observed(regression.solve_case(ref["spec"]))
