@@ -198,7 +198,11 @@ def initial_trajectory(scenario: Scenario, altitude_m: float = 100.0,
                        fixed_altitude_m: float | None = None) -> np.ndarray:
     """The paper's initial trajectory: piecewise linear at ``altitude_m`` through all users
     between the start and the final point, constant speed, then projected onto the
-    flight constraints (so the first SP2 starts from a flyable trajectory)."""
+    flight constraints (so the first SP2 starts from a flyable trajectory).
+
+    If the tour is too long to fly within T at 90 % of V_max, it is blended towards the
+    straight start-to-end line until it is not (docs/deviations.md).
+    """
     alt = min(max(altitude_m, scenario.tmin[2]), scenario.tmax[2])
     order = visiting_order(scenario)
     pts = [np.asarray(scenario.t0_m)]
@@ -208,6 +212,19 @@ def initial_trajectory(scenario: Scenario, altitude_m: float = 100.0,
     poly = polyline_trajectory(scenario, np.vstack(pts))
     if fixed_altitude_m is not None:
         poly[:, 2] = fixed_altitude_m
+    # When T is too short to fly through every user, pull the polyline towards the
+    # straight line (which is flyable whenever the endpoints are reachable at all).
+    straight = straight_trajectory(scenario)
+    if fixed_altitude_m is not None:
+        straight[:, 2] = fixed_altitude_m
+    for lam in np.linspace(1.0, 0.0, 11):
+        cand = straight + lam * (poly - straight)
+        speed = np.linalg.norm(np.diff(cand, axis=0), axis=1) / scenario.tau_s
+        if np.max(speed) <= 0.9 * scenario.vmax_mps:
+            poly = cand
+            break
+    else:
+        poly = straight
     return project_flight_constraints(scenario, poly, fixed_altitude_m)
 
 

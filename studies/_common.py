@@ -8,6 +8,7 @@ dict into PNGs. ``--from DATA`` redraws from a saved ``data.json`` without solvi
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -82,8 +83,12 @@ def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[s
 def run(specs: Sequence[sweep.RunSpec], args: argparse.Namespace) -> list[sweep.RunRecord]:
     """Execute specs with the executor the CLI asked for (cached by input hash)."""
     executor = "dask" if args.dask else ("serial" if args.serial else "process")
-    return sweep.run_sweep(specs, args.cache, executor=executor, workers=args.workers,
-                           dask_address=args.dask)
+    records = sweep.run_sweep(specs, args.cache, executor=executor, workers=args.workers,
+                              dask_address=args.dask)
+    # A cached record carries the tags of whichever spec first computed it (another
+    # study, or a duplicate spec here): give each record the tags of *this* spec.
+    return [dataclasses.replace(rec, spec={**rec.spec, "tags": dict(spec.tags)})
+            for rec, spec in zip(records, specs, strict=True)]
 
 
 def gain_for(overrides: dict[str, Any]) -> str:
@@ -123,19 +128,64 @@ def run_summary(rec: sweep.RunRecord) -> dict[str, Any]:
     return out
 
 
-def run_arrays(res: Result) -> dict[str, Any]:
-    """The arrays a figure needs from a Result (to redraw without the cache)."""
-    return {"scheme": res.scheme, "scenario": res.scenario, "objective": res.objective,
-            "trajectory_m": res.trajectory_m.tolist(), "schedule": res.schedule.tolist(),
-            "power_w": res.power_w.tolist(), "rate_bps_hz": res.rate_bps_hz.tolist(),
-            "history": res.history}
+ARRAY_FIELDS = ("trajectory_m", "schedule", "power_w", "rate_bps_hz")
+
+
+def _sig(a: np.ndarray, digits: int) -> list[Any]:
+    """``a`` as nested lists rounded to ``digits`` significant digits (small JSON)."""
+    a = np.asarray(a, dtype=float)
+    return np.vectorize(lambda v: float(f"{v:.{digits}g}"), otypes=[float])(a).tolist() \
+        if a.size else a.tolist()
+
+
+def compact_history(history: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The outer-iteration objective trace of a history (what convergence figures need)."""
+    out = []
+    for h in history:
+        obj = h.get("objective")
+        if not isinstance(obj, dict):
+            continue
+        out.append({"iteration": h.get("iteration"), "accepted": h.get("accepted"),
+                    "objective": {k: obj.get(k) for k in ("total_w", "comm_w", "fly_w")}})
+    return out
+
+
+def run_arrays(res: Result, fields: Sequence[str] = ARRAY_FIELDS,
+               digits: int = 7) -> dict[str, Any]:
+    """The arrays a figure needs from a Result (to redraw without the cache).
+
+    Only ``fields`` are stored, rounded to ``digits`` significant digits (the trajectory
+    to the millimetre), and the history reduced to its outer objective trace: committed
+    data stays small. ``result_from_arrays`` fills what was left out.
+    """
+    unknown = set(fields) - set(ARRAY_FIELDS)
+    if unknown:
+        raise ValueError(f"fields: unknown array {sorted(unknown)[0]!r}")
+    out: dict[str, Any] = {"scheme": res.scheme, "scenario": res.scenario,
+                           "objective": res.objective,
+                           "history": compact_history(res.history)}
+    if "trajectory_m" in fields:
+        out["trajectory_m"] = np.round(res.trajectory_m, 3).tolist()
+    if "schedule" in fields:
+        out["schedule"] = res.schedule.tolist()
+    for f in ("power_w", "rate_bps_hz"):
+        if f in fields:
+            out[f] = _sig(getattr(res, f), digits)
+    return out
 
 
 def result_from_arrays(d: dict[str, Any]) -> Result:
-    """Rebuild a (certificate-less) Result from ``run_arrays`` output."""
-    return Result.from_arrays(d["scheme"], Scenario.from_dict(d["scenario"]),
-                              np.asarray(d["trajectory_m"]), np.asarray(d["schedule"]),
-                              np.asarray(d["power_w"]), np.asarray(d["rate_bps_hz"]),
+    """Rebuild a (certificate-less) Result from ``run_arrays`` output (an absent
+    schedule is all idle, absent powers and rates are zero)."""
+    scen = Scenario.from_dict(d["scenario"])
+    traj = np.asarray(d["trajectory_m"], dtype=float)
+    n = traj.shape[0]
+    sched = np.asarray(d["schedule"], dtype=int) if "schedule" in d \
+        else np.full((n, 2), -1, dtype=int)
+    zeros = np.zeros((n, scen.K))
+    power = np.asarray(d["power_w"], dtype=float) if "power_w" in d else zeros
+    rate = np.asarray(d["rate_bps_hz"], dtype=float) if "rate_bps_hz" in d else zeros
+    return Result.from_arrays(d["scheme"], scen, traj, sched, power, rate,
                               d["objective"], history=d.get("history", []))
 
 
@@ -158,6 +208,7 @@ def save_data(data: dict[str, Any], path: Path) -> None:
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
     with os.fdopen(fd, "w") as fh:
         json.dump(_clean(data), fh, separators=(",", ":"), allow_nan=False)
+    os.chmod(tmp, 0o644)   # mkstemp makes 0600; data is meant to be shared
     os.replace(tmp, path)
 
 
@@ -183,6 +234,18 @@ def figure(ncols: int = 1, nrows: int = 1, size: tuple[float, float] = (6.0, 4.0
     kw = {"projection": projection} if projection else {}
     axes = [fig.add_subplot(nrows, ncols, i + 1, **kw) for i in range(nrows * ncols)]
     return fig, axes[0] if len(axes) == 1 else axes
+
+
+def break_gaps(ax: Any, dt: float) -> None:
+    """Break every line of ``ax`` where consecutive x values are more than 1.5 dt apart
+    (a user not served for a while is a gap, not a straight segment)."""
+    for line in ax.get_lines():
+        x, y = np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
+        if x.size < 2:
+            continue
+        cut = np.nonzero(np.diff(x) > 1.5 * dt)[0] + 1
+        if cut.size:
+            line.set_data(np.insert(x, cut, np.nan), np.insert(y, cut, np.nan))
 
 
 def save_png(fig: Any, path: Path) -> Path:
@@ -217,16 +280,36 @@ def power_vs_x(args: argparse.Namespace, x_key: str, xs: Sequence[Any],
     return {"x_key": x_key, "rows": rows}
 
 
-def draw_power_vs_x(data: dict[str, Any], out: Path, fname: str, x_label: str) -> list[Path]:
-    """Total, communication and flight power against the swept value."""
+def draw_power_vs_x(data: dict[str, Any], out: Path, fname: str, x_label: str,
+                    log_x: bool = False) -> list[Path]:
+    """Total, communication (log scale) and flight power against the swept value.
+
+    Runs that did not solve are not drawn; they are listed under the total panel
+    (e.g. "infeasible: ST at 4, 5").
+    """
     from irs_casadi import plotting
 
     rows = [r for r in data["rows"] if r["status"] == "solved"]
-    fig, axes = figure(ncols=3, size=(5.0, 4.0))
+    failed: dict[str, list[str]] = {}
+    for r in data["rows"]:
+        if r["status"] != "solved":
+            failed.setdefault(f"{r['status']}: {r['group']}", []).append(f"{r['x']:g}")
+    fig, axes = figure(ncols=3, size=(5.0, 4.2))
+    titles = {"total_w": "average total power", "comm_w": "communication power",
+              "fly_w": "flight power"}
     for ax, key in zip(axes, ("total_w", "comm_w", "fly_w"), strict=True):
         if rows:
             plotting.plot_power_vs_x(rows, ax, x_key="x", y_key=key, group_key="group",
-                                     x_label=x_label)
-        ax.set_title({"total_w": "average total power", "comm_w": "communication power",
-                      "fly_w": "flight power"}[key])
+                                     x_label=x_label, y_label=f"{titles[key]} (W)")
+            if key == "comm_w" and all((r.get(key) or 0) > 0 for r in rows):
+                ax.set_yscale("log")
+            else:
+                ax.ticklabel_format(axis="y", useOffset=False, style="plain")
+        if log_x:
+            ax.set_xscale("log")
+        ax.set_title(titles[key])
+    if failed:
+        note = "; ".join(f"{k} at {', '.join(v)}" for k, v in failed.items())
+        axes[0].text(0.0, -0.22, note, transform=axes[0].transAxes, fontsize=8,
+                     va="top", color="tab:red")
     return [save_png(fig, out / fname)]

@@ -36,8 +36,13 @@ def draw(data: dict[str, Any], out: Path) -> list[Path]:
     axes = axes if isinstance(axes, list) else [axes]
     ncol = max(len(runs), 1)
     for i, r in enumerate(runs):
-        plotting.plot_power_rate_vs_slot(_common.result_from_arrays(r["arrays"]),
-                                         axes[i], axes[ncol + i])
+        res = _common.result_from_arrays(r["arrays"])
+        plotting.plot_power_rate_vs_slot(res, axes[i], axes[ncol + i])
+        for ax in (axes[i], axes[ncol + i]):
+            _common.break_gaps(ax, res.scenario_obj().tau_s)
+            ax.set_title(f"{ax.get_title().split(' (')[0]} ({r['scheme'].upper()}, "
+                         f"T = {res.scenario_obj().T_s:g} s)")
+        axes[i].set_ylabel("transmit power (W)")
     return [_common.save_png(fig, out / "comm_power_rate.png")]
 
 

@@ -51,21 +51,48 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
     for rec, label in zip(records, labels, strict=True):
         res = _common.result_of(rec)
         runs.append({**_common.run_summary(rec), "label": label,
-                     "history": res.history if res is not None else []})
+                     "history": _common.compact_history(res.history) if res is not None
+                     else []})
     return {"study": NAME, "quick": bool(args.quick), "runs": runs}
 
 
+def _excess(history: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The history with total_w replaced by its (positive) excess over the final
+    accepted value; the final point itself (excess 0) is left out."""
+    acc = [h for h in history if h.get("accepted") is not False]
+    final = acc[-1]["objective"]["total_w"] if acc else 0.0
+    return [{**h, "objective": {"total_w": h["objective"]["total_w"] - final}}
+            for h in history if h["objective"]["total_w"] - final > 0]   # log scale
+
+
 def draw(data: dict[str, Any], out: Path) -> list[Path]:
-    """Two PNGs: schemes (Fig. convergence) and K = 1..10 (Fig. converge_diff_k)."""
+    """Two PNGs: schemes (Fig. convergence) and K = 1..10 (Fig. converge_diff_k); each
+    with the total power (left) and its excess over the final value, log scale (right)."""
+    from matplotlib.ticker import MaxNLocator
+
     paths = []
     for study, fname, title in (("schemes", "convergence.png", "PS and baselines"),
                                 ("users", "converge_diff_k.png", "PS, different K")):
         runs = [r for r in data["runs"] if r["tags"].get("study") == study and r["history"]]
-        fig, ax = _common.figure()
+        fig, (ax, ax_ex) = _common.figure(ncols=2, size=(6.0, 4.5))
         if runs:
             plotting.plot_convergence({r["label"]: r["history"] for r in runs}, ax)
+            plotting.plot_convergence({r["label"]: _excess(r["history"]) for r in runs},
+                                      ax_ex)
+            ax_ex.set_yscale("log")
         ax.set_title(f"convergence: {title}")
         ax.set_ylabel("average total power (W)")
+        ax_ex.set_title("excess over the final value")
+        ax_ex.set_ylabel("total power - final (W)")
+        for a in (ax, ax_ex):
+            a.xaxis.set_major_locator(MaxNLocator(integer=True))
+        if ax_ex.get_legend():
+            ax_ex.get_legend().remove()
+        failed = [f"{r['label']} ({r['status']})" for r in data["runs"]
+                  if r["tags"].get("study") == study and r["status"] != "solved"]
+        if failed:
+            ax.text(0.0, -0.16, "not drawn: " + ", ".join(failed), transform=ax.transAxes,
+                    fontsize=8, va="top", color="tab:red")
         paths.append(_common.save_png(fig, out / fname))
     return paths
 

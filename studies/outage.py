@@ -38,14 +38,24 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def draw(data: dict[str, Any], out: Path) -> list[Path]:
-    """One panel per scheme: outage of every served user against time."""
+    """One panel per scheme: outage of every served user against time, on a common
+    scale, with the tolerated eps and the 95 % Monte-Carlo band around it."""
     runs = [r for r in data["runs"] if "per_slot" in r]
-    fig, axes = _common.figure(ncols=max(len(runs), 1))
+    fig, axes = _common.figure(ncols=max(len(runs), 1), size=(5.5, 4.0))
     axes = axes if isinstance(axes, list) else [axes]
-    for ax, r in zip(axes, runs, strict=False):
-        tab = np.array([[np.nan if v is None else v for v in row] for row in r["per_slot"]])
+    tables = [np.array([[np.nan if v is None else v for v in row] for row in r["per_slot"]],
+                       dtype=float) for r in runs]
+    top = max((float(np.nanmax(t)) for t in tables if np.any(~np.isnan(t))), default=0.05)
+    for ax, r, tab in zip(axes, runs, tables, strict=False):
         plotting.plot_outage_vs_slot({r["scheme"].upper(): tab}, ax, eps=r["eps"],
                                      dt_s=r["tau_s"])
+        half = 1.96 * np.sqrt(r["eps"] * (1 - r["eps"]) / r["n_real"])
+        ax.axhspan(r["eps"] - half, r["eps"] + half, color="0.85", zorder=0,
+                   label=f"95 % MC band ({r['n_real']} draws)")
+        ax.set_ylim(0.0, 1.1 * max(top, r["eps"] + half))
+        pooled = ", ".join(f"{p:.4f}" for p in r["pooled"])
+        ax.set_title(f"{r['scheme'].upper()}: pooled outage per GU {pooled}", fontsize=10)
+        ax.legend(fontsize=7, loc="upper right", ncol=2)
     return [_common.save_png(fig, out / "outage.png")]
 
 

@@ -27,8 +27,11 @@ PARAMS: dict[str, dict[str, Any]] = {
     "duration": {"label": "duration T (s)", "full": [30.0, 50.0, 75.0, 100.0, 150.0],
                  "quick": [40.0, 80.0],
                  "overrides": lambda t: {"T_s": t}},
-    "bandwidth": {"label": "noise bandwidth (Hz)", "full": [1.0, 1e2, 1e4, 1e5, 1e6],
-                  "quick": [1.0, 1e6],
+    # noise power grows with the bandwidth: at T = 50 s, R_min = 3 the peak power
+    # (36 dBm) stops sufficing between 1e3 and 1e4 Hz (infeasible points are kept)
+    "bandwidth": {"label": "noise bandwidth (Hz)",
+                  "full": [1.0, 10.0, 1e2, 3e2, 1e3, 3e3, 1e4, 1e6],
+                  "quick": [1.0, 1e2],
                   "overrides": lambda b: {"bandwidth_hz": b}},
     "alpha_rg": {"label": "IRS-GU path-loss exponent", "full": [2.0, 2.4, 2.8, 3.2, 3.6],
                  "quick": [2.0, 3.6],
@@ -49,7 +52,7 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
     def overrides(v: Any) -> dict[str, Any]:
         ov = dict(spec["overrides"](v))
         t_s = ov.get("T_s", 50.0)
-        ov["N"] = 40 if args.quick else int(round(10 * t_s))   # tau = 0.1 s (Table II)
+        ov["N"] = 40 if args.quick else round(10 * t_s)   # tau = 0.1 s (Table II)
         return ov
 
     data = _common.power_vs_x(args, args.param, values, overrides, schemes)
@@ -62,7 +65,8 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
 
 def draw(data: dict[str, Any], out: Path) -> list[Path]:
     """Power against the parameter."""
-    return _common.draw_power_vs_x(data, out, f"sensitivity_{data['param']}.png", data["label"])
+    return _common.draw_power_vs_x(data, out, f"sensitivity_{data['param']}.png", data["label"],
+                                   log_x=data["param"] in ("bandwidth", "eps"))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -32,7 +32,7 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
         res = _common.result_of(rec)
         entry = _common.run_summary(rec)
         if res is not None:
-            entry["arrays"] = _common.run_arrays(res)
+            entry["arrays"] = _common.run_arrays(res, fields=("trajectory_m",))
         runs.append(entry)
     return {"study": NAME, "quick": bool(args.quick), "runs": runs}
 
@@ -52,6 +52,8 @@ def draw(data: dict[str, Any], out: Path) -> list[Path]:
                 fn([_common.result_from_arrays(r["arrays"]) for r in runs], ax,
                    labels=[r["scheme"].upper() for r in runs])
             ax.set_title(f"T = {t_s:g} s")
+            if runs and proj == "3d":   # keep the legend off the axes box
+                ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(-0.15, 1.0))
         paths.append(_common.save_png(fig, out / fname))
     return paths
 

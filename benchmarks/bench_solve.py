@@ -1,0 +1,91 @@
+"""Benchmark of the whole optimizer (Algorithm 3): wall time and outer iterations.
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_solve.py [--quick] [--skip-bigm]
+
+Rows:
+- the default run (K = 3, T = 50 s, N = 500, surrogate, affine, joint SP2 power);
+- N = 1000, T = 100 s;
+- growth with N: N = 250/500/1000/2000 at T = 50 s;
+- the surrogate's cost: the default scenario with --gain exact (objective, certified
+  Monte-Carlo outage);
+- formulations on a small scenario where big-M fits (N = 10, 20; K = 3; SP2 powers fixed
+  for both, as the paper's SP2): affine vs bigm objectives.
+Targets (issue 4): default <= 60 s, N = 1000 <= 120 s, close to linear growth,
+<= 10 outer iterations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+from irs_casadi import alternating, evaluation, schemes  # noqa: E402
+from irs_casadi.scenario import Scenario  # noqa: E402
+
+
+def run(scenario: Scenario, scheme: str = "ps", gain: str = "surrogate",
+        formulation: str = "affine", sp2_power: str = "joint", certify: bool = False,
+        n_real: int = 1000) -> dict:
+    """Solve once; return time, iterations, objective (and certificate figures)."""
+    opts = schemes.RunOptions(formulation=formulation, gain=gain, sp2_power=sp2_power,
+                              alternating=alternating.AlternatingSettings())
+    t0 = time.perf_counter()
+    res = schemes.run_scheme(scenario, scheme, opts)
+    wall = time.perf_counter() - t0
+    out = {"wall_s": wall, "status": res.solver["status"],
+           "outer": sum(1 for h in res.history if h.get("accepted")) - 1,
+           "total_w": res.objective["total_w"], "comm_w": res.objective["comm_w"],
+           "fly_w": res.objective["fly_w"], "bound_w": res.solver["lower_bound_fly_w"]}
+    if certify:
+        cert = evaluation.certify(res, n_real=n_real, seed=0)
+        mc = cert.check("C6-C8 outage, MC pooled")
+        out.update({"cert_ok": cert.ok, "mc_pooled_max": mc.value if mc else float("nan")})
+    return out
+
+
+def fmt(label: str, r: dict) -> str:
+    """One table row."""
+    extra = ""
+    if "cert_ok" in r:
+        extra = f" | {r['cert_ok']} | {r['mc_pooled_max']:.5f}"
+    return (f"| {label} | {r['wall_s']:.1f} | {r['outer']} | {r['total_w']:.4f} | "
+            f"{r['comm_w']:.3g} | {r['fly_w']:.4f} | {r['bound_w']:.4f} | {r['status']}{extra} |")
+
+
+def main() -> None:
+    """Print the benchmark tables."""
+    p = argparse.ArgumentParser()
+    p.add_argument("--quick", action="store_true", help="skip N = 2000 and N = 1000, T = 100")
+    p.add_argument("--skip-bigm", action="store_true")
+    args = p.parse_args()
+    head = ("| case | wall [s] | outer iters | total [W] | comm [W] | fly [W] | fly bound [W] "
+            "| status |")
+    print(head)
+    print("|---|---|---|---|---|---|---|---|")
+    print(fmt("default (N=500, T=50 s)", run(Scenario())), flush=True)
+    if not args.quick:
+        print(fmt("N=1000, T=100 s", run(Scenario(N=1000, T_s=100.0))), flush=True)
+    for n in ([250, 500, 1000] if args.quick else [250, 500, 1000, 2000]):
+        print(fmt(f"N={n}, T=50 s", run(Scenario(N=n))), flush=True)
+
+    print("\n| gain (default scenario) | wall [s] | outer iters | total [W] | comm [W] | fly [W] "
+          "| fly bound [W] | status | certified | MC pooled outage (max user) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for gain in ("surrogate", "exact"):
+        print(fmt(gain, run(Scenario(), gain=gain, certify=True)), flush=True)
+
+    if not args.skip_bigm:
+        print("\n| formulation (K=3, SP2 powers fixed) | wall [s] | outer iters | total [W] | "
+              "comm [W] | fly [W] | fly bound [W] | status |")
+        print("|---|---|---|---|---|---|---|---|")
+        for n in (10, 20):
+            for form in ("affine", "bigm"):
+                r = run(Scenario(N=n), formulation=form, sp2_power="fixed")
+                print(fmt(f"N={n}, {form}", r), flush=True)
+
+
+if __name__ == "__main__":
+    main()
