@@ -83,3 +83,47 @@ def test_ctrl_c_writes_nothing(tmp_path):
     assert proc.returncode == 130, err
     assert "nothing written" in err
     assert not (tmp_path / "o" / "result.json").exists()
+
+
+from irs_casadi import evaluation as _evaluation  # noqa: E402
+
+_REAL_CERTIFY = _evaluation.certify
+
+
+def _failing_certificate(result, n_real=1000, seed=0):
+    import dataclasses
+
+    cert = _REAL_CERTIFY(result, n_real=50, seed=seed)
+    checks = list(cert.checks)
+    checks[0] = dataclasses.replace(checks[0], passed=False)   # plant a failed check
+    return dataclasses.replace(cert, checks=tuple(checks) if isinstance(cert.checks, tuple)
+                               else checks)
+
+
+def test_certificate_failure_exits_4(tmp_path, monkeypatch, capsys):
+    from irs_casadi import evaluation, solve
+
+    monkeypatch.setattr(evaluation, "certify", _failing_certificate)
+    rc = solve.main([*SMALL, "--gain", "exact", "--out", str(tmp_path / "o"), "--quiet",
+                     "--max-iter", "1", "--no-plot"])
+    assert rc == 4
+    assert "certificate FAILED" in capsys.readouterr().err
+
+
+def test_solver_failure_exits_4(tmp_path, monkeypatch, capsys):
+    from irs_casadi import schemes, solve
+
+    real = schemes.run_scheme
+
+    def broken(*args, **kwargs):
+        res = real(*args, **kwargs)
+        res.solver["status"] = "solver_failure"
+        res.solver["message"] = "subproblem 2: planted failure"
+        return res
+
+    monkeypatch.setattr(schemes, "run_scheme", broken)
+    rc = solve.main([*SMALL, "--gain", "exact", "--out", str(tmp_path / "o"), "--quiet",
+                     "--max-iter", "1"])
+    assert rc == 4
+    assert "planted failure" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "result.json").exists()

@@ -2,8 +2,9 @@
 runs (solved, or infeasible where the study documents it), the PNGs are drawn, and
 ``--from DATA`` redraws without solving (an empty cache and a run_sweep that raises).
 
-The cheapest studies run in the default suite (about a minute together, sharing one
-run cache); the others are marked slow (``pytest -m slow tests/test_studies.py``).
+Every quick study is in the default suite: together they take about 35 s on the
+2-core dev machine (N = 40, one shared run cache, serial executor). The full-size
+runs (the paper's N = 500 / 1000) are the studies' default CLI, not tests.
 """
 
 from __future__ import annotations
@@ -68,7 +69,6 @@ def statuses(data: dict[str, Any], key: str = "runs") -> list[str]:
     return [r["status"] for r in data[key]]
 
 
-# --------------------------------------------------------------------- default suite
 def test_trajectories_quick(tmp_path: Path, cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "trajectories"
     data = run_quick("trajectories", out, cache)
@@ -132,8 +132,6 @@ def test_sensitivity_bandwidth_quick(tmp_path: Path, cache: Path,
     check_redraw("sensitivity", out, tmp_path, monkeypatch, png, "--param", "bandwidth")
 
 
-# ------------------------------------------------------------------------ slow tests
-@pytest.mark.slow
 def test_convergence_quick(tmp_path: Path, cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "convergence"
     data = run_quick("convergence", out, cache)
@@ -151,7 +149,6 @@ def test_convergence_quick(tmp_path: Path, cache: Path, monkeypatch: pytest.Monk
     check_redraw("convergence", out, tmp_path, monkeypatch, pngs)
 
 
-@pytest.mark.slow
 def test_rmin_quick(tmp_path: Path, cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "rmin"
     data = run_quick("rmin", out, cache)
@@ -164,7 +161,6 @@ def test_rmin_quick(tmp_path: Path, cache: Path, monkeypatch: pytest.MonkeyPatch
     check_redraw("rmin", out, tmp_path, monkeypatch, ["rmin.png"])
 
 
-@pytest.mark.slow
 def test_number_of_users_quick(tmp_path: Path, cache: Path,
                                monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "nou"
@@ -176,7 +172,6 @@ def test_number_of_users_quick(tmp_path: Path, cache: Path,
     check_redraw("number_of_users", out, tmp_path, monkeypatch, ["number_of_users.png"])
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("param, n_values", [("irs_size", 2), ("eps", 2), ("duration", 2),
                                               ("alpha_rg", 2)])
 def test_sensitivity_quick(param: str, n_values: int, tmp_path: Path, cache: Path,
