@@ -27,36 +27,40 @@ from irs_casadi import _math
 from irs_casadi.scenario import Scenario, UavParams
 
 
+def blade_parasite_power_w(uav: UavParams, speed_mps: Any) -> Any:
+    """Blade-profile plus parasite power P_o (1 + 3V^2/U_tip^2) + 0.5 d_0 rho s A V^3 (W).
+
+    Common to both models; NumPy or CasADi.
+    """
+    v = speed_mps
+    return (uav.blade_profile_power_w * (1.0 + 3.0 * v * v / uav.tip_speed_mps**2)
+            + uav.parasite_coeff * v * v * v)
+
+
+def induced_power_w(uav: UavParams, speed_mps: Any, model: str = "paper") -> Any:
+    """Induced power (W) at horizontal speed V (m/s): P_i v_0 / V ("paper") or
+    P_i (sqrt(1 + V^4/(4 v_0^4)) - V^2/(2 v_0^2))^(1/2) ("full"); NumPy or CasADi."""
+    v = speed_mps
+    if model == "paper":
+        return uav.induced_power_w * uav.induced_velocity_mps / v
+    if model == "full":
+        v0 = uav.induced_velocity_mps
+        x = v * v / (2.0 * v0 * v0)
+        return uav.induced_power_w * _math.sqrt(_math.sqrt(1.0 + x * x) - x)
+    raise ValueError(f"flight_model: must be 'paper' or 'full', got {model!r}")
+
+
 def horizontal_power_w(uav: UavParams, speed_mps: Any, model: str = "paper") -> Any:
     """Horizontal flight power P_h(V) (W) at horizontal speed V (m/s); NumPy or CasADi.
 
-    Parameters
-    ----------
-    uav : Table I parameters.
-    speed_mps : array (...) or CasADi expression, horizontal speed |v_h| >= 0 (m/s).
-    model : "paper" (P_i v_0 / V, diverges at V = 0: the caller keeps V > 0) or "full".
-
-    Returns
-    -------
-    P_h of the same shape/type (W).
+    ``model="paper"`` diverges at V = 0 (the caller keeps V > 0).
     """
-    v = speed_mps
-    blade = uav.blade_profile_power_w * (1.0 + 3.0 * v * v / uav.tip_speed_mps**2)
-    parasite = uav.parasite_coeff * v * v * v
-    if model == "paper":
-        induced = uav.induced_power_w * uav.induced_velocity_mps / v
-    elif model == "full":
-        v0 = uav.induced_velocity_mps
-        x = v * v / (2.0 * v0 * v0)
-        induced = uav.induced_power_w * _math.sqrt(_math.sqrt(1.0 + x * x) - x)
-    else:
-        raise ValueError(f"flight_model: must be 'paper' or 'full', got {model!r}")
-    return blade + induced + parasite
+    return blade_parasite_power_w(uav, speed_mps) + induced_power_w(uav, speed_mps, model)
 
 
 def induced_power_paper_w(uav: UavParams, nu_mps: Any) -> Any:
     """P_i v_0 / nu, the induced term of the paper's model with the slack nu (C21, C22)."""
-    return uav.induced_power_w * uav.induced_velocity_mps / nu_mps
+    return induced_power_w(uav, nu_mps, "paper")
 
 
 def power_w(scenario: Scenario, v_mps: ArrayLike, model: str | None = None) -> np.ndarray:

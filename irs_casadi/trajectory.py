@@ -548,23 +548,7 @@ def _flyable(scenario: Scenario, traj: np.ndarray, fixed_alt: float | None) -> b
     return all(viol[key] <= scale[key] for key in viol)
 
 
-# ---------------------------------------------------------------------- flight-power split
-def _blade_parasite_w(uav: Any, speed_mps: Any) -> Any:
-    """Blade-profile plus parasite power B(V) = P_h(V) - induced (W), NumPy or CasADi.
-
-    Written as the difference of ``flight`` formulas (no second copy of the model).
-    """
-    return (flight.horizontal_power_w(uav, speed_mps, "paper")
-            - flight.induced_power_paper_w(uav, speed_mps))
-
-
-def _induced_w(uav: Any, speed_mps: Any, model: str) -> Any:
-    """Induced power I(V) of a flight model (W): decreasing and convex in V > 0."""
-    if model == "paper":
-        return flight.induced_power_paper_w(uav, speed_mps)
-    return flight.horizontal_power_w(uav, speed_mps, model) - _blade_parasite_w(uav, speed_mps)
-
-
+# ---------------------------------------------------------------------- directions
 def _unit_directions(scenario: Scenario, traj: np.ndarray) -> np.ndarray:
     """Unit horizontal directions (2, N-1) of the segment velocities; for a (near-)hovering
     segment the start-to-end direction (or +x)."""
@@ -636,7 +620,8 @@ class _Model:
             self.nu = opti.variable(1, n - 1)
             opti.subject_to(opti.bounded(delta, self.nu, np.inf))                  # C22
             opti.subject_to(self.nu <= ca.sum1(self.dir_h * V[:2, :]))              # C21
-            p_h = _blade_parasite_w(uav, speed) + _induced_w(uav, self.nu, fm)
+            p_h = (flight.blade_parasite_power_w(uav, speed)
+                   + flight.induced_power_w(uav, self.nu, fm))
         else:
             p_h = flight.horizontal_power_w(uav, speed, fm)
         self.fly_sum = ca.sum2(p_h) + uav.weight_n * ca.sum2(V[2, :])
