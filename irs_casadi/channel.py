@@ -282,7 +282,8 @@ def end_to_end_channel(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
     amp_rg = np.sqrt(scenario.beta0 / d_rg**scenario.alpha_rg)[:, None]
     g_rg = irs_gu_los(scenario, u)                                  # (B, M)
     los = np.sum(np.conj(g_rg) * w, axis=-1)[:, None]               # (B, 1)
-    scat = np.einsum("brm,bm->br", np.conj(np.asarray(dh_rg)), w)   # (B, R)
+    # sum_m conj(dh[b, r, m]) w[b, m] as one batched matrix product (B, R)
+    scat = np.conj(np.matmul(np.asarray(dh_rg), np.conj(w)[:, :, None])[..., 0])
     return h + amp_rg * (np.sqrt(kr / (1.0 + kr)) * los + np.sqrt(1.0 / (1.0 + kr)) * scat)
 
 
@@ -359,5 +360,5 @@ def perfect_csi_mean(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
 
 def _cn(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
     """CN(0, 1) samples of a given shape."""
-    z = rng.standard_normal((*shape, 2))
-    return (z[..., 0] + 1j * z[..., 1]) * np.sqrt(0.5)
+    z = rng.standard_normal((*shape, 2))       # same draws as (re, im) pairs
+    return z.view(np.complex128)[..., 0] * np.sqrt(0.5)
