@@ -258,6 +258,7 @@ class AlternatingOutcome:
     message: str
     stop_reason: str
     wall_time_s: float
+    warnings: list[str] = field(default_factory=list)
 
 
 class InfeasibleError(RuntimeError):
@@ -303,6 +304,7 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
     if progress:
         progress(entry)
     objectives = [obj["total_w"]]
+    warnings: list[str] = []
     best = (traj, sp1, obj)
     stop_reason = "trajectory fixed by the scheme"
     status, message = "solved", ""
@@ -327,8 +329,12 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
                 history.append(entry)
                 if progress:
                     progress(entry)
-                status, message = "solver_failure", f"subproblem 2: {sp2.message}"
-                stop_reason = "subproblem 2 failed"
+                note = f"subproblem 2 {sp2.status} at outer iteration {it}: {sp2.message}"
+                if it == 1:   # the optimizer never improved on the initial trajectory
+                    status, message = "solver_failure", note
+                else:         # keep the best accepted iterate, say why the loop stopped
+                    warnings.append(f"{note}; the best accepted iterate is returned")
+                stop_reason = f"subproblem 2 {sp2.status}"
                 break
             new_traj = np.asarray(sp2.trajectory_m, dtype=float)
             new_sp1 = solve_scheduling(scenario, sp1_provider.gain_table(new_traj),
@@ -358,7 +364,7 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
 
     traj, sp1, obj = best
     return AlternatingOutcome(traj, sp1, obj, history, status, message, stop_reason,
-                              time.perf_counter() - t_start)
+                              time.perf_counter() - t_start, warnings)
 
 
 def _sp1_entry(iteration: int, sp1: SchedulingResult, t0: float) -> dict[str, Any]:

@@ -183,6 +183,7 @@ def build_result(scheme: Scheme, scenario: Scenario, options: RunOptions,
         solver={
             "status": outcome.status, "message": outcome.message,
             "stop_reason": outcome.stop_reason, "wall_time_s": wall_time_s,
+            "warnings": list(outcome.warnings),
             "versions": {"irs_casadi": __version__, "casadi": ca.__version__,
                          "numpy": np.__version__, "scipy": scipy.__version__,
                          "python": platform.python_version()},

@@ -153,6 +153,8 @@ def _run(args: argparse.Namespace) -> int:
     print(f"objective: total {obj['total_w']:.6f} W = comm {obj['comm_w']:.6g} W + "
           f"fly {obj['fly_w']:.6f} W (flight lower bound "
           f"{result.solver['lower_bound_fly_w']:.4f} W); stop: {result.solver['stop_reason']}")
+    for w in result.solver.get("warnings", []):
+        print(f"warning: {w}")
     print(cert.summary())
     print(f"wrote {out}/result.json" + ("" if args.no_plot else f" and {out}/trajectory.png")
           + f" in {time.perf_counter() - t0:.1f} s")

@@ -1,7 +1,8 @@
 """Sweeps: a list of (scenario, scheme, options) runs, cached on disk, resumable.
 
 Each run is keyed by a hash of its inputs (scenario parameters, scheme, options, the
-result schema and the package version). A finished run leaves
+result schema, the package version and a fingerprint of the package source and
+shipped models, so a code change never reuses a stale run). A finished run leaves
 ``<cache>/<key>/record.json`` (written last, atomically) next to its ``result.json``;
 an interrupted sweep restarted with the same cache recomputes only runs without a
 record. A failed or infeasible run is recorded as such and does not stop the sweep.
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
+import functools
 import hashlib
 import itertools
 import json
@@ -70,14 +72,30 @@ class RunSpec:
         scen = Scenario().replace(**dict(self.scenario)).to_dict()
         blob = json.dumps({"scenario": scen, "scheme": self.scheme,
                            "options": self.resolved_options(), "schema": RESULT_SCHEMA,
-                           "version": __version__}, sort_keys=True, separators=(",", ":"),
-                          default=str)
+                           "version": __version__, "code": code_fingerprint()},
+                          sort_keys=True, separators=(",", ":"), default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
         return {"scenario": dict(self.scenario), "scheme": self.scheme,
                 "options": dict(self.options), "tags": dict(self.tags)}
+
+
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """Hash of the package's source and shipped model sidecars: a changed optimizer or
+    model never reuses a cached run."""
+    h = hashlib.sha256()
+    pkg = Path(__file__).resolve().parent
+    files = sorted(pkg.glob("*.py"))
+    models = pkg.parent / "models"
+    if models.is_dir():
+        files += sorted(models.glob("*/*.json"))
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 OPTION_DEFAULTS: dict[str, Any] = {

@@ -1184,6 +1184,13 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
                               "wall_time_s": time.perf_counter() - t_it})
                 history.append(entry)
                 if fails >= 2 or delta <= settings.trust_radius_min_m:
+                    if out["ok"]:
+                        # IPOPT solved the model, but its candidate is not flyable within
+                        # tolerance (an acceptable-level solution): no step remains, the
+                        # current iterate stands. A stall of the SCA, not a failure.
+                        stop = (f"no flyable step in SCA iteration {it} "
+                                f"(IPOPT {out['ipopt_status']})")
+                        break
                     status = "solver_failure"
                     message = (f"IPOPT failed in SCA iteration {it}: {out['ipopt_status']} "
                                "(best accepted iterate returned)")

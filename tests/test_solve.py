@@ -127,3 +127,14 @@ def test_solver_failure_exits_4(tmp_path, monkeypatch, capsys):
     assert rc == 4
     assert "planted failure" in capsys.readouterr().err
     assert not (tmp_path / "o" / "result.json").exists()
+
+
+def test_high_rate_default_scenario_solves(tmp_path):
+    # R_min = 4 at N = 500 once ended in "solver failure": an IPOPT acceptable-level step
+    # that was not flyable within tolerance counted as a failure instead of an SCA stall.
+    proc = run_cli(["rmin_bps_hz=4", "--out", "o", "--realizations", "100", "--no-plot"],
+                   tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    data = json.loads((tmp_path / "o" / "result.json").read_text())
+    assert data["certificate"]["ok"] is True
+    assert data["objective"]["total_w"] < 121.7   # the initial detour costs ~158 W
