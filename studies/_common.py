@@ -280,27 +280,57 @@ def power_vs_x(args: argparse.Namespace, x_key: str, xs: Sequence[Any],
     return {"x_key": x_key, "rows": rows}
 
 
+SCHEME_COLORS = {"PS": "tab:blue", "OMA": "tab:orange", "NI": "tab:green", "CFA": "tab:red",
+                 "PCSI": "tab:purple", "ST": "tab:brown"}
+SETUP_STYLES = ("-", "--", ":", "-.")
+
+
+def _restyle(ax: Any, setups: list[str]) -> None:
+    """Colour by scheme, line style by setup (the group label is "SCHEME[, setup]")."""
+    for line in ax.get_lines():
+        scheme, _, setup = str(line.get_label()).partition(", ")
+        if scheme in SCHEME_COLORS:
+            line.set_color(SCHEME_COLORS[scheme])
+        if setup in setups:
+            line.set_linestyle(SETUP_STYLES[setups.index(setup) % len(SETUP_STYLES)])
+            line.set_marker("os^D"[setups.index(setup) % 4])
+
+
 def draw_power_vs_x(data: dict[str, Any], out: Path, fname: str, x_label: str,
                     log_x: bool = False) -> list[Path]:
     """Total, communication (log scale) and flight power against the swept value.
 
-    Runs that did not solve are not drawn; they are listed under the total panel
-    (e.g. "infeasible: ST at 4, 5").
+    Colour = scheme, line style = setup, one legend for the figure. Runs that did not
+    solve are not drawn; they are listed under the panels (e.g. "infeasible: ST at 4, 5").
     """
+    import textwrap
+
     from irs_casadi import plotting
 
     rows = [r for r in data["rows"] if r["status"] == "solved"]
+    setups = list(dict.fromkeys(str(r["group"]).partition(", ")[2] for r in data["rows"]))
     failed: dict[str, list[str]] = {}
     for r in data["rows"]:
         if r["status"] != "solved":
             failed.setdefault(f"{r['status']}: {r['group']}", []).append(f"{r['x']:g}")
-    fig, axes = figure(ncols=3, size=(5.0, 4.2))
+    n_groups = len({r["group"] for r in rows})
+    note = ""
+    if failed:
+        note = "not drawn: " + "; ".join(f"{k} at {', '.join(v)}" for k, v in failed.items())
+        note = "\n".join(textwrap.wrap(note, 200)[:6])
+    n_rows_legend = -(-n_groups // 6)
+    n_note = note.count("\n") + 1 if note else 0
+    height = 3.6 + 0.25 * n_rows_legend + 0.15 * n_note
+    fig, axes = figure(ncols=3, size=(5.0, height))
     titles = {"total_w": "average total power", "comm_w": "communication power",
               "fly_w": "flight power"}
     for ax, key in zip(axes, ("total_w", "comm_w", "fly_w"), strict=True):
         if rows:
             plotting.plot_power_vs_x(rows, ax, x_key="x", y_key=key, group_key="group",
                                      x_label=x_label, y_label=f"{titles[key]} (W)")
+            _restyle(ax, setups)
+            if ax.get_legend():
+                ax.get_legend().remove()
             if key == "comm_w" and all((r.get(key) or 0) > 0 for r in rows):
                 ax.set_yscale("log")
             else:
@@ -308,8 +338,13 @@ def draw_power_vs_x(data: dict[str, Any], out: Path, fname: str, x_label: str,
         if log_x:
             ax.set_xscale("log")
         ax.set_title(titles[key])
-    if failed:
-        note = "; ".join(f"{k} at {', '.join(v)}" for k, v in failed.items())
-        axes[0].text(0.0, -0.22, note, transform=axes[0].transAxes, fontsize=8,
-                     va="top", color="tab:red")
-    return [save_png(fig, out / fname)]
+    handles, labels = axes[0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="upper center", fontsize=8,
+                   ncol=min(len(labels), 6), bbox_to_anchor=(0.5, 1.0), frameon=False)
+    if note:
+        fig.text(0.01, 0.01, note, fontsize=7, va="bottom", color="tab:red")
+    fig.tight_layout(rect=(0.0, (0.02 + 0.15 * n_note) / height, 1.0,
+                           1.0 - (0.05 + 0.22 * n_rows_legend) / height))
+    fig.savefig(out / fname, dpi=120)
+    return [out / fname]
