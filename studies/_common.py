@@ -301,7 +301,8 @@ def draw_power_vs_x(data: dict[str, Any], out: Path, fname: str, x_label: str,
     """Total, communication (log scale) and flight power against the swept value.
 
     Colour = scheme, line style = setup, one legend for the figure. Runs that did not
-    solve are not drawn; they are listed under the panels (e.g. "infeasible: ST at 4, 5").
+    solve are not drawn; they are listed under the panels (e.g. "infeasible: ST at 4, 5"),
+    as is the gain source when the runs mix surrogate and exact gains.
     """
     import textwrap
 
@@ -314,10 +315,16 @@ def draw_power_vs_x(data: dict[str, Any], out: Path, fname: str, x_label: str,
         if r["status"] != "solved":
             failed.setdefault(f"{r['status']}: {r['group']}", []).append(f"{r['x']:g}")
     n_groups = len({r["group"] for r in rows})
-    note = ""
+    parts = []
     if failed:
-        note = "not drawn: " + "; ".join(f"{k} at {', '.join(v)}" for k, v in failed.items())
-        note = "\n".join(textwrap.wrap(note, 200)[:6])
+        parts.append("not drawn: " + "; ".join(f"{k} at {', '.join(v)}"
+                                               for k, v in failed.items()))
+    gains = {r.get("gain") for r in rows}
+    if len(gains) > 1:   # e.g. the shipped surrogate fits only Table II: say which is which
+        sur = sorted({r["x"] for r in rows if r.get("gain") == "surrogate"})
+        parts.append("surrogate gains at x = " + ", ".join(f"{x:g}" for x in sur)
+                     + "; exact gains elsewhere")
+    note = "\n".join(textwrap.wrap(". ".join(parts), 200)[:6])
     n_rows_legend = -(-n_groups // 6)
     n_note = note.count("\n") + 1 if note else 0
     height = 3.6 + 0.25 * n_rows_legend + 0.15 * n_note
