@@ -294,10 +294,12 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
     entry = _sp1_entry(0, sp1, t_start)
     if sp1.status != "solved":
         history.append(entry)
+        where = ("on the initial trajectory (which passes over every user; a bound, not a "
+                 "proof for every trajectory): " if sp1.status == "infeasible" else "")
         return AlternatingOutcome(traj, sp1, {"total_w": float("nan"), "comm_w": float("nan"),
                                               "fly_w": flight.average_power(scenario, traj)},
-                                  history, sp1.status, sp1.message, "subproblem 1 failed",
-                                  time.perf_counter() - t_start)
+                                  history, sp1.status, where + sp1.message,
+                                  "subproblem 1 failed", time.perf_counter() - t_start)
     obj = _objective(scenario, traj, sp1)
     entry.update({"objective": obj, "accepted": True})
     history.append(entry)

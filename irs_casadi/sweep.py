@@ -28,7 +28,7 @@ import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -268,7 +268,10 @@ def run_sweep(specs: Sequence[RunSpec], cache_dir: str | Path, *, executor: str 
             _run_dask(todo, cache, workers, dask_address or "local", finish)
         else:
             raise ValueError(f"executor: must be 'process', 'serial' or 'dask', got {executor!r}")
-    return [out[k] for k in keys]
+    # each record carries the tags of the spec that asked for it (a cached run may have
+    # been computed for another study, or for an identical spec with other labels)
+    return [replace(out[k], spec={**out[k].spec, "tags": dict(s.tags)})
+            for s, k in zip(specs, keys, strict=True)]
 
 
 def _run_dask(todo: list[RunSpec], cache: Path, workers: int | None, address: str,
