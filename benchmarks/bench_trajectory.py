@@ -36,6 +36,7 @@ from scipy.optimize import nnls
 from irs_casadi import flight, gains
 from irs_casadi.network import ReluNetwork, stack_inputs
 from irs_casadi.scenario import Scenario
+from irs_casadi.scheduling import round_robin_oma
 from irs_casadi.trajectory import TrajectorySettings, solve_trajectory
 
 USERS2 = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0))
@@ -52,15 +53,8 @@ def bumped(sc: Scenario, amp_xy_m: float = 100.0, amp_z_m: float = -30.0) -> np.
 
 
 def round_robin(sc: Scenario, traj: np.ndarray, prov, margin: float):
-    """OMA round robin; powers give every user margin * R_min on ``traj``."""
-    n, k = sc.N, sc.K
-    users = np.arange(n) % k
-    slots = np.bincount(users, minlength=k)
-    r = margin * sc.rmin[users] * n / slots[users]
-    p = np.zeros((n, k))
-    p[np.arange(n), users] = np.expm1(r * np.log(2.0)) * sc.noise_w / prov.gain(traj, users, "oma")
-    return np.stack([users, users], axis=1), p
-
+    """OMA round robin with powers that give every user margin * R_min on ``traj``."""
+    return round_robin_oma(sc, prov.gain_table(traj)["oma"], margin)
 
 def noma_schedule(sc: Scenario, traj: np.ndarray, prov, margin: float):
     """NOMA slots [0, 1] alternating with OMA slots of user K-1 (K = 2 or 3); powers give

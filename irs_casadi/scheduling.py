@@ -1444,3 +1444,27 @@ def _run_sca(prob: _Problem, init: _PowerSolution, dual: _DualSolution,
     timings["sca_s"] = time.perf_counter() - t_sca
     return {"status": status, "message": message, "history": history, "s": sol_s,
             "col_slot": col_slot, "col_opt": col_opt, "relaxed_comm": comm}
+
+
+def round_robin_oma(scenario: Scenario, gain_oma: np.ndarray,
+                    margin: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """A simple feasible design: OMA round robin (slot n serves user n mod K) with the
+    powers that give every user ``margin * R_min`` on average at the given gains.
+
+    Parameters
+    ----------
+    gain_oma : array (N, K), outage-guaranteed OMA gains f (W/W) at a trajectory.
+    margin : rate margin factor (>= 1 for a design that meets C5 with slack).
+
+    Returns
+    -------
+    (schedule (N, 2) int, power_w (N, K)). Peak power (C4) is not enforced.
+    """
+    g = np.asarray(gain_oma, dtype=float)
+    n, k = scenario.N, scenario.K
+    users = np.arange(n) % k
+    slots = np.bincount(users, minlength=k)
+    r = margin * scenario.rmin[users] * n / slots[users]
+    p = np.zeros((n, k))
+    p[np.arange(n), users] = np.expm1(r * np.log(2.0)) * scenario.noise_w / g[np.arange(n), users]
+    return np.stack([users, users], axis=1), p

@@ -9,6 +9,7 @@ from scipy.optimize import nnls
 from irs_casadi import flight, gains, noma
 from irs_casadi.network import ReluNetwork, stack_inputs
 from irs_casadi.scenario import Scenario
+from irs_casadi.scheduling import round_robin_oma
 from irs_casadi.trajectory import TrajectorySettings, solve_trajectory
 
 USERS2 = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0))
@@ -27,15 +28,7 @@ def bumped(sc: Scenario, amp_xy_m: float = 100.0, amp_z_m: float = -30.0) -> np.
 
 def rr_powers(sc: Scenario, traj: np.ndarray, prov, margin: float):
     """OMA round robin with powers that give every user margin * R_min on ``traj``."""
-    n, k = sc.N, sc.K
-    users = np.arange(n) % k
-    sched = np.stack([users, users], axis=1)
-    slots = np.bincount(users, minlength=k)
-    r = margin * sc.rmin[users] * n / slots[users]
-    p = np.zeros((n, k))
-    p[np.arange(n), users] = np.expm1(r * np.log(2.0)) * sc.noise_w / prov.gain(traj, users, "oma")
-    return sched, p
-
+    return round_robin_oma(sc, prov.gain_table(traj)["oma"], margin)
 
 def noma_powers(sc: Scenario, traj: np.ndarray, prov, margin: float):
     """K = 2: NOMA slots [0, 1] alternating with OMA slots of user 1 (rates margin R_min)."""
