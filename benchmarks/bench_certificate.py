@@ -4,6 +4,16 @@ Usage::
 
     OMP_NUM_THREADS=1 python benchmarks/bench_certificate.py [--sizes 500 1000]
         [--realizations 1000] [--repeat 1]
+    OMP_NUM_THREADS=1 python benchmarks/bench_certificate.py --outage-test
+        [--designs 243] [--realizations 1000] [--simulated 20000]
+
+``--outage-test`` measures the certificate's Monte-Carlo outage test
+(``irs_casadi.outage_test``) instead of its speed: the false-failure rate on designs
+whose every served entry has outage exactly eps, and the power on the same designs
+with outage exactly 1.5 eps (see ``outage_designs``), through ``evaluation.certify``
+(full vector channel); then the same two rates from ``--simulated`` replications that
+draw the failure counts directly from Binomial(n_real, true outage) per entry (the
+test alone, for a precise estimate of a rate near 0.1 %).
 
 Every slot is a NOMA pair (two served users per slot, the Monte-Carlo's worst case),
 with powers from the exact outage-guaranteed gains on the straight line. Prints one
@@ -21,7 +31,7 @@ import time
 
 import numpy as np
 
-from irs_casadi import evaluation, noma, outage
+from irs_casadi import evaluation, noma, outage, outage_test
 from irs_casadi.result import Result
 from irs_casadi.scenario import Scenario
 
@@ -55,12 +65,129 @@ def noma_result(sc: Scenario) -> Result:
                               evaluation.objective_w(sc, t, power))
 
 
+def oma_design(sc: Scenario, outage_prob: float) -> Result:
+    """Straight line t0 -> tF, slots serving the users in turn (OMA), each user's average
+    rate exactly R_min, and every entry's power set so that its exact outage (at the
+    Theorem-1 phases) is ``outage_prob``: p = sigma^2 (2^r - 1) / f with f the
+    ``outage_prob``-quantile of |h|^2 (``outage.guaranteed_gain`` at eps_oma =
+    outage_prob)."""
+    n = sc.N
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    t = np.asarray(sc.t0_m) + s * (np.asarray(sc.tF_m) - np.asarray(sc.t0_m))
+    users = np.arange(n) % sc.K
+    f = outage.guaranteed_gain(sc.replace(eps_oma=outage_prob), t, sc.users[users], "oma")
+    r = sc.rmin[users] * n / np.bincount(users, minlength=sc.K)[users]
+    p_slot = sc.noise_w * np.expm1(r * np.log(2.0)) / f
+    power = np.zeros((n, sc.K))
+    rate = np.zeros((n, sc.K))
+    power[np.arange(n), users] = p_slot
+    rate[np.arange(n), users] = noma.rate_direct_bps_hz(p_slot, f, sc.noise_w)
+    return Result.from_arrays("oma", sc, t, np.stack([users, users], 1), power, rate,
+                              evaluation.objective_w(sc, t, power))
+
+
+def outage_designs(count: int) -> list[tuple[Scenario, int]]:
+    """``count`` (scenario, seed) pairs: N in {12, 24, 48} x K in {2, 3, 4} (the paper's
+    K = 1..10 user list) x R_min in {1, 2, 3} bit/s/Hz (27 scenarios; eps = 0.01, M = 100,
+    T = 50 s), cycled with the extra certificate seed 0, 1, 2, ... (each design's draws
+    also depend on its content)."""
+    from irs_casadi.scenario import preset
+
+    configs = [(n, k, r) for n in (12, 24, 48) for k in (2, 3, 4) for r in (1.0, 2.0, 3.0)]
+    out = []
+    for i in range(count):
+        n, k, r = configs[i % len(configs)]
+        out.append((preset("k10", K=k, N=n, rmin_bps_hz=r), i // len(configs)))
+    return out
+
+
+def _simulated_rates(designs: list[tuple[Result, np.ndarray]], n_real: int, reps: int,
+                     seed: int = 12345) -> float:
+    """Share of ``reps`` replications (cycling over the designs) that the outage test
+    rejects, with failure counts drawn from Binomial(n_real, true outage) per entry."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(seed)
+    rejected = 0
+    for i in range(reps):
+        res, prob = designs[i % len(designs)]
+        sc = res.scenario_obj()
+        served = ~np.isnan(prob)
+        eps_tab = np.where(served, sc.eps_oma, np.nan)
+
+        def sample(n_r: int, g: np.random.Generator, prob=prob, served=served,
+                   eps_tab=eps_tab) -> SimpleNamespace:
+            counts = g.binomial(n_r, np.where(served, prob, 0.0))
+            return SimpleNamespace(per_slot=np.where(served, counts / n_r, np.nan),
+                                   eps=eps_tab, n_real=n_r)
+
+        seq = np.random.SeedSequence([i, int(rng.integers(2**32))])
+        test, _ = outage_test.run(sample, n_real, seq)
+        rejected += not test.ok
+    return rejected / reps
+
+
+def outage_test_benchmark(count: int, n_real: int, simulated: int) -> None:
+    """Print the false-failure rate and the power of the certificate's outage test."""
+    print(f"designs: {count} per outage level, n_real = {n_real}, family-wise alpha = "
+          f"{outage_test.DEFAULT_ALPHA:g}")
+    print(f"{'true outage':>12} {'designs':>8} {'rejected':>9} {'rate':>8} {'95% CI':>17} "
+          f"{'extended':>9} {'max |analytic - target|':>24} {'certify_s':>10}")
+    rows = {}
+    for factor in (1.0, 1.5):
+        fails = extended = 0
+        worst_dev = 0.0
+        t0 = time.perf_counter()
+        sims = []
+        for sc, seed in outage_designs(count):
+            res = oma_design(sc, factor * sc.eps_oma)
+            cert = evaluation.certify(res, n_real=n_real, seed=seed)
+            test = cert.outage_test
+            fails += not test.ok
+            extended += test.stages == 2
+            dev = np.nanmax(np.abs(cert.analytic_outage - factor * sc.eps_oma))
+            worst_dev = max(worst_dev, float(dev))
+            if seed == 0:
+                sims.append((res, cert.analytic_outage))
+        wall = time.perf_counter() - t0
+        lo, hi = _wilson(fails, count)
+        print(f"{factor:>7.1f} eps {count:>8} {fails:>9} {fails / count:>8.4f} "
+              f"[{lo:.4f}, {hi:.4f}] {extended:>9} {worst_dev:>24.2e} {wall / count:>10.2f}",
+              flush=True)
+        rows[factor] = sims
+    if simulated:
+        print(f"simulated replications (counts ~ Binomial(n_real, true outage) per entry, "
+              f"the {len(rows[1.0])} scenarios above):")
+        for factor in (1.0, 1.5):
+            rate = _simulated_rates(rows[factor], n_real, simulated)
+            k = round(rate * simulated)
+            lo, hi = _wilson(k, simulated)
+            print(f"{factor:>7.1f} eps {simulated:>8} {k:>9} {rate:>8.4f} [{lo:.4f}, {hi:.4f}]",
+                  flush=True)
+
+
+def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    p = k / n
+    c = (p + z * z / (2 * n)) / (1 + z * z / n)
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, c - h), min(1.0, c + h)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[500, 1000])
     ap.add_argument("--realizations", type=int, default=1000)
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--outage-test", action="store_true",
+                    help="measure the outage test's false-failure rate and power")
+    ap.add_argument("--designs", type=int, default=243,
+                    help="designs per outage level with --outage-test (default 243)")
+    ap.add_argument("--simulated", type=int, default=20000,
+                    help="simulated replications with --outage-test (0: none)")
     args = ap.parse_args(argv)
+    if args.outage_test:
+        outage_test_benchmark(args.designs, args.realizations, args.simulated)
+        return 0
     if os.environ.get("OMP_NUM_THREADS") != "1":
         print("note: set OMP_NUM_THREADS=1 for comparable timings", file=sys.stderr)
     print(f"{'N':>6} {'K':>3} {'M':>5} {'R':>6} {'entries':>8} {'certify_s':>10} "

@@ -48,7 +48,7 @@ def gain_table(sc: Scenario, traj_m: np.ndarray) -> dict[str, np.ndarray]:
 
 def run_case(label: str, sc: Scenario, method: str, z_m: float) -> list[dict]:
     settings = sp1.SchedulingSettings(method=method)
-    sp1._MODEL_CACHE.clear()
+    sp1.MODEL_CACHE.clear()
     rows = []
     warm = None
     for call, wiggle in (("cold", 0.0), ("warm", 5.0)):

@@ -22,6 +22,14 @@ Run: ``OMP_NUM_THREADS=1 python benchmarks/bench_trajectory.py`` (about 3-4 minu
 2 cores); ``--quick`` runs N = 250/500 and bigm N = 10 only. ``--alternating`` instead
 runs Algorithm 3 end to end (``schemes.run_scheme``, scheme "ps", shipped surrogates)
 with subproblem 2's powers fixed (the paper) and optimized (``optimize_power``).
+
+``--formulations [--sizes 10 20 40 60] [--box-max-n 10]`` compares the formulations like
+for like: the shipped networks (K = 3, Table II users), the NOMA schedule above with the
+minimal powers on the input trajectory (margin 1.0), the same start, each formulation
+with the powers fixed and optimized (``optimize_power``); objective = flight plus
+communication power. ``bigm/tr`` uses big-M bounds over the trust region (rebuilt every
+iteration), ``bigm`` over the flight box (only up to ``--box-max-n``: N = 10 took
+1.5-3 minutes per run on 2 busy cores).
 """
 
 from __future__ import annotations
@@ -143,13 +151,57 @@ def alternating_table() -> None:
                   f"{out.solver.get('status')}")
 
 
+def formulations_table(sizes: tuple[int, ...], box_max_n: int) -> None:
+    """Affine vs big-M, fixed vs optimized powers, same networks, schedule and start."""
+    shipped = gains.SurrogateGains.from_models(Scenario(N=10))
+    nets = {r: shipped.network(r) for r in ("sic", "nsic", "oma")}
+    head = (f"{'form':<8} {'powers':<9} {'N':>3} {'SCA':>4} {'IPOPT':>6} {'wall s':>8} "
+            f"{'objective W':>12} {'fly W':>10} {'comm W':>9} {'fly in W':>9}  status")
+    print(head)
+    print("-" * len(head), flush=True)
+    for n in sizes:
+        sc = Scenario(N=n)
+        prov = gains.SurrogateGains(sc, nets)
+        init = bumped(sc)
+        sched, p = noma_schedule(sc, init, prov, 1.0)
+        variants = [("affine", {}), ("bigm/tr", {"formulation": "bigm", "bigm_bounds": "trust"})]
+        if n <= box_max_n:
+            variants.append(("bigm", {"formulation": "bigm"}))
+        for label, kw in variants:
+            for joint in (False, True):
+                st = TrajectorySettings(optimize_power=joint, **kw)
+                t0 = time.perf_counter()
+                res = solve_trajectory(sc, sched, p, prov, init, st)
+                wall = time.perf_counter() - t0
+                ipo = sum(max(h["ipopt_iterations"], 0) for h in res.history)
+                extra = ""
+                if res.bigm:
+                    extra = (f" ind={res.bigm['n_indicators']} "
+                             f"binary={res.bigm['indicators_binary']} "
+                             f"relerr={res.bigm['max_model_rel_error']:.1e}")
+                print(f"{label:<8} {'optimized' if joint else 'fixed':<9} {n:>3} "
+                      f"{res.sca_iterations:>4} {ipo:>6} {wall:>8.1f} "
+                      f"{res.fly_power_w + res.comm_power_w:>12.5f} {res.fly_power_w:>10.5f} "
+                      f"{res.comm_power_w:>9.6f} {res.init_fly_power_w:>9.3f}  "
+                      f"{res.status}{extra}", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 250/500 and bigm N = 10 only")
     ap.add_argument("--alternating", action="store_true",
                     help="only: Algorithm 3 (schemes.run_scheme, 'ps', surrogate gains) with "
                          "fixed-power and joint-power subproblem 2")
+    ap.add_argument("--formulations", action="store_true",
+                    help="only: affine vs big-M with fixed and optimized powers")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 40, 60],
+                    help="N of --formulations")
+    ap.add_argument("--box-max-n", type=int, default=10,
+                    help="largest N of the big-M rows with box bounds (--formulations)")
     args = ap.parse_args()
+    if args.formulations:
+        formulations_table(tuple(args.sizes), args.box_max_n)
+        return
     if args.alternating:
         alternating_table()
         return

@@ -11,10 +11,33 @@ never increases between accepted iterations.
 
 Stopping rules are composable (``RelativeChange(1e-3) | MaxIterations(10) |
 TimeBudget(60)``); the first one that fires stops the loop and names itself.
+
+Where communication binds (issue 9; ``AlternatingSettings`` documents each switch):
+
+- *Direct start.* When subproblem 1 has no design on the initial trajectory, or its
+  comm power is at least ``direct_comm_fraction`` x P_peak, the direct NLP of
+  ``direct`` (all slots at once, time-sharing shares, exact gains, coarse slot grid)
+  proposes a trajectory; subproblem 1 rounds it and it is kept when better.
+- *Phase 1.* If there is still no design, ``restoration.restore`` maximizes the
+  smallest rate margin with subproblem 2 until a binary design meets the targets.
+  If that fails, ``feasibility.rate_bound_proof`` is tried: with a proof valid for
+  every trajectory the status is "infeasible", otherwise "no_feasible_design" with the
+  best margin reached (not a proof).
+- *Recovery.* A rejected step does not end phase 2: a trajectory without a binary
+  design is retried with a rate margin for subproblem 2 (one slot's rate, doubled up
+  to K slots'), any other rejection with a smaller trust region; each rejection and
+  its retry settings are recorded in the history (``"rejection"``).
+- *Exact-gain polish.* After phase 2 on a surrogate, where comm power is a visible
+  share of the total, a few more iterations run with subproblem 2 on the exact gains
+  and their gradients (``"sp2_gain": "exact"`` in the history).
+
+On the literal Table II (milliwatts of comm power) none of these fires, and the loop
+is the paper's Algorithm 3.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import time
 from collections.abc import Callable, Sequence
@@ -24,7 +47,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from irs_casadi import flight, interrupt
+from irs_casadi import direct, feasibility, flight, gains, interrupt, ipopt, restoration
+from irs_casadi.direct import DirectSettings
+from irs_casadi.flight_constraints import add_flight_constraints, flight_violation, is_flyable
+from irs_casadi.restoration import RestorationSettings
 from irs_casadi.scenario import Scenario
 from irs_casadi.scheduling import SchedulingResult, SchedulingSettings, solve_scheduling
 from irs_casadi.trajectory import TrajectorySettings, solve_trajectory
@@ -157,41 +183,31 @@ def project_flight_constraints(scenario: Scenario, trajectory_m: np.ndarray,
                                fixed_altitude_m: float | None = None) -> np.ndarray:
     """Closest trajectory (least squares) that satisfies C9-C14.
 
-    Endpoints (C10, C11), box (C12), acceleration (C13) and speed (C14), solved once
-    with IPOPT. Raises RuntimeError if IPOPT fails.
+    Endpoints (C10, C11), box (C12), acceleration (C13) and speed (C14), built by
+    ``flight_constraints.add_flight_constraints`` and solved once with IPOPT. Raises
+    RuntimeError if IPOPT fails (or, for N = 2, if the endpoints are not flyable).
     """
-    n = scenario.N
-    tau = scenario.tau_s
     ref_np = np.asarray(trajectory_m, dtype=float)
+    if scenario.N < 3:             # no free position: the endpoints are the trajectory
+        traj = np.vstack([scenario.t0_m, scenario.tF_m]).astype(float)
+        if not is_flyable(scenario, traj, fixed_altitude_m):
+            raise RuntimeError("initial trajectory projection failed: the endpoints "
+                               f"violate C12-C14: {flight_violation(scenario, traj)}")
+        return traj
     opti = ca.Opti()
-    x = opti.variable(n, 3)
-    v = opti.variable(n - 1, 3)      # C9 as linear equalities keeps C13 well scaled
-    ref = ca.DM(ref_np)
+    fv = add_flight_constraints(opti, scenario, fixed_altitude_m=fixed_altitude_m)
     scale = max(float(np.max(scenario.tmax - scenario.tmin)), 1.0)
-    opti.minimize(ca.sumsqr((x - ref) / scale) / n)
-    opti.subject_to(x[0, :] == ca.DM(scenario.t0_m).T)
-    opti.subject_to(x[n - 1, :] == ca.DM(scenario.tF_m).T)
-    lo = ca.repmat(ca.DM(scenario.tmin).T, n, 1)
-    hi = ca.repmat(ca.DM(scenario.tmax).T, n, 1)
-    opti.subject_to(opti.bounded(lo, x, hi))
-    if fixed_altitude_m is not None:
-        opti.subject_to(x[:, 2] == fixed_altitude_m)
-    opti.subject_to(ca.vec(x[1:, :] - x[:-1, :] - tau * v) / scale == 0)
-    opti.subject_to(ca.sum2(v**2) / scenario.vmax_mps**2 <= 1)
-    if n >= 3:
-        dv = v[1:, :] - v[:-1, :]
-        opti.subject_to(ca.sum2(dv**2) / (scenario.amax_mps2 * tau) ** 2 <= 1)
-    opti.set_initial(x, ref)
-    opti.set_initial(v, np.diff(ref_np, axis=0) / tau)
-    opti.solver("ipopt", {"print_time": False},
-                {"print_level": 0, "sb": "yes", "max_iter": 3000, "tol": 1e-9})
-    try:
-        sol = opti.solve()
-    except RuntimeError as exc:
-        interrupt.check()
-        raise RuntimeError(f"initial trajectory projection failed: "
-                           f"{opti.stats().get('return_status')}") from exc
-    return np.asarray(sol.value(x)).reshape(n, 3)
+    ref = ca.DM(fv.interior(ref_np))
+    opti.minimize(ca.sumsqr((fv.x - ref) / scale) / scenario.N)
+    rows = fv.rows
+    fv.set_bounds(opti, np.repeat(np.asarray(scenario.tmin)[:rows, None], scenario.N - 2, 1),
+                  np.repeat(np.asarray(scenario.tmax)[:rows, None], scenario.N - 2, 1))
+    fv.set_initial(opti, scenario, ref_np)
+    ipopt.use_ipopt(opti, ipopt.ipopt_options(max_iter=3000, tol=1e-9))
+    out = ipopt.solve_opti(opti)
+    if not out.ok:
+        raise RuntimeError(f"initial trajectory projection failed: {out.status}")
+    return fv.trajectory(scenario, out.sol.value(fv.x))
 
 
 def initial_trajectory(scenario: Scenario, altitude_m: float = 100.0,
@@ -231,7 +247,35 @@ def initial_trajectory(scenario: Scenario, altitude_m: float = 100.0,
 # ---------------------------------------------------------------------- Algorithm 3
 @dataclass(frozen=True)
 class AlternatingSettings:
-    """Settings of Algorithm 3 and of its two subproblems."""
+    """Settings of Algorithm 3 and of its two subproblems.
+
+    Attributes
+    ----------
+    scheduling, trajectory : settings of subproblems 1 and 2.
+    stopping : the stopping rule of phase 2 (accepted iterations).
+    optimize_trajectory : False for the schemes that fix the trajectory (ST).
+    recovery : retry a rejected step (subproblem 2 failed, subproblem 1 found no
+        design on the new trajectory, or the objective did not decrease) instead of
+        stopping: a step whose trajectory has no binary design on the exact gains is
+        retried with a rate margin for subproblem 2 (first
+        ``restoration.slot_rate_bps_hz``, peak rate / N, then doubled up to K x peak
+        rate / N, ``restoration.rounding_cover_bps_hz``; kept for the later steps),
+        any other rejected step with the trust radius times ``recovery_shrink``.
+    max_rejections : stop after this many rejections in a row.
+    recovery_shrink : factor of the trust radius after a rejected step, in (0, 1).
+    phase1 : settings of phase 1 (``restoration``) when the initial trajectory has no
+        binary design (and the direct start found none); None: no phase 1.
+    direct : settings of the direct NLP (``direct.coarse_trajectory``: all slots at
+        once, time-sharing, exact gains) that starts phase 2 where communication binds:
+        when subproblem 1 has no design on the initial trajectory or its comm power is
+        at least ``direct_comm_fraction`` x P_peak; its trajectory is rounded by
+        subproblem 1 and kept when better. None: never.
+    polish : after phase 2 on a surrogate, run up to ``polish_iterations`` more
+        iterations with subproblem 2 driven by the exact gains (and their gradients)
+        when the communication power is at least ``polish_comm_share`` of the total
+        (where communication binds and the surrogate's errors steer subproblem 2 wrong;
+        the literal Table II, milliwatts of comm power, skips it).
+    """
 
     scheduling: SchedulingSettings = field(default_factory=SchedulingSettings)
     #: SP2 re-optimizes the powers of the fixed schedule by default (docs/deviations.md);
@@ -240,21 +284,55 @@ class AlternatingSettings:
         default_factory=lambda: TrajectorySettings(optimize_power=True))
     stopping: StoppingRule = field(default_factory=default_stopping)
     optimize_trajectory: bool = True
+    recovery: bool = True
+    max_rejections: int = 3
+    recovery_shrink: float = 0.25
+    phase1: RestorationSettings | None = field(default_factory=RestorationSettings)
+    polish: bool = True
+    polish_iterations: int = 2
+    polish_comm_share: float = 1e-3
+    direct: DirectSettings | None = field(default_factory=DirectSettings)
+    direct_comm_fraction: float = 0.25
 
     def __post_init__(self) -> None:
         if not isinstance(self.stopping, StoppingRule):
             raise ValueError(f"stopping: expected a StoppingRule, got {self.stopping!r}")
+        for name in ("optimize_trajectory", "recovery", "polish"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: expected True or False, got {getattr(self, name)!r}")
+        for name in ("max_rejections", "polish_iterations"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise ValueError(f"{name}: must be an integer >= 0, got {v!r}")
+        v = self.recovery_shrink
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < 1:
+            raise ValueError(f"recovery_shrink: must lie in (0, 1), got {v!r}")
+        for name in ("polish_comm_share", "direct_comm_fraction"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 1:
+                raise ValueError(f"{name}: must lie in [0, 1], got {v!r}")
+        if self.direct is not None and not isinstance(self.direct, DirectSettings):
+            raise ValueError(f"direct: expected None or DirectSettings, got {self.direct!r}")
+        if self.phase1 is not None and not isinstance(self.phase1, RestorationSettings):
+            raise ValueError(f"phase1: expected None or RestorationSettings, got "
+                             f"{self.phase1!r}")
 
 
 @dataclass
 class AlternatingOutcome:
-    """Best accepted iterate of Algorithm 3 and its history."""
+    """Best accepted iterate of Algorithm 3 and its history.
+
+    ``status``: "solved"; "infeasible" (with a proof valid for every trajectory, or
+    for the scheme's fixed trajectory); "no_feasible_design" (phase 1 found no design;
+    not a proof, the message gives the best margin reached); "solver_failure";
+    "interrupted".
+    """
 
     trajectory_m: np.ndarray
     scheduling: SchedulingResult
     objective_w: dict[str, float]
     history: list[dict[str, Any]]
-    status: str                      # "solved" | "infeasible" | "solver_failure" | "interrupted"
+    status: str
     message: str
     stop_reason: str
     wall_time_s: float
@@ -270,10 +348,19 @@ def _objective(scenario: Scenario, traj: np.ndarray, sp1: SchedulingResult) -> d
     return {"total_w": sp1.comm_power_w + fly, "comm_w": sp1.comm_power_w, "fly_w": fly}
 
 
+def _no_design(scenario: Scenario, traj: np.ndarray, sp1: SchedulingResult,
+               history: list[dict[str, Any]], status: str, message: str, stop: str,
+               t_start: float) -> AlternatingOutcome:
+    nan = float("nan")
+    return AlternatingOutcome(traj, sp1, {"total_w": nan, "comm_w": nan,
+                                          "fly_w": flight.average_power(scenario, traj)},
+                              history, status, message, stop, time.perf_counter() - t_start)
+
+
 def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
               init_trajectory_m: np.ndarray, settings: AlternatingSettings | None = None,
               progress: Callable[[dict[str, Any]], None] | None = None) -> AlternatingOutcome:
-    """Run Algorithm 3 from an initial trajectory.
+    """Run Algorithm 3 from an initial trajectory: phase 1 if needed, then phase 2.
 
     Parameters
     ----------
@@ -282,7 +369,7 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
     sp1_provider : gain provider whose ``gain_table`` feeds subproblem 1 (exact gains).
     init_trajectory_m : array (N, 3), a flyable initial trajectory (m).
     settings : AlternatingSettings.
-    progress : called with each history entry of an outer iteration.
+    progress : called with each history entry (phase-1 entries carry ``"phase": 1``).
     """
     settings = settings or AlternatingSettings()
     t_start = time.perf_counter()
@@ -292,81 +379,261 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
     sp1 = solve_scheduling(scenario, sp1_provider.gain_table(traj), settings.scheduling)
     interrupt.check()
     entry = _sp1_entry(0, sp1, t_start)
+    entry["stage"] = "initial"
+    if sp1.status == "solved":
+        entry["objective"] = _objective(scenario, traj, sp1)
+    entry["accepted"] = sp1.status == "solved"
+    _record(history, entry, progress)
+    if sp1.status == "infeasible" and settings.optimize_trajectory:
+        # a proof for this trajectory only: first try one for every trajectory (cheap)
+        proof = feasibility.rate_bound_proof(scenario)
+        if proof is not None:
+            return _no_design(scenario, traj, sp1, history, "infeasible", str(proof),
+                              "infeasible for every trajectory", t_start)
+    if settings.optimize_trajectory and settings.direct is not None and (
+            sp1.status != "solved"
+            or sp1.comm_power_w >= settings.direct_comm_fraction * scenario.p_peak_w):
+        traj, sp1 = _direct_start(scenario, sp1_provider, traj, sp1, settings, history,
+                                  progress)
+    if sp1.status not in ("solved", "solver_failure") and settings.optimize_trajectory \
+            and settings.phase1 is not None:
+        rest = restoration.restore(scenario, sp2_provider, sp1_provider, traj,
+                                   settings.scheduling.allow_noma, settings.trajectory,
+                                   settings.phase1, _phase1_progress(history, progress))
+        if not rest.ok:
+            proof = feasibility.rate_bound_proof(scenario)
+            if proof is not None:
+                return _no_design(scenario, traj, sp1, history, "infeasible", str(proof),
+                                  "phase 1: infeasible for every trajectory", t_start)
+            return _no_design(scenario, rest.trajectory_m, sp1, history, "no_feasible_design",
+                              f"{rest.message}; no proof of infeasibility for every "
+                              f"trajectory applies", "phase 1 found no design", t_start)
+        traj = rest.trajectory_m
+        sp1 = solve_scheduling(scenario, sp1_provider.gain_table(traj), settings.scheduling)
+        interrupt.check()
+        entry = _sp1_entry(0, sp1, t_start)
+        entry.update({"stage": "phase 1 result", "accepted": sp1.status == "solved"})
+        if sp1.status == "solved":
+            entry["objective"] = _objective(scenario, traj, sp1)
+        _record(history, entry, progress)
     if sp1.status != "solved":
-        history.append(entry)
-        where = ("on the initial trajectory (which passes over every user; a bound, not a "
-                 "proof for every trajectory): " if sp1.status == "infeasible" else "")
-        return AlternatingOutcome(traj, sp1, {"total_w": float("nan"), "comm_w": float("nan"),
-                                              "fly_w": flight.average_power(scenario, traj)},
-                                  history, sp1.status, where + sp1.message,
-                                  "subproblem 1 failed", time.perf_counter() - t_start)
+        if sp1.status == "infeasible" and not settings.optimize_trajectory:
+            status, msg = "infeasible", f"on the scheme's fixed trajectory: {sp1.message}"
+        elif sp1.status in ("infeasible", "rounding_failed"):
+            status = "no_feasible_design"
+            msg = (f"no feasible design found (subproblem 1 on the trajectory reached; not a "
+                   f"proof for every trajectory): {sp1.message}")
+        else:
+            status, msg = sp1.status, sp1.message
+        return _no_design(scenario, traj, sp1, history, status, msg, "subproblem 1 failed",
+                          t_start)
     obj = _objective(scenario, traj, sp1)
-    entry.update({"objective": obj, "accepted": True})
+    state = _Phase2(traj, sp1, obj, [obj["total_w"]], 0, [], t_start)
+    stop_reason = "trajectory fixed by the scheme"
+    if settings.optimize_trajectory:
+        # a step the exact check does not confirm ends the surrogate phase (the exact-gain
+        # polish takes over); on exact gains one retry with a smaller trust region
+        worse = 0 if _polish_applies(sp2_provider, settings, state, "") else 1
+        stop_reason = _phase2(scenario, sp2_provider, sp1_provider, settings, settings.stopping,
+                              state, history, progress, "", max_worse=worse)
+        if _polish_applies(sp2_provider, settings, state, stop_reason):
+            rule = RelativeChange(_relative_tol(settings.stopping)) \
+                | MaxIterations(settings.polish_iterations)
+            state.objectives = [state.obj["total_w"]]
+            polish = _phase2(scenario, sp1_provider, sp1_provider, settings, rule, state,
+                             history, progress, "exact", max_worse=1)
+            stop_reason = f"{stop_reason}; exact-gain polish: {polish}"
+    return AlternatingOutcome(state.traj, state.sp1, state.obj, history, "solved", "",
+                              stop_reason, time.perf_counter() - t_start, state.warnings)
+
+
+def _phase1_progress(history: list[dict[str, Any]],
+                     progress: Callable[[dict[str, Any]], None] | None
+                     ) -> Callable[[dict[str, Any]], None]:
+    def record(entry: dict[str, Any]) -> None:
+        e = {**entry, "stage": "phase 1", "phase1_iteration": entry["iteration"],
+             "iteration": 0, "accepted": False}
+        history.append(e)
+        if progress:
+            progress(e)
+    return record
+
+
+def _record(history: list[dict[str, Any]], entry: dict[str, Any],
+            progress: Callable[[dict[str, Any]], None] | None) -> None:
     history.append(entry)
     if progress:
         progress(entry)
-    objectives = [obj["total_w"]]
-    warnings: list[str] = []
-    best = (traj, sp1, obj)
-    stop_reason = "trajectory fixed by the scheme"
-    status, message = "solved", ""
 
-    if settings.optimize_trajectory:
-        stop_reason = ""
-        it = 0
-        while True:
-            reason = settings.stopping.reason(objectives, time.perf_counter() - t_start)
-            if reason is not None:
-                stop_reason = reason
-                break
-            it += 1
-            t_iter = time.perf_counter()
-            cur_traj, cur_sp1, _ = best
-            sp2 = solve_trajectory(scenario, cur_sp1.schedule, cur_sp1.power_w, sp2_provider,
-                                   cur_traj, settings.trajectory)
-            interrupt.check()
-            entry = {"iteration": it, "sp2": _sp2_summary(sp2)}
-            if sp2.status != "solved":
-                entry.update({"accepted": False, "wall_time_s": time.perf_counter() - t_iter})
-                history.append(entry)
-                if progress:
-                    progress(entry)
-                note = f"subproblem 2 {sp2.status} at outer iteration {it}: {sp2.message}"
-                if it == 1:   # the optimizer never improved on the initial trajectory
-                    status, message = "solver_failure", note
-                else:         # keep the best accepted iterate, say why the loop stopped
-                    warnings.append(f"{note}; the best accepted iterate is returned")
-                stop_reason = f"subproblem 2 {sp2.status}"
-                break
-            new_traj = np.asarray(sp2.trajectory_m, dtype=float)
+
+def _direct_start(scenario: Scenario, sp1_provider: Any, traj: np.ndarray,
+                  sp1: SchedulingResult, settings: AlternatingSettings,
+                  history: list[dict[str, Any]],
+                  progress: Callable[[dict[str, Any]], None] | None
+                  ) -> tuple[np.ndarray, SchedulingResult]:
+    """The direct NLP from ``traj``, rounded by subproblem 1 (recorded as an iteration-0
+    entry); returns the better of it and the given start."""
+    t0 = time.perf_counter()
+    alt = settings.trajectory.fixed_altitude_m
+    margin = 0.5 * restoration.slot_rate_bps_hz(scenario, sp1_provider.gain_table(traj))
+
+    def project(sc: Scenario, tr: np.ndarray) -> np.ndarray:
+        return project_flight_constraints(sc, tr, alt)
+
+    def coarse_sp1(sc: Scenario, tr: np.ndarray) -> SchedulingResult:
+        return solve_scheduling(sc, sp1_provider.gain_table(tr), settings.scheduling)
+
+    entry: dict[str, Any] = {"iteration": 0, "stage": "direct start", "accepted": False}
+    try:
+        noma = settings.scheduling.allow_noma and settings.direct.noma_options
+        out, fine = direct.coarse_trajectory(scenario, traj, coarse_sp1, noma, alt, margin,
+                                             settings.direct, project)
+    except RuntimeError as exc:           # a projection failed: keep the start
+        entry["direct"] = {"status": "solver_failure", "message": str(exc)}
+        _record(history, entry, progress)
+        return traj, sp1
+    interrupt.check()
+    cand = solve_scheduling(scenario, sp1_provider.gain_table(fine), settings.scheduling,
+                            warm=sp1 if sp1.status == "solved" else None)
+    interrupt.check()
+    entry.update(_sp1_entry(0, cand, t0))
+    entry["direct"] = {"status": out.status, "message": out.message,
+                       "ipopt_iterations": out.iterations,
+                       "relaxed_objective_w": out.objective_w,
+                       "slots": int(out.trajectory_m.shape[0]), "rate_margin_bps_hz": margin,
+                       "wall_time_s": out.wall_time_s}
+    better = False
+    if cand.status == "solved":
+        entry["objective"] = _objective(scenario, fine, cand)
+        better = sp1.status != "solved" or (entry["objective"]["total_w"]
+                                            < _objective(scenario, traj, sp1)["total_w"])
+    entry["accepted"] = better
+    entry["wall_time_s"] = time.perf_counter() - t0
+    _record(history, entry, progress)
+    return (fine, cand) if better else (traj, sp1)
+
+
+@dataclass
+class _Phase2:
+    """The best accepted iterate of phase 2 and the loop's counters (internal)."""
+
+    traj: np.ndarray
+    sp1: SchedulingResult
+    obj: dict[str, float]
+    objectives: list[float]
+    it: int
+    warnings: list[str]
+    t_start: float
+
+
+def _relative_tol(rule: StoppingRule) -> float:
+    rules = rule.rules if isinstance(rule, AnyOf) else (rule,)
+    for r in rules:
+        if isinstance(r, RelativeChange):
+            return r.tol
+    return RelativeChange().tol
+
+
+def _polish_applies(sp2_provider: Any, settings: AlternatingSettings, state: _Phase2,
+                    stop_reason: str) -> bool:
+    if not settings.polish or settings.polish_iterations == 0:
+        return False
+    if not isinstance(sp2_provider, gains.SurrogateGains) or stop_reason.startswith("time"):
+        return False
+    return state.obj["comm_w"] >= settings.polish_comm_share * state.obj["total_w"]
+
+
+def _phase2(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
+            settings: AlternatingSettings, stopping: StoppingRule, state: _Phase2,
+            history: list[dict[str, Any]],
+            progress: Callable[[dict[str, Any]], None] | None, tag: str,
+            max_worse: int = 1) -> str:
+    """Phase 2 (power minimization) from ``state``, with recovery; returns the stop reason.
+
+    A rejected step is recorded in the history with its cause and the recovery taken
+    (rate margin or trust radius of the retry).
+    """
+    base_radius = settings.trajectory.trust_radius_m
+    radius, margin, rejections, worse = base_radius, 0.0, 0, 0
+    first_failure: tuple[int, str] | None = None
+    while True:
+        reason = stopping.reason(state.objectives, time.perf_counter() - state.t_start)
+        if reason is not None:
+            return reason
+        state.it += 1
+        t_iter = time.perf_counter()
+        traj_settings = dataclasses.replace(settings.trajectory, trust_radius_m=radius)
+        target = restoration.with_rate_margin(scenario, margin) if margin > 0 else scenario
+        sp2 = solve_trajectory(target, state.sp1.schedule, state.sp1.power_w, sp2_provider,
+                               state.traj, traj_settings)
+        interrupt.check()
+        entry: dict[str, Any] = {"iteration": state.it, "sp2": _sp2_summary(sp2)}
+        if tag:
+            entry["sp2_gain"] = tag
+        if margin > 0 or radius != base_radius:
+            entry["recovery"] = {"rate_margin_bps_hz": margin, "trust_radius_m": radius}
+        new_traj = np.asarray(sp2.trajectory_m, dtype=float)
+        cause = ""
+        if sp2.status != "solved":          # never use a failed solve's trajectory
+            cause = f"subproblem 2 {sp2.status}"
+            first_failure = first_failure or (state.it, sp2.message)
+        else:
             new_sp1 = solve_scheduling(scenario, sp1_provider.gain_table(new_traj),
-                                       settings.scheduling, warm=cur_sp1)
+                                       settings.scheduling, warm=state.sp1)
             interrupt.check()
-            entry["sp1"] = _sp1_entry(it, new_sp1, t_iter)["sp1"]
-            entry["wall_time_s"] = time.perf_counter() - t_iter
+            entry["sp1"] = _sp1_entry(state.it, new_sp1, t_iter)["sp1"]
             if new_sp1.status != "solved":
-                entry["accepted"] = False
-                history.append(entry)
-                if progress:
-                    progress(entry)
-                stop_reason = f"subproblem 1 {new_sp1.status} on the new trajectory"
-                break
-            new_obj = _objective(scenario, new_traj, new_sp1)
-            entry["objective"] = new_obj
-            accepted = new_obj["total_w"] <= best[2]["total_w"]
-            entry["accepted"] = accepted
+                cause = f"subproblem 1 {new_sp1.status} on the new trajectory"
+            else:
+                new_obj = _objective(scenario, new_traj, new_sp1)
+                entry["objective"] = new_obj
+                if new_obj["total_w"] > state.obj["total_w"]:
+                    cause = "no decrease in the outer objective"
+        entry["wall_time_s"] = time.perf_counter() - t_iter
+        entry["accepted"] = not cause
+        if not cause:
             history.append(entry)
             if progress:
                 progress(entry)
-            if not accepted:
-                stop_reason = "no decrease in the outer objective"
-                break
-            best = (new_traj, new_sp1, new_obj)
-            objectives.append(new_obj["total_w"])
-
-    traj, sp1, obj = best
-    return AlternatingOutcome(traj, sp1, obj, history, status, message, stop_reason,
-                              time.perf_counter() - t_start, warnings)
+            state.traj, state.sp1, state.obj = new_traj, new_sp1, new_obj
+            state.objectives.append(new_obj["total_w"])
+            radius, rejections, worse = base_radius, 0, 0     # the margin stays: near
+            first_failure = None
+            continue                                            # the edge it keeps binding
+        # ---- rejected: record it, then recover or stop
+        rejections += 1
+        no_design = cause.startswith("subproblem 1") and "solver_failure" not in cause
+        if no_design:    # one slot's rate first, doubled up to K slots' (the cover)
+            g = sp1_provider.gain_table(state.traj)
+            cover = restoration.rounding_cover_bps_hz(scenario, g)
+            margin = min(max(2.0 * margin, restoration.slot_rate_bps_hz(scenario, g)), cover)
+        else:
+            radius *= settings.recovery_shrink
+            worse += cause.startswith("no decrease")
+        entry["rejection"] = {"cause": cause, "retry_rate_margin_bps_hz": margin,
+                              "retry_trust_radius_m": radius}
+        history.append(entry)
+        if progress:
+            progress(entry)
+        stop = ""
+        if worse > max_worse:    # (retries) did not decrease: a local minimum
+            stop = cause + (" (after a retry with a smaller trust region)" if max_worse else "")
+        elif not settings.recovery or rejections > settings.max_rejections:
+            stop = cause if not settings.recovery else f"{cause} ({rejections} rejections in a row)"
+        elif radius < settings.trajectory.trust_radius_min_m:
+            stop = f"{cause}; the trust region collapsed ({radius:.3g} m)"
+        if stop and cause.startswith("subproblem 2"):
+            # keep the best accepted iterate (at worst iteration 0: SP1 on the flyable
+            # initial trajectory, a design of its own) and say why the loop stopped; the
+            # certificate decides whether it is written (issue 10, large N)
+            which = ("the initial design (iteration 0, subproblem 1 on the initial "
+                     "trajectory)" if len(state.objectives) == 1 else "the best accepted iterate")
+            it0, msg0 = first_failure or (state.it, sp2.message)
+            state.warnings.append(f"subproblem 2 {sp2.status} at outer iteration {it0}: "
+                                  f"{msg0}; {which} is returned ({rejections} rejections "
+                                  f"in a row, each retried with a smaller trust region)")
+        if stop:
+            return stop
 
 
 def _sp1_entry(iteration: int, sp1: SchedulingResult, t0: float) -> dict[str, Any]:

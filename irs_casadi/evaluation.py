@@ -32,12 +32,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy import stats
 
-from irs_casadi import channel, flight, noma, phase
+from irs_casadi import channel, flight, noma, outage_test, phase
 from irs_casadi.result import Result, jsonable, versions
 from irs_casadi.scenario import Scenario
+from irs_casadi.schedule import ROLE_NAMES, Schedule, ServedEntries
+from irs_casadi.schedule import ROLE_NSIC as _NSIC
+from irs_casadi.schedule import ROLE_OMA as _OMA
+from irs_casadi.schedule import ROLE_SIC as _SIC
 
-ROLE_NAMES = ("oma", "sic", "nsic")
-_OMA, _SIC, _NSIC = 0, 1, 2
 #: Relative margin of a deterministic (perfect-CSI) decision |h|^2 < thr: an
 #: allocation exactly at capacity is not an outage because of rounding.
 DETERMINISTIC_RTOL = 1e-9
@@ -48,23 +50,8 @@ CERTIFICATE_SCHEMA = "irs-casadi/certificate/v1"
 
 
 # ---------------------------------------------------------------------- served entries
-@dataclass(frozen=True)
-class ServedEntries:
-    """The (slot, user) pairs a schedule serves, one entry per served user and slot.
-
-    Attributes
-    ----------
-    slot, user, partner : int arrays (B,); partner is the other user of a NOMA slot
-        (the user itself in OMA).
-    role : int array (B,), 0 = OMA, 1 = SIC, 2 = non-SIC (``ROLE_NAMES``).
-    """
-
-    slot: np.ndarray
-    user: np.ndarray
-    partner: np.ndarray
-    role: np.ndarray
-
-
+# The schedule is decoded in one place, ``schedule.Schedule`` (plain data); the names
+# below keep the old import paths of this module working.
 def served_entries(schedule: ArrayLike, K: int) -> ServedEntries:
     """Served (slot, user, partner, role) entries of a valid schedule.
 
@@ -79,40 +66,18 @@ def served_entries(schedule: ArrayLike, K: int) -> ServedEntries:
         ``schedule: ...`` when an entry is not an integer in -1..K-1 or a slot mixes
         -1 with a user.
     """
-    bad = schedule_violations(schedule, K)
-    if bad:
-        raise ValueError(f"schedule: {bad} invalid entries (integers in -1..{K - 1}, "
-                         "[-1, -1] for an idle slot)")
-    s = np.asarray(schedule).astype(np.int64)
-    s0, s1 = s[:, 0], s[:, 1]
-    oma = np.flatnonzero((s0 >= 0) & (s0 == s1))
-    nm = np.flatnonzero((s0 >= 0) & (s0 != s1))
-    slot = np.concatenate([oma, nm, nm])
-    user = np.concatenate([s0[oma], s0[nm], s1[nm]])
-    partner = np.concatenate([s0[oma], s1[nm], s0[nm]])
-    role = np.concatenate([np.full(oma.size, _OMA), np.full(nm.size, _SIC),
-                           np.full(nm.size, _NSIC)]).astype(np.int64)
-    return ServedEntries(slot=slot, user=user, partner=partner, role=role)
+    return Schedule.from_array(schedule, K).served_entries()
 
 
 def schedule_violations(schedule: ArrayLike, K: int) -> int:
     """Number of invalid schedule entries (C1/C2): non-integers, out of -1..K-1, or a
-    slot with exactly one -1. Shape (N, 2) is assumed."""
-    s = np.asarray(schedule, dtype=float)
-    integer = np.isfinite(s) & (s == np.round(s))
-    in_range = integer & (s >= -1) & (s <= K - 1)
-    bad = ~in_range
-    mixed = in_range.all(axis=1) & ((s[:, 0] < 0) != (s[:, 1] < 0))
-    return int(bad.sum() + 2 * mixed.sum())
+    slot with exactly one -1 (``Schedule.violations``)."""
+    return Schedule.violations(schedule, K)
 
 
 def served_mask(schedule: ArrayLike, K: int) -> np.ndarray:
     """Boolean (N, K): user k is scheduled in slot n (valid schedule)."""
-    e = served_entries(schedule, K)
-    n = np.asarray(schedule).shape[0]
-    mask = np.zeros((n, K), dtype=bool)
-    mask[e.slot, e.user] = True
-    return mask
+    return Schedule.from_array(schedule, K).served_mask()
 
 
 def entry_thresholds(scenario: Scenario, entries: ServedEntries, power_w: ArrayLike,
@@ -134,10 +99,11 @@ def entry_thresholds(scenario: Scenario, entries: ServedEntries, power_w: ArrayL
     r = r_all[entries.slot, entries.user]
     pp = p_all[entries.slot, entries.partner]
     rp = r_all[entries.slot, entries.partner]
-    direct = noma.threshold_direct(r, p, s2)
+    rm = noma.RateModel(s2)
+    direct = rm.threshold_direct(r, p)
     # stage I at the SIC user: the partner's message under the SIC user's power
-    stage1 = noma.threshold_interfered(rp, pp, p, s2)
-    own_nsic = noma.threshold_interfered(r, p, pp, s2)
+    stage1 = rm.threshold_interfered(rp, pp, p)
+    own_nsic = rm.threshold_interfered(r, p, pp)
     return np.select([entries.role == _OMA, entries.role == _SIC],
                      [direct, np.maximum(stage1, direct)], own_nsic)
 
@@ -385,6 +351,7 @@ class Certificate:
     analytic_outage : array (N, K) or None, exact per-slot outage.
     n_real, seed, rel_tol : settings of the run.
     wall_time_s : time certify took (s).
+    outage_test : the Monte-Carlo outage test (``outage_test.run``), None if not run.
     """
 
     checks: tuple[Check, ...]
@@ -395,6 +362,7 @@ class Certificate:
     seed: int
     rel_tol: float
     wall_time_s: float
+    outage_test: outage_test.OutageTestResult | None = None
 
     @property
     def ok(self) -> bool:
@@ -446,6 +414,8 @@ class Certificate:
                 "analytic_max": None if self.analytic_outage is None else np.nanmax(
                     np.where(np.isnan(self.analytic_outage), -np.inf, self.analytic_outage),
                     axis=0)}
+        if self.outage_test is not None:
+            out["outage_test"] = self.outage_test.to_dict()
         return jsonable(out)
 
 
@@ -558,58 +528,96 @@ def certify(result_or_arrays: Result | Mapping[str, Any], n_real: int = 1000, se
     """
     t_start = time.perf_counter()
     x = _inputs(result_or_arrays)
-    sc = x.scenario
-    n, K = sc.N, sc.K
-    tau = sc.tau_s
     c = _Checker(float(rel_tol))
-    p_peak = sc.p_peak_w
-    box_scale = float(np.linalg.norm(sc.tmax - sc.tmin))
-    t = x.trajectory_m
+
+    def finish(recomputed: dict[str, float], report: OutageReport | None,
+               analytic: np.ndarray | None, mc_test: Any = None) -> Certificate:
+        return Certificate(checks=tuple(c.checks), objective_recomputed=recomputed,
+                           outage=report, analytic_outage=analytic, n_real=int(n_real),
+                           seed=int(seed), rel_tol=float(rel_tol),
+                           wall_time_s=time.perf_counter() - t_start, outage_test=mc_test)
+
+    if not _check_finite(c, x):   # a failed run: nothing else can be evaluated
+        return finish({}, None, None)
+    sched = _check_schedule(c, x)             # C1, C2
+    _check_powers(c, x)                       # C3, C4
+    _check_rates(c, x, sched)                 # C5
+    report, analytic, mc_test = _check_outage(c, x, sched is not None, n_real, seed,
+                                              max_chunk_bytes)     # C6-C8
+    _check_trajectory(c, x)                   # C9-C14
+    _check_phases(c, x)                       # C15
+    recomputed = _check_objective(c, x)       # objective, physical flight bound
+    return finish(recomputed, report, analytic, mc_test)
+
+
+def _check_finite(c: _Checker, x: _Inputs) -> bool:
+    """All arrays finite (else the design is a failed run)."""
     nonfinite = [name for name in ("trajectory_m", "velocity_mps", "schedule", "power_w",
                                    "rate_bps_hz", "phases_rad")
                  if getattr(x, name) is not None and not np.all(np.isfinite(getattr(x, name)))]
-    if nonfinite:   # a failed run: nothing else can be evaluated
+    if nonfinite:
         c.upper("arrays finite", len(nonfinite), 0, 1.0, "arrays",
                 "non-finite values in " + ", ".join(nonfinite))
-        return Certificate(checks=tuple(c.checks), objective_recomputed={}, outage=None,
-                           analytic_outage=None, n_real=int(n_real), seed=int(seed),
-                           rel_tol=float(rel_tol), wall_time_s=time.perf_counter() - t_start)
+        return False
     c.upper("arrays finite", 0, 0, 1.0, "arrays")
+    return True
 
-    # C1/C2: schedule, and nothing given to users that are not scheduled
-    bad = schedule_violations(x.schedule, K)
+
+def _check_schedule(c: _Checker, x: _Inputs) -> Schedule | None:
+    """C1/C2: valid schedule, nothing given to users that are not scheduled.
+
+    Returns the decoded schedule, None when it is invalid (later checks are skipped).
+    """
+    K, p_peak = x.scenario.K, x.scenario.p_peak_w
+    bad = Schedule.violations(x.schedule, K)
     c.upper("C1 schedule entries valid", bad, 0, 1.0, "entries",
             f"{bad} entries not integers in -1..{K - 1} or half-idle slots" if bad else "")
-    valid = bad == 0
-    if valid:
-        mask = served_mask(x.schedule, K)
-        p_un = float(np.max(np.abs(x.power_w[~mask]), initial=0.0))
-        r_un = float(np.max(np.abs(x.rate_bps_hz[~mask]), initial=0.0))
-        c.upper("C2 power to unscheduled users", p_un, 0.0, p_peak, "W")
-        c.upper("C2 rate to unscheduled users", r_un, 0.0, 1.0, "bit/s/Hz")
-    else:
-        mask = np.zeros((n, K), dtype=bool)
+    if bad:
         c.skip("C2 power to unscheduled users", "skipped: invalid schedule")
         c.skip("C2 rate to unscheduled users", "skipped: invalid schedule")
-    # C3, C4: powers
+        return None
+    sched = Schedule.from_array(x.schedule, K)
+    mask = sched.served_mask()
+    p_un = float(np.max(np.abs(x.power_w[~mask]), initial=0.0))
+    r_un = float(np.max(np.abs(x.rate_bps_hz[~mask]), initial=0.0))
+    c.upper("C2 power to unscheduled users", p_un, 0.0, p_peak, "W")
+    c.upper("C2 rate to unscheduled users", r_un, 0.0, 1.0, "bit/s/Hz")
+    return sched
+
+
+def _check_powers(c: _Checker, x: _Inputs) -> None:
+    """C3 (powers >= 0) and C4 (peak power per slot)."""
+    p_peak = x.scenario.p_peak_w
     i_min = np.unravel_index(np.argmin(x.power_w), x.power_w.shape)
     c.lower("C3 power >= 0", float(x.power_w[i_min]), 0.0, p_peak, "W",
             f"slot {i_min[0]}, user {i_min[1]}")
     p_sum = np.sum(x.power_w, axis=1)
     n_max = int(np.argmax(p_sum))
     c.upper("C4 peak power", float(p_sum[n_max]), p_peak, p_peak, "W", f"slot {n_max}")
-    # C5: average rate of every user, counting scheduled slots only
-    if valid:
-        avg = np.mean(np.where(mask, x.rate_bps_hz, 0.0), axis=0)
-        rmin = sc.rmin
-        short = (rmin - avg) / np.where(rmin > 0, rmin, 1.0)
-        k_w = int(np.argmax(short))
-        c.lower("C5 average rate", float(avg[k_w]), float(rmin[k_w]),
-                float(rmin[k_w]) if rmin[k_w] > 0 else 1.0, "bit/s/Hz", f"user {k_w}")
-    else:
+
+
+def _check_rates(c: _Checker, x: _Inputs, sched: Schedule | None) -> None:
+    """C5: average rate of every user, counting scheduled slots only."""
+    if sched is None:
         c.skip("C5 average rate", "skipped: invalid schedule")
-    # C6-C8: outage
-    report = analytic = None
+        return
+    avg = np.mean(np.where(sched.served_mask(), x.rate_bps_hz, 0.0), axis=0)
+    rmin = x.scenario.rmin
+    short = (rmin - avg) / np.where(rmin > 0, rmin, 1.0)
+    k_w = int(np.argmax(short))
+    c.lower("C5 average rate", float(avg[k_w]), float(rmin[k_w]),
+            float(rmin[k_w]) if rmin[k_w] > 0 else 1.0, "bit/s/Hz", f"user {k_w}")
+
+
+def _check_outage(c: _Checker, x: _Inputs, valid: bool, n_real: int, seed: int,
+                  max_chunk_bytes: int) -> tuple[OutageReport | None, np.ndarray | None, Any]:
+    """C6-C8: analytic outage per role and the Monte-Carlo outage test.
+
+    Returns (Monte-Carlo report, analytic outage (N, K), outage test result); Nones
+    when the schedule is invalid.
+    """
+    sc, t, K = x.scenario, x.trajectory_m, x.scenario.K
+    report = analytic = mc_test = None
     names = {_SIC: "C6 SIC outage, analytic max", _NSIC: "C7 non-SIC outage, analytic max",
              _OMA: "C8 OMA outage, analytic max"}
     if valid:
@@ -625,18 +633,32 @@ def certify(result_or_arrays: Result | Mapping[str, Any], n_real: int = 1000, se
             j = int(np.argmax(np.where(sel, probs, -np.inf)))
             c.upper(names[code], float(probs[j]), eps, eps, "prob",
                     f"slot {entries.slot[j]}, user {entries.user[j]}")
-        report = outage_monte_carlo(sc, t, x.schedule, x.power_w, x.rate_bps_hz, n_real,
-                                    rng=np.random.default_rng(seed), phases_rad=x.phases_rad,
-                                    max_chunk_bytes=max_chunk_bytes)
+        def _sample(n_r: int, rng: np.random.Generator) -> OutageReport:
+            return outage_monte_carlo(sc, t, x.schedule, x.power_w, x.rate_bps_hz, n_r,
+                                      rng=rng, phases_rad=x.phases_rad,
+                                      max_chunk_bytes=max_chunk_bytes)
+
+        # exact binomial test per user at a family-wise level, draws seeded by the content
+        seed_seq = outage_test.content_seed(
+            (t, x.schedule, x.power_w, x.rate_bps_hz, x.phases_rad), sc.to_dict(), seed)
+        mc_test, report = outage_test.run(_sample, n_real, seed_seq)
         excess = report.pooled_excess()
-        if np.all(np.isnan(excess)):
+        if not mc_test.users:
+            c.info("C6-C8 outage, MC binomial test per user", None, None, "p-value",
+                   "no user served")
             c.info("C6-C8 outage, MC pooled per user", None, None, "prob", "no user served")
             c.info("C6-C8 outage, MC per-slot max", None, None, "prob", "no user served")
         else:
+            w = mc_test.worst()
+            c.lower("C6-C8 outage, MC binomial test per user", w.p_value, w.level, w.level,
+                    "p-value", f"user {w.user}: {w.failures} failures in {w.trials} trials "
+                    f"(eps {w.eps_mean:.4g}), stage {w.stage}; family-wise alpha "
+                    f"{mc_test.alpha:g} over {len(mc_test.users)} users")
             kk = int(np.nanargmax(excess))
-            c.upper("C6-C8 outage, MC pooled per user", float(report.pooled[kk]),
-                    float(report.threshold_pooled[kk]), float(report.threshold_pooled[kk]),
-                    "prob", f"user {kk}, {int(report.trials[kk])} trials, eps + 3 std")
+            c.info("C6-C8 outage, MC pooled per user", float(report.pooled[kk]),
+                   float(report.threshold_pooled[kk]), "prob",
+                   f"user {kk}, {int(report.trials[kk])} trials, eps + 3 std (not a pass/fail "
+                   f"check: the binomial test decides)")
             ex_slot = report.per_slot - report.threshold_slot
             jn, jk = np.unravel_index(np.nanargmax(ex_slot), ex_slot.shape)
             c.info("C6-C8 outage, MC per-slot max", float(report.per_slot[jn, jk]),
@@ -645,9 +667,17 @@ def certify(result_or_arrays: Result | Mapping[str, Any], n_real: int = 1000, se
     else:
         for code in (_SIC, _NSIC, _OMA):
             c.skip(names[code], "skipped: invalid schedule")
+        c.skip("C6-C8 outage, MC binomial test per user", "skipped: invalid schedule")
         c.skip("C6-C8 outage, MC pooled per user", "skipped: invalid schedule")
         c.skip("C6-C8 outage, MC per-slot max", "skipped: invalid schedule")
-    # C9-C14: trajectory
+    return report, analytic, mc_test
+
+
+def _check_trajectory(c: _Checker, x: _Inputs) -> None:
+    """C9-C14: velocities, end points, flight box, acceleration, speed."""
+    sc, t = x.scenario, x.trajectory_m
+    tau = sc.tau_s
+    box_scale = float(np.linalg.norm(sc.tmax - sc.tmin))
     v_seg = flight.segment_velocities_mps(sc, t)
     if x.velocity_mps is not None:
         dv = np.linalg.norm(x.velocity_mps[:-1] - v_seg, axis=1)
@@ -673,6 +703,10 @@ def certify(result_or_arrays: Result | Mapping[str, Any], n_real: int = 1000, se
     speed = np.linalg.norm(v_seg, axis=1)
     j = int(np.argmax(speed))
     c.upper("C14 speed", float(speed[j]), sc.vmax_mps, sc.vmax_mps, "m/s", f"segment {j}")
+
+
+def _check_phases(c: _Checker, x: _Inputs) -> None:
+    """C15: saved IRS phases in [0, 2 pi)."""
     two_pi = 2.0 * np.pi
     if x.phases_rad is not None:
         lo, hi = float(np.min(x.phases_rad)), float(np.max(x.phases_rad))
@@ -681,8 +715,12 @@ def certify(result_or_arrays: Result | Mapping[str, Any], n_real: int = 1000, se
     else:
         c.info("C15 IRS phases in [0, 2 pi)", None, None, "rad",
                "phases not saved (Theorem 1 phases are in range by construction)")
-    # objective, recomputed from positions and powers
-    recomputed = objective_w(sc, t, x.power_w)
+
+
+def _check_objective(c: _Checker, x: _Inputs) -> dict[str, float]:
+    """The objective recomputed from positions and powers, and the physical flight bound."""
+    sc = x.scenario
+    recomputed = objective_w(sc, x.trajectory_m, x.power_w)
     if x.objective is not None:
         for key in ("comm_w", "fly_w", "total_w"):
             if key not in x.objective:
@@ -697,6 +735,4 @@ def certify(result_or_arrays: Result | Mapping[str, Any], n_real: int = 1000, se
                "no objective reported")
     lb = flight.lower_bound_w(sc)
     c.lower("flight power >= physical bound", recomputed["fly_w"], lb, abs(lb), "W")
-    return Certificate(checks=tuple(c.checks), objective_recomputed=recomputed, outage=report,
-                       analytic_outage=analytic, n_real=int(n_real), seed=int(seed),
-                       rel_tol=float(rel_tol), wall_time_s=time.perf_counter() - t_start)
+    return recomputed

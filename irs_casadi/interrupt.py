@@ -1,9 +1,12 @@
-"""Ctrl-C that survives IPOPT.
+"""Ctrl-C (and SIGTERM) that survives IPOPT.
 
 CasADi turns a SIGINT that arrives inside IPOPT into a solver error
 ("KeyboardInterruptException"), so the KeyboardInterrupt never reaches Python and a
 caller would take the run for a solver failure. ``catching_sigint`` installs a handler
-that also sets a flag; ``check`` (called after every solve) re-raises the interrupt.
+for SIGINT and SIGTERM that sets a flag and raises ``KeyboardInterrupt``; ``check``
+(called after every solve) re-raises the interrupt if a solver swallowed it. A SIGTERM
+(e.g. ``kill``, a batch scheduler's time limit) is handled exactly like Ctrl-C, so the
+same clean-up runs (no staging folder, no half-written result).
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ from contextlib import contextmanager
 from typing import Any
 
 _FLAG = threading.Event()
+#: the signals handled like Ctrl-C
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _handler(signum: int, frame: Any) -> None:
@@ -24,25 +29,36 @@ def _handler(signum: int, frame: Any) -> None:
 
 @contextmanager
 def catching_sigint() -> Iterator[None]:
-    """Within the block, SIGINT sets the interrupt flag (main thread only; else a no-op)."""
+    """Within the block, SIGINT and SIGTERM set the interrupt flag and raise
+    KeyboardInterrupt (main thread only; elsewhere a no-op)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, _handler)
+    previous = {s: signal.signal(s, _handler) for s in SIGNALS}
     _FLAG.clear()
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
         _FLAG.clear()
 
 
 def interrupted() -> bool:
-    """True once SIGINT arrived inside ``catching_sigint``."""
+    """True once SIGINT or SIGTERM arrived inside ``catching_sigint``."""
     return _FLAG.is_set()
 
 
+def request() -> None:
+    """Set the interrupt flag as a swallowed signal would (``check`` then raises).
+
+    Lets a test interrupt a run deterministically from inside, e.g. from a progress
+    callback after the k-th iteration, without timing a real signal.
+    """
+    _FLAG.set()
+
+
 def check() -> None:
-    """Raise KeyboardInterrupt if SIGINT arrived (even if a solver swallowed it)."""
+    """Raise KeyboardInterrupt if SIGINT/SIGTERM arrived (even if a solver swallowed it)."""
     if _FLAG.is_set():
         raise KeyboardInterrupt

@@ -21,7 +21,6 @@ import json
 import math
 import os
 import platform
-import tempfile
 import zipfile
 import zlib
 from collections.abc import Mapping, Sequence
@@ -33,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from irs_casadi.scenario import Scenario
+from irs_casadi.storage import atomic_write, jsonable  # jsonable: also imported from here
 
 SCHEMA = "irs-casadi/result/v1"
 #: Scheme names used by the project (others are accepted: the field is free text).
@@ -47,37 +47,6 @@ _NPZ_REF = "$npz"
 
 def _one_line(msg: str) -> str:
     return " ".join(str(msg).split())
-
-
-def jsonable(obj: Any, *, lenient: bool = False) -> Any:
-    """Convert nested data to plain JSON types.
-
-    NumPy scalars and arrays become Python numbers and lists, tuples become lists,
-    dataclass instances dicts, and non-finite floats ``None`` (strict JSON has no NaN
-    or infinity). Other objects raise ValueError, or become their ``repr`` when
-    ``lenient`` (used for the free metadata dicts: history, solver, settings).
-    """
-    if isinstance(obj, Mapping):
-        return {str(k): jsonable(v, lenient=lenient) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v, lenient=lenient) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist(), lenient=lenient)
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return jsonable({f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)},
-                        lenient=lenient)
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if obj is None or isinstance(obj, str):
-        return obj
-    if lenient:
-        return repr(obj)
-    raise ValueError(f"cannot store {type(obj).__name__} value {obj!r} in result.json")
 
 
 def versions() -> dict[str, str]:
@@ -274,6 +243,77 @@ class Result:
 
     __hash__ = None  # type: ignore[assignment]
 
+    # ------------------------------------------------------------------ display
+    def __repr__(self) -> str:
+        from irs_casadi.summary import short_repr
+
+        return short_repr(self)
+
+    def _repr_html_(self) -> str:
+        """Notebook display: objective, flight bound, solver stop, certificate verdict."""
+        from irs_casadi.summary import summary_html
+
+        return summary_html(self)
+
+    def summary(self) -> str:
+        """Readable lines: scheme, scenario size, objective (W), flight lower bound (W),
+        solver status and stop reason, certificate verdict (``irs_casadi.summary``)."""
+        from irs_casadi.summary import summary_text
+
+        return summary_text(self)
+
+    def plot(self, path: str | os.PathLike[str] | None = None) -> Any:
+        """Bird's-eye view and altitude of the trajectory (``plotting.trajectory_figure``).
+
+        Returns the Matplotlib Figure; with ``path`` it is also saved there (PNG, PDF...
+        by the suffix).
+        """
+        from irs_casadi import plotting
+
+        fig = plotting.trajectory_figure(self)
+        if path is not None:
+            plotting.save_figure(fig, path)
+        return fig
+
+    def to_mat(self, path: str | os.PathLike[str]) -> Path:
+        """Write the arrays and metadata to a MATLAB ``.mat`` file (``scipy.io.savemat``).
+
+        Variables: ``scheme``, ``trajectory_m`` (N, 3), ``velocity_mps`` (N, 3),
+        ``schedule`` (N, 2, 0-based users, -1 idle, as in result.json), ``power_w`` and
+        ``rate_bps_hz`` (N, K), ``time_s`` (N,) slot start times, ``phases_rad`` (N, M)
+        if saved, structs ``objective`` (W) and ``scenario`` (``Scenario.to_dict()``),
+        ``certificate_ok`` (-1 not certified, 0 failed, 1 ok). Returns the path.
+        """
+        from scipy.io import savemat
+
+        def mat(v: Any) -> Any:
+            if isinstance(v, Mapping):
+                return {str(k): mat(x) for k, x in v.items()}
+            if v is None:
+                return np.nan
+            if isinstance(v, (list, tuple)):
+                try:
+                    return np.asarray(v, dtype=float)
+                except (TypeError, ValueError):
+                    return np.asarray([str(x) for x in v], dtype=object)
+            return v
+
+        tau = self.scenario_obj().tau_s
+        data: dict[str, Any] = {
+            "scheme": self.scheme, "trajectory_m": self.trajectory_m,
+            "velocity_mps": self.velocity_mps, "schedule": self.schedule.astype(float),
+            "power_w": self.power_w, "rate_bps_hz": self.rate_bps_hz,
+            "time_s": np.arange(self.N) * tau, "objective": mat(self.objective),
+            "scenario": mat(self.scenario),
+            "certificate_ok": -1 if self.certificate is None
+            else int(bool(self.certificate.get("ok")))}
+        if self.phases_rad is not None:
+            data["phases_rad"] = self.phases_rad
+        out = Path(path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        savemat(out, data, long_field_names=True, oned_as="column")
+        return out
+
     # ------------------------------------------------------------------ I/O
     def to_json_dict(self, npz_arrays: Sequence[str] = (), npz_name: str = "result.npz"
                      ) -> dict[str, Any]:
@@ -318,9 +358,9 @@ class Result:
         if npz_arrays:
             buf = io.BytesIO()
             np.savez_compressed(buf, **{name: getattr(res, name) for name in npz_arrays})
-            _atomic_write(npz_path, buf.getvalue())
+            atomic_write(npz_path, buf.getvalue())
         text = json.dumps(doc, indent=1, allow_nan=False)
-        _atomic_write(json_path, text.encode())
+        atomic_write(json_path, text)
         return json_path
 
     @classmethod
@@ -381,6 +421,11 @@ class Result:
                    **arrays)
 
 
+def load_result(path: str | os.PathLike[str]) -> Result:
+    """``Result.load(path)``: a result.json file, or a folder holding one."""
+    return Result.load(path)
+
+
 def _scenario_from(value: Any) -> Scenario:
     if isinstance(value, Scenario):
         return value
@@ -412,7 +457,12 @@ def _resolve_array(name: str, value: Any, base_dir: str | os.PathLike[str] | Non
         return value
     if _NPZ_REF not in value or "key" not in value:
         raise ValueError(f"{name}: expected an array or an npz reference")
-    npz = Path(base_dir or ".") / str(value[_NPZ_REF])
+    base = Path(base_dir or ".").resolve()
+    ref = str(value[_NPZ_REF])
+    npz = (base / ref).resolve()
+    if Path(ref).is_absolute() or not npz.is_relative_to(base):
+        raise ValueError(f"{name}: npz reference {ref!r} points outside the result's folder "
+                         f"{base}")
     if npz not in cache:
         try:
             cache[npz] = np.load(npz, allow_pickle=False)
@@ -425,20 +475,3 @@ def _resolve_array(name: str, value: Any, base_dir: str | os.PathLike[str] | Non
         return np.asarray(z[value["key"]])
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
         raise ValueError(f"{name}: corrupt array in {npz.name} ({exc})") from None
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(tmp, 0o644)
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise

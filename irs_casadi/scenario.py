@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomli_w
 
 from irs_casadi import units
 
@@ -39,38 +40,78 @@ PAPER_USERS_K10_XY_M: tuple[tuple[float, float], ...] = (
 )
 
 FLIGHT_MODELS = ("paper", "full")
+#: Physically sensible ranges of the dB/dBm fields (beyond them the linear values
+#: overflow or the solvers lose all precision); (low, high), inclusive.
+DB_RANGES: dict[str, tuple[float, float]] = {
+    "beta0_db": (-200.0, 0.0), "kappa_rg_db": (-40.0, 40.0), "a1_db": (-40.0, 40.0),
+    "a2_db": (-40.0, 10.0), "noise_dbm": (-250.0, 0.0), "p_peak_dbm": (-60.0, 60.0),
+}
 IRS_VARIANCE_MODELS = ("m", "m2")
 NSIC_MEAN_MODELS = ("worst", "paper")
 
 
+def _show(value: Any) -> str:
+    """A value for a message: plain Python numbers and lists, never ``np.float64(...)``."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_show(v) for v in value) + "]"
+    return repr(value)
+
+
+def _has_bool(value: Any) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return True
+    if isinstance(value, (list, tuple)):
+        return any(_has_bool(v) for v in value)
+    if isinstance(value, np.ndarray):
+        return value.dtype == bool
+    return False
+
+
 def _vec3(name: str, value: Any) -> Vec3:
+    if _has_bool(value):
+        raise ValueError(f"{name}: expected 3 numbers, got {_show(value)}")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: expected 3 numbers, got {value!r}") from exc
+        raise ValueError(f"{name}: expected 3 numbers, got {_show(value)}") from exc
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: expected 3 finite numbers, got {value!r}")
+        raise ValueError(f"{name}: expected 3 finite numbers, got {_show(value)}")
     return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
-def _positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
+def _number(name: str, value: Any) -> float:
+    """float(value); ValueError for booleans (TOML ``true`` is not 1) and non-numbers."""
+    if isinstance(value, (bool, np.bool_, str)):
+        raise ValueError(f"{name}: expected a number, got {_show(value)}")
     try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: expected a number, got {value!r}") from exc
+        return float(value)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"{name}: expected a number, got {_show(value)}") from exc
+
+
+def _positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    v = _number(name, value)
     if not math.isfinite(v) or (v < 0 if allow_zero else v <= 0):
         bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name}: must be {bound}, got {value!r}")
+        raise ValueError(f"{name}: must be finite and {bound}, got {_show(value)}")
     return v
 
 
 def _finite(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: expected a number, got {value!r}") from exc
+    v = _number(name, value)
     if not math.isfinite(v):
-        raise ValueError(f"{name}: must be finite, got {value!r}")
+        raise ValueError(f"{name}: must be finite, got {_show(value)}")
+    return v
+
+
+def _in_range(name: str, value: Any, lo: float, hi: float) -> float:
+    v = _finite(name, value)
+    if not lo <= v <= hi:
+        raise ValueError(f"{name}: must lie in [{lo:g}, {hi:g}], got {_show(value)}")
     return v
 
 
@@ -179,11 +220,13 @@ class Scenario:
     def __post_init__(self) -> None:  # one check per field, kept flat
         set_ = object.__setattr__
         # users
+        if _has_bool(self.users_m):
+            raise ValueError(f"users_m: expected a list of [x, y, z], got {_show(self.users_m)}")
         try:
             users = np.asarray(self.users_m, dtype=float)
         except (TypeError, ValueError) as exc:
             raise ValueError(
-                f"users_m: expected a list of [x, y, z], got {self.users_m!r}") from exc
+                f"users_m: expected a list of [x, y, z], got {_show(self.users_m)}") from exc
         if users.ndim != 2 or users.shape[1] != 3 or users.shape[0] < 1:
             raise ValueError(f"users_m: expected a K x 3 list with K >= 1, got shape {users.shape}")
         if not np.all(np.isfinite(users)):
@@ -193,27 +236,32 @@ class Scenario:
             set_(self, name, _vec3(name, getattr(self, name)))
         # IRS
         try:
+            if _has_bool(self.irs_elements) or isinstance(self.irs_elements, str):
+                raise ValueError
             mx, my = (int(v) for v in self.irs_elements)
             if any(float(v) != int(v) for v in self.irs_elements):
                 raise ValueError
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(
-                f"irs_elements: expected two integers, got {self.irs_elements!r}") from exc
+                f"irs_elements: expected two integers, got {_show(self.irs_elements)}") from exc
         if mx < 1 or my < 1:
-            raise ValueError(f"irs_elements: both counts must be >= 1, got {self.irs_elements!r}")
+            raise ValueError(
+                f"irs_elements: both counts must be >= 1, got {_show(self.irs_elements)}")
         set_(self, "irs_elements", (mx, my))
         for name in ("irs_spacing_m", "wavelength_m", "alpha_ag", "alpha_ar", "alpha_rg",
                      "bandwidth_hz", "T_s", "vmax_mps", "amax_mps2"):
             set_(self, name, _positive(name, getattr(self, name)))
-        for name in ("beta0_db", "kappa_rg_db", "a1_db", "a2_db", "noise_dbm", "p_peak_dbm"):
-            set_(self, name, _finite(name, getattr(self, name)))
+        for name, (lo_db, hi_db) in DB_RANGES.items():
+            set_(self, name, _in_range(name, getattr(self, name), lo_db, hi_db))
         for name in ("eps_sic", "eps_nsic", "eps_oma"):
             v = _finite(name, getattr(self, name))
             if not 0.0 < v < 1.0:
-                raise ValueError(f"{name}: must lie in (0, 1), got {v!r}")
+                raise ValueError(f"{name}: must lie in (0, 1), got {_show(v)}")
             set_(self, name, v)
         # rates
         r = self.rmin_bps_hz
+        if isinstance(r, str):
+            raise ValueError(f"rmin_bps_hz: expected a number or one per user, got {r!r}")
         if isinstance(r, (list, tuple, np.ndarray)):
             rr = tuple(_positive("rmin_bps_hz", v, allow_zero=True) for v in r)
             if len(rr) != users.shape[0]:
@@ -223,9 +271,10 @@ class Scenario:
         else:
             set_(self, "rmin_bps_hz", _positive("rmin_bps_hz", r, allow_zero=True))
         # slots
-        if isinstance(self.N, bool) or not isinstance(self.N, (int, np.integer)):
-            if not (isinstance(self.N, float) and float(self.N).is_integer()):
-                raise ValueError(f"N: expected an integer, got {self.N!r}")
+        if isinstance(self.N, (bool, np.bool_)) or not isinstance(self.N, (int, np.integer)):
+            if not (isinstance(self.N, (float, np.floating)) and math.isfinite(self.N)
+                    and float(self.N).is_integer()):
+                raise ValueError(f"N: expected an integer, got {_show(self.N)}")
         set_(self, "N", int(self.N))
         if self.N < 2:
             raise ValueError(f"N: must be >= 2, got {self.N}")
@@ -260,7 +309,8 @@ class Scenario:
                               ("irs_variance", IRS_VARIANCE_MODELS),
                               ("nsic_mean", NSIC_MEAN_MODELS)):
             if getattr(self, name) not in allowed:
-                raise ValueError(f"{name}: must be one of {allowed}, got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"{name}: must be one of {allowed}, got {_show(getattr(self, name))}")
         if isinstance(self.uav, Mapping):
             set_(self, "uav", _build(UavParams, self.uav, prefix="uav."))
         elif not isinstance(self.uav, UavParams):
@@ -424,22 +474,18 @@ class Scenario:
         An optional top-level ``preset = "k10"`` (with ``K = n``) starts from a preset.
         """
         path = Path(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ValueError(f"{path}: cannot read scenario file ({exc.strerror})") from exc
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: invalid TOML ({exc})") from exc
+        data = read_toml(path, "scenario file")
         if "scenario" in data and isinstance(data["scenario"], dict) and len(data) == 1:
             data = data["scenario"]
         preset_name = data.pop("preset", None)
-        if preset_name is not None:
-            k = data.pop("K", None)
-            base = preset(str(preset_name), **({"K": k} if k is not None else {}))
-            return base.replace(**data)
-        return cls.from_dict(data)
+        try:
+            if preset_name is not None:
+                k = data.pop("K", None)
+                base = preset(str(preset_name), **({"K": k} if k is not None else {}))
+                return base.replace(**data)
+            return cls.from_dict(data)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
 
     def to_toml(self, path: str | Path | None = None) -> str:
         """Serialise to TOML text; write it to ``path`` when given."""
@@ -487,6 +533,24 @@ def _build(cls: type, data: Mapping[str, Any], prefix: str = "") -> Any:
         raise ValueError(f"{prefix}{exc}") from exc
 
 
+def read_toml(path: Path, what: str) -> dict[str, Any]:
+    """Parse a TOML file; ValueError naming the file when it cannot be read, is not UTF-8
+    text (e.g. random bytes) or is not valid TOML."""
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read {what} ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a text file (invalid UTF-8 at byte {exc.start}); "
+                         f"expected a TOML {what}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(" ".join(f"{path}: invalid TOML ({exc})".split())) from None
+
+
 def parse_value(raw: str) -> Any:
     """Parse the VALUE of a ``KEY=VALUE`` override as TOML; bare words stay strings."""
     try:
@@ -496,34 +560,32 @@ def parse_value(raw: str) -> Any:
 
 
 def _toml_scalar(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        return repr(float(v))
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
+    """One value as TOML text (e.g. the VALUE of a ``KEY=VALUE`` override)."""
+    v = _plain(v)
+    if isinstance(v, list):   # one line (tomli_w writes arrays over several lines)
         return "[" + ", ".join(_toml_scalar(x) for x in v) + "]"
-    raise ValueError(f"cannot write {v!r} as TOML")
+    try:
+        return tomli_w.dumps({"v": v}).split("=", 1)[1].strip()
+    except TypeError:
+        raise ValueError(f"cannot write {_show(v)} as TOML") from None
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, Mapping):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return [_plain(x) for x in v]
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
 
 
 def dumps_toml(data: Mapping[str, Any]) -> str:
-    """Minimal TOML writer for flat tables of scalars/arrays plus one level of sub-tables."""
-    lines: list[str] = []
-    tables: list[tuple[str, Mapping[str, Any]]] = []
-    for key, v in data.items():
-        if isinstance(v, Mapping):
-            tables.append((key, v))
-        else:
-            lines.append(f"{key} = {_toml_scalar(v)}")
-    for name, table in tables:
-        lines.append("")
-        lines.append(f"[{name}]")
-        for key, v in table.items():
-            lines.append(f"{key} = {_toml_scalar(v)}")
-    return "\n".join(lines) + "\n"
+    """TOML text of a table (``tomli_w``; NumPy values become plain numbers)."""
+    try:
+        return tomli_w.dumps(_plain(data))
+    except TypeError as exc:
+        raise ValueError(f"cannot write as TOML: {exc}") from None
 
 
 # ---------------------------------------------------------------------- presets
@@ -534,7 +596,15 @@ def paper_users_k(K: int) -> tuple[Vec3, ...]:
     return tuple((x, y, 0.0) for x, y in PAPER_USERS_K10_XY_M[: int(K)])
 
 
-PRESETS = ("paper", "k10", "paper_t100", "ni")
+PRESETS = ("paper", "k10", "paper_t100", "ni", "paper_calibrated")
+
+#: noise bandwidth of the ``paper_calibrated`` preset (Hz): a calibration, not a value the
+#: paper states. ``python -m studies.calibration`` finds B* = 144.96 Hz (bracket
+#: 144.86-144.96 Hz), above which the straight trajectory (ST) is proved infeasible at
+#: R_min = 3.5 bit/s/Hz, and ST still meets 3.0 up to 381 Hz; B* rounded up to two
+#: significant digits, 150 Hz, lies in that window under every reading of the paper the
+#: study checks (docs/reproduction.md, "Calibration").
+CALIBRATED_BANDWIDTH_HZ = 150.0
 
 
 def preset(name: str, **kwargs: Any) -> Scenario:
@@ -544,16 +614,28 @@ def preset(name: str, **kwargs: Any) -> Scenario:
     - ``paper_t100``: Table II with T = 100 s, N = 1000.
     - ``k10``: the Section V user list; ``preset("k10", K=5)`` takes its first 5 users.
     - ``ni``: the paper's default without the IRS (baseline NI).
+    - ``paper_calibrated``: Table II with ``bandwidth_hz = CALIBRATED_BANDWIDTH_HZ``
+      (150 Hz). A calibration, not the paper's stated value (Table II read literally is
+      1 Hz, PAPER-NOTES 13): the bandwidth at which the paper's own statement "ST is
+      infeasible for R_min >= 3.5" holds (``studies.calibration``), so communication
+      power binds as in the paper's figures.
     """
     if name == "paper":
         return Scenario(**kwargs)
     if name == "paper_t100":
         return Scenario(T_s=100.0, N=1000, **kwargs)
     if name == "k10":
-        K = int(kwargs.pop("K", 10))
+        K = kwargs.pop("K", 10)
+        numeric = isinstance(K, (int, float, np.integer, np.floating)) and not isinstance(
+            K, (bool, np.bool_))
+        if not (numeric and math.isfinite(K) and float(K).is_integer()):
+            raise ValueError(f"K: expected an integer number of users, got {_show(K)}")
+        K = int(K)
         return Scenario(users_m=paper_users_k(K), **kwargs)
     if name == "ni":
         return Scenario(use_irs=False, **kwargs)
+    if name == "paper_calibrated":
+        return Scenario(**{"bandwidth_hz": CALIBRATED_BANDWIDTH_HZ, **kwargs})
     raise ValueError(f"preset: unknown preset {name!r} (known: {', '.join(PRESETS)})")
 
 

@@ -11,6 +11,9 @@ variables are fixed and which constraints are added; it never copies the optimiz
 | cfa  | (c) constant flight altitude | z fixed at 100 m (endpoints too, docs/deviations.md) |
 | pcsi | (d) perfect CSI | pure-LoS channels, no outage, analytic gain |
 | st   | (e) straight trajectory | straight line at constant speed D/T', only SP1 |
+
+Also a simple baseline design builder, :func:`round_robin_oma` (a feasible starting
+design for subproblem 2 in tests and benchmarks).
 """
 
 from __future__ import annotations
@@ -24,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi import __version__, alternating, flight, gains
+from irs_casadi import __version__, alternating, feasibility, flight, gains, multistart
+from irs_casadi.noma import RateModel
 from irs_casadi.result import Result
 from irs_casadi.scenario import Scenario
 
@@ -96,8 +100,24 @@ class RunOptions:
         default_factory=alternating.AlternatingSettings)
     save_phases: bool = False
     sp2_power: str = "joint"
+    #: start trajectory (``multistart.start_trajectory``): None (the scheme's own: the
+    #: paper's, or the straight line for ST), "paper", "paper@Z", "reverse", "straight",
+    #: or a saved result to warm-start from
+    init: str | None = None
+    #: number of starts (``multistart.default_starts``), run by ``executor``
+    starts: int = 1
+    executor: str = "process"
+    dask_address: str | None = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.starts, bool) or not isinstance(self.starts, int) \
+                or not 1 <= self.starts <= 6:
+            raise ValueError(f"starts: must be an integer in 1..6, got {self.starts!r}")
+        if self.executor not in multistart.EXECUTORS:
+            raise ValueError(f"executor: must be one of {multistart.EXECUTORS}, "
+                             f"got {self.executor!r}")
+        if self.init is not None:
+            multistart.check_start(self.init)
         if self.sp2_power not in SP2_POWER:
             raise ValueError(f"sp2_power: must be one of {SP2_POWER}, got {self.sp2_power!r}")
         if self.formulation not in FORMULATIONS:
@@ -105,6 +125,11 @@ class RunOptions:
                              f"got {self.formulation!r}")
         if self.gain not in GAIN_SOURCES:
             raise ValueError(f"gain: must be one of {GAIN_SOURCES}, got {self.gain!r}")
+
+
+def replace_options(options: RunOptions, **changes: Any) -> RunOptions:
+    """A validated copy of ``options`` with ``changes``."""
+    return dataclasses.replace(options, **changes)
 
 
 def sp2_provider(scheme: Scheme, scenario: Scenario, options: RunOptions) -> Any:
@@ -121,11 +146,14 @@ def run_scheme(base: Scenario, scheme_name: str = "ps", options: RunOptions | No
                progress: Callable[[dict[str, Any]], None] | None = None) -> Result:
     """Solve one scheme on a scenario and return its Result (not yet certified).
 
-    Raises ValueError for bad input (unknown scheme, missing surrogate model).
+    Raises ValueError for bad input (unknown scheme, missing surrogate model) and
+    ``feasibility.InfeasibleError`` when the flight geometry is impossible for every
+    trajectory (nothing is solved; the straight baseline would break the speed limit).
     """
     options = options or RunOptions()
     scheme = get_scheme(scheme_name)
     scenario = scheme.scenario(base)
+    feasibility.check(scenario)   # impossible flight geometry: InfeasibleError, no solve
     if options.formulation == "bigm" and scenario.N > BIGM_MAX_N:
         raise ValueError(f"formulation: bigm builds ~300 indicators per scheduled slot and "
                          f"is limited to N <= {BIGM_MAX_N} (got N = {scenario.N})")
@@ -145,7 +173,13 @@ def run_scheme(base: Scenario, scheme_name: str = "ps", options: RunOptions | No
     provider = None
     if scheme.optimize_trajectory:
         provider = sp2_provider(scheme, scenario, options)
-    if scheme.straight:
+    if options.starts > 1 and scheme.optimize_trajectory:
+        return multistart.run_starts(base, scheme_name, options,
+                                     multistart.default_starts(options.starts, options.init),
+                                     options.executor, options.dask_address)
+    if options.init is not None and scheme.optimize_trajectory:
+        init = multistart.start_trajectory(scenario, options.init, scheme.fixed_altitude_m)
+    elif scheme.straight:
         init = alternating.straight_trajectory(scenario)
     else:
         init = alternating.initial_trajectory(scenario, fixed_altitude_m=scheme.fixed_altitude_m)
@@ -212,3 +246,28 @@ def _settings_dict(obj: Any) -> Any:
     if isinstance(obj, (str, int, float, bool)) or obj is None:
         return obj
     return repr(obj)
+
+
+def round_robin_oma(scenario: Scenario, gain_oma: np.ndarray,
+                    margin: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """A simple feasible design: OMA round robin (slot n serves user n mod K) with the
+    powers that give every user ``margin * R_min`` on average at the given gains.
+
+    Parameters
+    ----------
+    gain_oma : array (N, K), outage-guaranteed OMA gains f (W/W) at a trajectory.
+    margin : rate margin factor (>= 1 for a design that meets C5 with slack).
+
+    Returns
+    -------
+    (schedule (N, 2) int, power_w (N, K)). Peak power (C4) is not enforced.
+    """
+    g = np.asarray(gain_oma, dtype=float)
+    n, k = scenario.N, scenario.K
+    users = np.arange(n) % k
+    slots = np.bincount(users, minlength=k)
+    r = margin * scenario.rmin[users] * n / slots[users]
+    f = g[np.arange(n), users]
+    p = np.zeros((n, k))
+    p[np.arange(n), users] = RateModel(scenario.noise_w).min_power_w(r, 0.0, f, f)[0]
+    return np.stack([users, users], axis=1), p

@@ -1,12 +1,19 @@
 """``python -m irs_casadi.solve``: solve a scheme on a scenario, certify and save it.
 
-Exit status: 0 solved and certified; 3 infeasible; 4 solver failure or certificate
-failed; 2 bad input; 130 interrupted (nothing written).
+Exit status: 0 solved and certified; 3 infeasible (a proof, e.g. the start-to-end
+distance against vmax and T, checked before any solve); 4 solver failure or certificate
+failed; 5 no feasible design found (the best rate margin reached is named; not a proof
+of infeasibility); 2 bad input (every option and the output folder are checked before
+any heavy work); 130 interrupted by Ctrl-C or SIGTERM (nothing written).
+
+The output folder receives ``result.npz`` (if any), ``trajectory.png`` and, last,
+``result.json``: its presence marks a complete result.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import sys
@@ -16,6 +23,8 @@ from pathlib import Path
 from typing import Any
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_FAILURE, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+#: no feasible design found, and no proof that none exists (issue 9): not "infeasible"
+EXIT_NO_DESIGN = 5
 
 
 class _ArgParser(argparse.ArgumentParser):
@@ -29,7 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
                    description="Joint scheduling, power, 3D trajectory and IRS phase design "
                                "(paper's Algorithm 3) with certificate.")
     p.add_argument("--config", type=Path, help="scenario TOML file (default: the paper's)")
-    p.add_argument("--preset", help="named scenario preset (paper, paper_t100, k10, ni)")
+    p.add_argument("--preset", help="named scenario preset (paper, paper_t100, k10, ni, "
+                                    "paper_calibrated)")
     p.add_argument("--scheme", default="ps", help="ps | oma | ni | cfa | pcsi | st")
     p.add_argument("--formulation", default="affine", help="affine (default) | bigm")
     p.add_argument("--gain", default="surrogate", help="surrogate (default) | exact")
@@ -42,15 +52,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-budget", type=float, default=None, help="outer wall-time budget (s)")
     p.add_argument("--realizations", type=int, default=1000,
                    help="Monte-Carlo realizations per slot for the certificate")
-    p.add_argument("--seed", type=int, default=0, help="seed of the certificate's Monte-Carlo")
+    p.add_argument("--seed", type=int, default=0,
+                   help="extra seed of the certificate's Monte-Carlo (>= 0), mixed with a "
+                        "hash of the result's content")
     p.add_argument("--models", default=None, help="folder of trained surrogates (default models/)")
     p.add_argument("--allow-model-mismatch", action="store_true",
                    help="use a surrogate trained for another scenario hash")
     p.add_argument("--phases", action="store_true", help="also save the IRS phases (npz)")
     p.add_argument("--no-plot", action="store_true", help="do not write trajectory.png")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--init", default=None, metavar="START",
+                   help="start trajectory: paper (the scheme's default), paper@Z (altitude Z "
+                        "m), reverse, straight, or a saved result.json / folder (warm start)")
+    p.add_argument("--starts", type=int, default=1,
+                   help="run this many starts (1..6: --init or paper, straight, paper@200, "
+                        "reverse, paper@150, paper@300) in parallel, keep the best")
+    p.add_argument("--dask", default=None, metavar="ADDRESS|local",
+                   help="run the starts on Dask (a scheduler address or local)")
     p.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
                    help="scenario overrides, e.g. N=200 rmin_bps_hz=2 users_m=[[300,150,0]]")
+    p.epilog = ("exit status: 0 solved and certified; 2 bad input (checked before solving); "
+                "3 infeasible (the proof or binding constraint is named); 4 solver failure or "
+                "certificate failed; 5 no feasible design found (not a proof); "
+                "130 interrupted (Ctrl-C or SIGTERM; nothing written)")
     return p
 
 
@@ -71,10 +95,25 @@ def _scenario(args: argparse.Namespace) -> Any:
 def _fmt_progress(entry: dict[str, Any], t0: float) -> str:
     obj = entry.get("objective") or {}
     it = entry.get("iteration")
+    stage = entry.get("stage")
+    if stage == "phase 1":
+        return (f"[{time.perf_counter() - t0:7.1f} s] phase 1 step "
+                f"{entry.get('phase1_iteration')}: binary rate margin "
+                f"{entry.get('binary_margin_bps_hz', float('nan')):.4g} bit/s/Hz")
+    if stage in ("direct start", "phase 1 result"):
+        it = f"0 ({stage})"
+    if "rejection" in entry:
+        r = entry["rejection"]
+        return (f"[{time.perf_counter() - t0:7.1f} s] iter {it}: rejected ({r['cause']}); "
+                f"retry with rate margin {r['retry_rate_margin_bps_hz']:.3g} bit/s/Hz, trust "
+                f"radius {r['retry_trust_radius_m']:.3g} m")
+    if entry.get("sp2_gain") == "exact" and obj:
+        it = f"{it} (exact-gain polish)"
     if not obj:
         return f"[{time.perf_counter() - t0:7.1f} s] iter {it}: not accepted"
     flag = "" if entry.get("accepted", True) else "  (rejected)"
-    return (f"[{time.perf_counter() - t0:7.1f} s] iter {it:2d}: total {obj['total_w']:.6f} W  "
+    it = f"{it:2d}" if isinstance(it, int) else it
+    return (f"[{time.perf_counter() - t0:7.1f} s] iter {it}: total {obj['total_w']:.6f} W  "
             f"comm {obj['comm_w']:.6g} W  fly {obj['fly_w']:.6f} W{flag}")
 
 
@@ -93,16 +132,57 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
 
 
+def _check_options(args: argparse.Namespace) -> None:
+    """Numeric options: ValueError naming the option."""
+    if args.max_iter < 1:
+        raise ValueError(f"--max-iter: must be >= 1, got {args.max_iter}")
+    if args.realizations < 1:
+        raise ValueError(f"--realizations: must be >= 1, got {args.realizations}")
+    if args.seed < 0:
+        raise ValueError(f"--seed: must be >= 0, got {args.seed}")
+    if not (math.isfinite(args.rel_tol) and args.rel_tol > 0):
+        raise ValueError(f"--rel-tol: must be a finite number > 0, got {args.rel_tol:g}")
+    if args.time_budget is not None and not (math.isfinite(args.time_budget)
+                                             and args.time_budget > 0):
+        raise ValueError(f"--time-budget: must be a finite number of seconds > 0, "
+                         f"got {args.time_budget:g}")
+
+
+def check_out_dir(out: Path) -> None:
+    """Check that ``out`` can receive a result, before any heavy work.
+
+    ValueError (naming ``--out``) when ``out`` is a file, a ``.json`` path, or lies in a
+    folder this process cannot write. Creates nothing.
+    """
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out: {out} is a file; give a folder (result.json is written "
+                         f"inside it)")
+    if out.suffix == ".json":
+        raise ValueError(f"--out: {out} looks like a file name; give the folder (result.json "
+                         f"is written inside it)")
+    probe = out
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ValueError(f"--out: {probe} is not a folder")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".write-probe-", dir=probe)
+    except OSError as exc:
+        raise ValueError(f"--out: cannot write in {probe} ({exc.strerror})") from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
 def _run(args: argparse.Namespace) -> int:
-    from irs_casadi import alternating, schemes
+    from irs_casadi import alternating, feasibility, resources, schemes
 
     t0 = time.perf_counter()
+    out = args.out if args.out is not None else Path("out") / args.scheme
     try:
         scenario = _scenario(args)
-        if args.max_iter < 1:
-            raise ValueError(f"--max-iter: must be >= 1, got {args.max_iter}")
-        if args.realizations < 1:
-            raise ValueError(f"--realizations: must be >= 1, got {args.realizations}")
+        _check_options(args)
         stopping: alternating.StoppingRule = (alternating.RelativeChange(args.rel_tol)
                                               | alternating.MaxIterations(args.max_iter))
         if args.time_budget is not None:
@@ -111,13 +191,20 @@ def _run(args: argparse.Namespace) -> int:
             formulation=args.formulation, gain=args.gain, models_dir=args.models,
             allow_model_mismatch=args.allow_model_mismatch,
             alternating=alternating.AlternatingSettings(stopping=stopping),
-            save_phases=args.phases, sp2_power=args.sp2_power)
-        schemes.get_scheme(args.scheme)
+            save_phases=args.phases, sp2_power=args.sp2_power, init=args.init,
+            starts=args.starts, executor="dask" if args.dask else "process",
+            dask_address=args.dask)
+        scheme = schemes.get_scheme(args.scheme)
+        resources.check_size(scheme.scenario(scenario))
+        check_out_dir(out)
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    proof = feasibility.flight_geometry_proof(scheme.scenario(scenario))
+    if proof is not None:
+        print(f"infeasible: {proof}", file=sys.stderr)
+        return EXIT_INFEASIBLE
 
-    out = args.out if args.out is not None else Path("out") / args.scheme
     if not args.quiet:
         print(f"scheme {args.scheme}, formulation {args.formulation}, gain {args.gain}, "
               f"SP2 power {args.sp2_power}: "
@@ -129,8 +216,11 @@ def _run(args: argparse.Namespace) -> int:
 
     try:
         result = schemes.run_scheme(scenario, args.scheme, options, progress)
+    except feasibility.InfeasibleError as exc:
+        print(f"infeasible: {exc}", file=sys.stderr)
+        return EXIT_INFEASIBLE
     except ValueError as exc:  # e.g. no surrogate for this scenario
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except RuntimeError as exc:  # e.g. the initial-trajectory projection failed
         print(f"solver failure: {exc}", file=sys.stderr)
@@ -140,6 +230,9 @@ def _run(args: argparse.Namespace) -> int:
     if status == "infeasible":
         print(f"infeasible: {result.solver.get('message')}", file=sys.stderr)
         return EXIT_INFEASIBLE
+    if status == "no_feasible_design":
+        print(f"no feasible design found: {result.solver.get('message')}", file=sys.stderr)
+        return EXIT_NO_DESIGN
     if status != "solved":
         print(f"solver failure: {result.solver.get('message')}", file=sys.stderr)
         return EXIT_FAILURE
@@ -164,17 +257,25 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
 def _write_outputs(result: Any, out: Path, plot: bool) -> None:
-    """Write result.json (+ npz) and the plot to a staging folder, then move them in."""
+    """Write the result (+ npz) and the plot to a staging folder, then move them in:
+    the npz and the plot first, ``result.json`` last (its presence marks a complete
+    result). An interrupt (SIGINT/SIGTERM) removes the staging folder."""
     out.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
     try:
-        result.save(stage)
+        json_path = result.save(stage)
         if plot:
             from irs_casadi import plotting
 
             plotting.save_trajectory_png(result, stage / "trajectory.png")
-        for f in sorted(stage.iterdir()):
+        # an old result.json would point at the new npz: remove it before anything moves
+        (out / json_path.name).unlink(missing_ok=True)
+        for f in sorted(stage.iterdir(), key=lambda p: p.name == json_path.name):
             os.replace(f, out / f.name)
     finally:
         shutil.rmtree(stage, ignore_errors=True)

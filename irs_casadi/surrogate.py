@@ -30,6 +30,7 @@ folded in and maps raw q (metres) to u in SI.
 from __future__ import annotations
 
 import hashlib
+import importlib.resources
 import json
 import os
 import warnings
@@ -360,10 +361,24 @@ class Surrogate:
 
 
 def default_models_dir() -> Path:
-    """The models folder: ``$IRS_CASADI_MODELS`` or the repository's ``models/``."""
+    """The models folder: ``$IRS_CASADI_MODELS``, else ``shipped_models_dir()``."""
     env = os.environ.get(MODELS_ENV)
     if env:
         return Path(env)
+    return shipped_models_dir()
+
+
+def shipped_models_dir() -> Path:
+    """The networks that ship with the package.
+
+    An installed package (``pip install .``) carries them as package data
+    ``irs_casadi/models/``, found through ``importlib.resources``; a source checkout
+    (editable install) reads the repository's top-level ``models/`` folder, which is
+    what the wheel maps into the package (``pyproject.toml``, ``package-dir``).
+    """
+    packaged = importlib.resources.files("irs_casadi").joinpath("models")
+    if isinstance(packaged, Path) and packaged.is_dir():
+        return packaged
     return Path(__file__).resolve().parent.parent / "models"
 
 
@@ -492,6 +507,11 @@ def load(path: str | Path) -> Surrogate:
     hi = np.asarray(meta["input_hi"], dtype=float)
     if lo.shape != (raw.n_inputs,) or hi.shape != lo.shape or np.any(lo > hi):
         raise ValueError(f"{side}: invalid input box")
+    floor = meta["inv_gain_floor"]
+    if isinstance(floor, bool) or not isinstance(floor, (int, float)) \
+            or not np.isfinite(floor) or floor < 0:
+        raise ValueError(f"{side}: invalid inv_gain_floor {floor!r} (expected a finite "
+                         f"number >= 0)")
     return Surrogate(network=raw.with_affine_io(in_offset, in_scale, out_offset, out_scale),
                      input_lo=lo, input_hi=hi, role=role, serves=srv, meta=meta,
                      inv_gain_floor=float(meta["inv_gain_floor"]))
@@ -554,7 +574,11 @@ def load_for_scenario(scenario: Scenario, role: str, models_dir: str | Path | No
     elif role not in sur.serves:
         problems.append(f"{side}: serves {list(sur.serves)}, not {role!r}")
     else:
-        stale = _stale_labels(scenario, sur)
+        try:
+            stale = _stale_labels(scenario, sur)
+        except (KeyError, TypeError, ValueError, IndexError):
+            raise ValueError(f"{side}: invalid probe (expected q_m, a list of 6-vectors, and "
+                             f"u, one positive label per point)") from None
         if stale:
             problems.append(f"{side}: {stale}")
     if problems:

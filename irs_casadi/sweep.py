@@ -1,17 +1,26 @@
 """Sweeps: a list of (scenario, scheme, options) runs, cached on disk, resumable.
 
 Each run is keyed by a hash of its inputs (scenario parameters, scheme, options, the
-result schema, the package version and a fingerprint of the package source and
-shipped models, so a code change never reuses a stale run). A finished run leaves
-``<cache>/<key>/record.json`` (written last, atomically) next to its ``result.json``;
-an interrupted sweep restarted with the same cache recomputes only runs without a
-record. A failed or infeasible run is recorded as such and does not stop the sweep.
+result schema, the package version and a fingerprint of the code that decides results:
+the package's modules except the front ends, plotting and I/O helpers listed in
+``FINGERPRINT_EXCLUDES``, plus the shipped model sidecars; so a change to the optimizer
+never reuses a stale run, while an edit to plotting keeps the cache). A solved or
+infeasible run leaves ``<cache>/<key>/record.json`` (written last, atomically) next to
+its ``result.json``; an interrupted sweep restarted with the same cache recomputes only
+runs without a record. A run that ends in an error or a solver failure is reported (and
+its record kept as ``last-failure.json``) but not cached: the next sweep retries it.
+No failed run stops the sweep.
+
+A spec file is validated as a whole before anything runs (``validate_specs``): every
+section, grid list, scheme, option and scenario, the memory a run needs; a bad one is a
+``ValueError`` naming the key (the CLI exits 2).
 
 Runs execute on a local process pool by default, or on a Dask cluster
 (``executor="dask"`` with ``dask_address="local"`` for a ``LocalCluster`` or a scheduler
 address); Dask is the optional extra ``irs-casadi[dask]``.
 
-CLI: ``python -m irs_casadi.sweep SPEC.toml [--cache DIR] [--workers N] [--dask ADDR|local]``.
+CLI: ``python -m irs_casadi.sweep SPEC.toml [--preset NAME] [--cache DIR] [--workers N]
+[--dask ADDR|local]``.
 """
 
 from __future__ import annotations
@@ -22,9 +31,9 @@ import functools
 import hashlib
 import itertools
 import json
+import math
 import os
 import sys
-import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -33,9 +42,19 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi import __version__, interrupt
+from irs_casadi.storage import atomic_write_json
 
 RECORD = "record.json"
+FAILURE_RECORD = "last-failure.json"
 RESULT_SCHEMA = "irs-casadi/result/v1"
+#: statuses whose records are cached (anything else is retried by the next sweep)
+CACHED_STATUSES = ("solved", "infeasible")
+#: modules that cannot change a run's result (front ends, plotting, I/O helpers)
+FINGERPRINT_EXCLUDES = frozenset({
+    "__main__.py", "cli.py", "interrupt.py", "plotting.py", "regression.py", "resources.py",
+    "solve.py", "storage.py", "sweep.py", "train.py", "verify.py", "style.py",
+    "api.py", "summary.py",
+})
 
 
 @dataclass(frozen=True)
@@ -82,18 +101,28 @@ class RunSpec:
                 "options": dict(self.options), "tags": dict(self.tags)}
 
 
+def fingerprint_files() -> list[Path]:
+    """The files ``code_fingerprint`` hashes: every module of the package (subpackages
+    too) except ``FINGERPRINT_EXCLUDES``, and the model sidecars."""
+    pkg = Path(__file__).resolve().parent
+    files = sorted(f for f in pkg.rglob("*.py")
+                   if "__pycache__" not in f.parts
+                   and not (f.parent == pkg and f.name in FINGERPRINT_EXCLUDES))
+    for models in (pkg.parent / "models", pkg / "models"):
+        if models.is_dir():
+            files += sorted(models.glob("*/*.json"))
+    return files
+
+
 @functools.lru_cache(maxsize=1)
 def code_fingerprint() -> str:
-    """Hash of the package's source and shipped model sidecars: a changed optimizer or
-    model never reuses a cached run."""
+    """Hash of the code that decides results and of the shipped model sidecars: a
+    changed optimizer or model never reuses a cached run (``fingerprint_files``)."""
     h = hashlib.sha256()
     pkg = Path(__file__).resolve().parent
-    files = sorted(pkg.glob("*.py"))
-    models = pkg.parent / "models"
-    if models.is_dir():
-        files += sorted(models.glob("*/*.json"))
-    for f in files:
-        h.update(f.name.encode())
+    for f in fingerprint_files():
+        rel = f.relative_to(pkg) if f.is_relative_to(pkg) else f.relative_to(pkg.parent)
+        h.update(str(rel).encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
@@ -125,28 +154,28 @@ class RunRecord:
         return dict(self.spec.get("tags", {}))
 
 
-def _atomic_write_json(path: Path, data: Any) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh, indent=1, default=str)
-    os.replace(tmp, path)
-
-
 def load_record(cache_dir: str | Path, key: str) -> RunRecord | None:
-    """The cached record of a run, or None if it has not finished."""
+    """The cached record of a run, or None if it has not finished (or did not end
+    solved or infeasible: such runs are retried)."""
     path = Path(cache_dir) / key / RECORD
     if not path.is_file():
         return None
     try:
-        return RunRecord(**json.loads(path.read_text()))
+        rec = RunRecord(**json.loads(path.read_text()))
     except (ValueError, TypeError):
         return None
+    # an error or failure record (written by an older version) is retried, not reused
+    return rec if rec.status in CACHED_STATUSES else None
 
 
-def run_spec(spec: RunSpec, cache_dir: str | Path) -> RunRecord:
-    """Execute one run (or return its cached record). Never raises for a failed run."""
+def run_spec(spec: RunSpec, cache_dir: str | Path, key: str | None = None) -> RunRecord:
+    """Execute one run (or return its cached record). Never raises for a failed run.
+
+    ``key``: the run's cache key as computed by the caller (a worker process must file
+    the run where the sweep looks for it, even if its own fingerprint differed).
+    """
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    key = spec.key()
+    key = spec.key() if key is None else key
     cached = load_record(cache_dir, key)
     if cached is not None:
         return cached
@@ -159,16 +188,27 @@ def run_spec(spec: RunSpec, cache_dir: str | Path) -> RunRecord:
         _execute(spec, opts, run_dir, record)
         interrupt.check()   # an interrupted run is never recorded
     record.wall_time_s = time.perf_counter() - t0
-    _atomic_write_json(run_dir / RECORD, asdict(record))
+    if record.status in CACHED_STATUSES:
+        (run_dir / FAILURE_RECORD).unlink(missing_ok=True)
+        atomic_write_json(run_dir / RECORD, asdict(record), lenient=True)
+    else:   # kept for inspection, never read back as a cached outcome
+        atomic_write_json(run_dir / FAILURE_RECORD, asdict(record), lenient=True)
     return record
 
 
 def _execute(spec: RunSpec, opts: dict[str, Any], run_dir: Path, record: RunRecord) -> None:
+    from irs_casadi import feasibility
+
     try:
         from irs_casadi import alternating, evaluation, schemes
         from irs_casadi.scenario import Scenario
 
         scenario = Scenario().replace(**dict(spec.scenario))
+        proof = feasibility.flight_geometry_proof(
+            schemes.get_scheme(spec.scheme).scenario(scenario))
+        if proof is not None:   # no solve: a proof for every trajectory
+            record.status, record.message = "infeasible", str(proof)
+            return
         stopping: alternating.StoppingRule = (alternating.RelativeChange(opts["rel_tol"])
                                               | alternating.MaxIterations(opts["max_iter"]))
         if opts["time_budget_s"]:
@@ -190,6 +230,8 @@ def _execute(spec: RunSpec, opts: dict[str, Any], run_dir: Path, record: RunReco
                 record.certified = bool(cert.ok)
         result.save(run_dir)
         record.result_path = str(run_dir)
+    except feasibility.InfeasibleError as exc:   # a proof for every trajectory
+        record.status, record.message = "infeasible", str(exc)
     except Exception as exc:  # recorded, never stops the sweep
         record.status = "error"
         record.message = f"{type(exc).__name__}: {exc}"
@@ -197,20 +239,21 @@ def _execute(spec: RunSpec, opts: dict[str, Any], run_dir: Path, record: RunReco
 
 
 class _Progress:
+    """tqdm progress bar on stderr; quiet when disabled or stderr is not a terminal."""
+
     def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.done, self.enabled = total, 0, enabled
-        self.t0 = time.perf_counter()
+        from tqdm import tqdm
+
+        quiet = not enabled or not (hasattr(sys.stderr, "isatty") and sys.stderr.isatty())
+        self.bar = tqdm(total=total, unit="run", file=sys.stderr, disable=quiet,
+                        dynamic_ncols=True)
 
     def step(self, rec: RunRecord) -> None:
-        self.done += 1
-        if not self.enabled:
-            return
-        width = 30
-        filled = int(width * self.done / max(self.total, 1))
-        bar = "#" * filled + "-" * (width - filled)
-        print(f"\r[{bar}] {self.done}/{self.total} runs  {time.perf_counter() - self.t0:6.1f} s "
-              f"last: {rec.status:<15}", end="" if self.done < self.total else "\n",
-              file=sys.stderr, flush=True)
+        self.bar.update(1)
+        self.bar.set_postfix_str(f"last: {rec.status}", refresh=False)
+
+    def close(self) -> None:
+        self.bar.close()
 
 
 def run_sweep(specs: Sequence[RunSpec], cache_dir: str | Path, *, executor: str = "process",
@@ -227,6 +270,9 @@ def run_sweep(specs: Sequence[RunSpec], cache_dir: str | Path, *, executor: str 
     workers : pool size (default: 2, the machine's cores).
     dask_address : with executor="dask": "local" for a LocalCluster, or a scheduler address.
     """
+    if executor not in ("process", "serial", "dask"):
+        raise ValueError(f"executor: must be 'process', 'serial' or 'dask', got {executor!r}")
+    validate_specs(specs)
     cache = Path(cache_dir)
     cache.mkdir(parents=True, exist_ok=True)
     keys = [s.key() for s in specs]
@@ -239,8 +285,23 @@ def run_sweep(specs: Sequence[RunSpec], cache_dir: str | Path, *, executor: str 
         elif k not in {t.key() for t in todo}:
             todo.append(s)
     bar = _Progress(len(specs), progress)
-    for rec in out.values():
-        bar.step(rec)
+    try:
+        _run_todo(todo, cache, out, bar, executor, workers, dask_address, on_record, specs)
+    finally:
+        bar.close()
+    # each record carries the tags of the spec that asked for it (a cached run may have
+    # been computed for another study, or for an identical spec with other labels)
+    return [replace(out[k], spec={**out[k].spec, "tags": dict(s.tags)})
+            for s, k in zip(specs, keys, strict=True)]
+
+
+def _run_todo(todo: list[RunSpec], cache: Path, out: dict[str, RunRecord], bar: _Progress,
+              executor: str, workers: int | None, dask_address: str | None,
+              on_record: Callable[[RunRecord], None] | None,
+              specs: Sequence[RunSpec]) -> None:
+    for s in specs:   # cached runs count as done (once per spec)
+        if s.key() in out:
+            bar.step(out[s.key()])
 
     def finish(rec: RunRecord) -> None:
         out[rec.key] = rec
@@ -251,11 +312,11 @@ def run_sweep(specs: Sequence[RunSpec], cache_dir: str | Path, *, executor: str 
     if todo:
         if executor == "serial":
             for s in todo:
-                finish(run_spec(s, cache))
+                finish(run_spec(s, cache, s.key()))
         elif executor == "process":
             n = workers or min(2, os.cpu_count() or 1)
             with cf.ProcessPoolExecutor(max_workers=n) as pool:
-                futures = [pool.submit(run_spec, s, str(cache)) for s in todo]
+                futures = [pool.submit(run_spec, s, str(cache), s.key()) for s in todo]
                 try:
                     for fut in cf.as_completed(futures):
                         finish(fut.result())
@@ -268,10 +329,6 @@ def run_sweep(specs: Sequence[RunSpec], cache_dir: str | Path, *, executor: str 
             _run_dask(todo, cache, workers, dask_address or "local", finish)
         else:
             raise ValueError(f"executor: must be 'process', 'serial' or 'dask', got {executor!r}")
-    # each record carries the tags of the spec that asked for it (a cached run may have
-    # been computed for another study, or for an identical spec with other labels)
-    return [replace(out[k], spec={**out[k].spec, "tags": dict(s.tags)})
-            for s, k in zip(specs, keys, strict=True)]
 
 
 def _run_dask(todo: list[RunSpec], cache: Path, workers: int | None, address: str,
@@ -288,7 +345,8 @@ def _run_dask(todo: list[RunSpec], cache: Path, workers: int | None, address: st
     else:
         client = Client(address)
     try:
-        futures = client.map(run_spec, todo, cache_dir=str(cache), pure=False)
+        futures = client.map(run_spec, todo, [str(cache)] * len(todo),
+                             [s.key() for s in todo], pure=False)
         for fut in as_completed(futures):
             finish(fut.result())
     finally:
@@ -312,43 +370,153 @@ def grid_specs(base: Mapping[str, Any], grid: Mapping[str, Iterable[Any]],
     return specs
 
 
-def specs_from_toml(path: str | Path) -> list[RunSpec]:
+def preset_overrides(name: str) -> dict[str, Any]:
+    """A named preset (``scenario.preset``) as overrides of the default ``Scenario()``:
+    the fields where it differs (a RunSpec's scenario is such a set of overrides)."""
+    from irs_casadi.scenario import Scenario, preset
+
+    default = Scenario()
+    chosen = preset(name)
+    return {f: getattr(chosen, f) for f in chosen.to_dict()
+            if getattr(chosen, f) != getattr(default, f)}
+
+
+def specs_from_toml(path: str | Path, preset: str | None = None) -> list[RunSpec]:
     """Read a sweep file: ``[base]`` scenario overrides, ``[grid]`` lists (``schemes`` key
-    lists the schemes), ``[options]`` run options."""
-    from irs_casadi.scenario import tomllib
+    lists the schemes), ``[options]`` run options.
+
+    ``[base]`` may start from a named preset (``preset = "paper_calibrated"``), as may the
+    ``preset`` argument (the CLI's ``--preset``; the file's own key wins); the other
+    ``[base]`` keys and the grid override it.
+    """
+    from irs_casadi.scenario import read_toml
 
     p = Path(path)
+    data = read_toml(p, "sweep file")
     try:
-        data = tomllib.loads(p.read_text())
-    except OSError as exc:
-        raise ValueError(f"{p}: cannot read sweep file ({exc.strerror})") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{p}: invalid TOML ({exc})") from exc
+        return specs_from_dict(data, preset=preset)
+    except ValueError as exc:
+        raise ValueError(f"{p}: {exc}") from None
+
+
+def _table(data: Mapping[str, Any], name: str) -> dict[str, Any]:
+    value = data.get(name, {})
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{name}: expected a table ([{name}] section), got {value!r}")
+    return dict(value)
+
+
+def specs_from_dict(data: Mapping[str, Any], preset: str | None = None) -> list[RunSpec]:
+    """The runs of a parsed sweep file (see ``specs_from_toml``), validated as a whole
+    (``validate_specs``) before anything runs; ValueError naming the key otherwise."""
     unknown = set(data) - {"base", "grid", "options"}
     if unknown:
         raise ValueError(f"{sorted(unknown)[0]}: unknown section of a sweep file")
-    grid = dict(data.get("grid", {}))
-    schemes = grid.pop("schemes", ["ps"])
-    specs = grid_specs(data.get("base", {}), grid, schemes, data.get("options", {}))
-    # validate every scenario up front: bad input is an error before anything runs
+    grid = _table(data, "grid")
+    base = _table(data, "base")
+    options = _table(data, "options")
+    schemes: Any = grid.pop("schemes", ["ps"])
+    if isinstance(schemes, str):        # one scheme, not a list of its letters
+        schemes = [schemes]
+    if not isinstance(schemes, list) or not schemes \
+            or not all(isinstance(x, str) for x in schemes):
+        raise ValueError(f"grid.schemes: expected a non-empty list of scheme names, "
+                         f"got {schemes!r}")
+    for key, values in grid.items():
+        if not isinstance(values, list):
+            raise ValueError(f"grid.{key}: expected a list of values, got {values!r} "
+                             f"(a single value belongs in [base])")
+        if not values:
+            raise ValueError(f"grid.{key}: empty list")
+    preset = base.pop("preset", preset)
+    if preset is not None:
+        base = {**preset_overrides(str(preset)), **base}
+    unknown_opt = sorted(set(options) - set(OPTION_DEFAULTS))
+    if unknown_opt:
+        raise ValueError(f"options.{unknown_opt[0]}: unknown option "
+                         f"(known: {', '.join(OPTION_DEFAULTS)})")
+    specs = grid_specs(base, grid, schemes, options)
+    validate_specs(specs)
+    return specs
+
+
+def _check_option(name: str, value: Any) -> None:
+    def bad(want: str) -> ValueError:
+        return ValueError(f"options.{name}: expected {want}, got {value!r}")
+
+    is_int = isinstance(value, int) and not isinstance(value, bool)
+    is_num = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if name == "max_iter" and not (is_int and value >= 1):
+        raise bad("an integer >= 1")
+    if name == "realizations" and not (is_int and value >= 1):
+        raise bad("an integer >= 1")
+    if name == "seed" and not (is_int and value >= 0):
+        raise bad("an integer >= 0")
+    if name == "rel_tol" and not (is_num and math.isfinite(value) and value > 0):
+        raise bad("a finite number > 0")
+    if name == "time_budget_s" and value is not None and not (
+            is_num and math.isfinite(value) and value > 0):
+        raise bad("a number of seconds > 0")
+    if name in ("allow_model_mismatch", "certify") and not isinstance(value, bool):
+        raise bad("true or false")
+    if name == "models_dir" and value is not None:
+        if not isinstance(value, (str, os.PathLike)):
+            raise bad("a folder path")
+        if not Path(value).is_dir():
+            raise ValueError(f"options.models_dir: folder {str(value)!r} not found")
+
+
+def validate_specs(specs: Sequence[RunSpec]) -> None:
+    """Check every run before any starts: scheme, option values, scenario, memory.
+
+    Raises ValueError naming the key (``options.<name>``, ``scheme``, a scenario field).
+    An impossible flight geometry is not an error: the run is recorded as infeasible.
+    """
+    from irs_casadi import resources, schemes
     from irs_casadi.scenario import Scenario
 
-    for s in specs:
-        Scenario().replace(**dict(s.scenario))
-    return specs
+    checked: dict[str, Any] = {}
+    for spec in specs:
+        schemes.get_scheme(spec.scheme)
+        opts = spec.resolved_options()
+        for name, value in opts.items():
+            _check_option(name, value)
+        try:
+            schemes.RunOptions(formulation=opts["formulation"], gain=opts["gain"],
+                               sp2_power=opts["sp2_power"])
+        except ValueError as exc:
+            raise ValueError(f"options.{exc}") from None
+        blob = json.dumps([dict(spec.scenario), spec.scheme], sort_keys=True, default=str)
+        if blob not in checked:
+            scen = Scenario().replace(**dict(spec.scenario))
+            resources.check_size(schemes.get_scheme(spec.scheme).scenario(scen))
+            checked[blob] = scen
+        scen = checked[blob]
+        if opts["formulation"] == "bigm" and scen.N > schemes.BIGM_MAX_N:
+            raise ValueError(f"options.formulation: bigm is limited to N <= "
+                             f"{schemes.BIGM_MAX_N} (a run has N = {scen.N})")
 
 
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point."""
-    p = argparse.ArgumentParser(prog="python -m irs_casadi.sweep")
+    p = argparse.ArgumentParser(
+        prog="python -m irs_casadi.sweep",
+        description="Run a sweep file's runs (cached, resumable); the whole spec is "
+                    "validated before any run starts.",
+        epilog="exit status: 0 every run solved or proved infeasible; 1 some run failed "
+               "(errors and solver failures are not cached: a rerun retries them); 2 bad "
+               "spec (one line naming the key); 130 interrupted (finished runs stay "
+               "cached)")
     p.add_argument("spec", type=Path, help="sweep TOML file")
     p.add_argument("--cache", type=Path, default=Path("out/sweep-cache"))
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--dask", default=None, metavar="ADDRESS|local")
     p.add_argument("--serial", action="store_true")
+    p.add_argument("--preset", default=None, metavar="NAME",
+                   help="base scenario preset (e.g. paper_calibrated); [base] overrides it")
     args = p.parse_args(argv)
     try:
-        specs = specs_from_toml(args.spec)
+        specs = specs_from_toml(args.spec, preset=args.preset)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

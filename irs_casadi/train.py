@@ -484,8 +484,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # argparse already printed a one-line usage error
         return 0 if exc.code == 0 else 2
     try:
+        if args.samples is not None and args.samples < 10:   # 0 is not "the default"
+            raise ValueError(f"--samples: must be >= 10, got {args.samples}")
+        if args.seed is not None and args.seed < 0:
+            raise ValueError(f"--seed: must be >= 0, got {args.seed}")
         if args.check:
-            ok = check(args.check, samples=args.samples or 100_000, seed=args.seed)
+            ok = check(args.check, samples=100_000 if args.samples is None else args.samples,
+                       seed=args.seed)
             return 0 if ok else 1
         scenario = Scenario.from_toml(args.config) if args.config else Scenario()
         if args.no_irs:
@@ -497,7 +502,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ValueError:
             raise ValueError(
                 f"hidden: expected comma-separated integers, got {args.hidden!r}") from None
-        settings = TrainSettings(hidden=hidden, samples=args.samples or TrainSettings().samples,
+        samples = TrainSettings().samples if args.samples is None else args.samples
+        settings = TrainSettings(hidden=hidden, samples=samples,
                                  epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                                  nmse_weight=args.nmse_weight, patience=args.patience,
                                  seed=0 if args.seed is None else args.seed, dtype=args.dtype)

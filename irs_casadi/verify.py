@@ -1,12 +1,19 @@
 """``python -m irs_casadi.verify result.json``: certify a saved result.
 
-Prints the certificate table and exits with
+Prints the certificate table and exits with the same statuses as ``solve``:
 
 - 0 if every check holds,
-- 1 if a check fails,
-- 2 on bad input (missing or corrupt file, wrong schema or shapes): one-line error on
-  stderr, no traceback,
-- 130 when interrupted (Ctrl-C) while certifying.
+- 4 if a check fails (the certificate failed; as ``solve``),
+- 2 on bad input (missing or corrupt file, wrong schema or shapes, an npz reference
+  outside the result's folder, a bad option): one-line error on stderr, no traceback,
+- 130 when interrupted (Ctrl-C or SIGTERM) while certifying.
+
+By default the result is checked against the scenario stored in it. ``--scenario
+FILE.toml`` or ``--preset NAME`` checks it against the scenario it claims to solve
+instead: every check uses that scenario, and a stored scenario that differs from it
+fails the check "scenario = claimed" (naming the fields). For the baselines that change
+the scenario (ni: no IRS, pcsi: perfect CSI, cfa: endpoints at 100 m) pass the
+variant's scenario.
 
 ``--write`` stores the certificate in the result file (atomically).
 """
@@ -14,26 +21,41 @@ Prints the certificate table and exits with
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-from irs_casadi.evaluation import certify
+from irs_casadi import interrupt
+from irs_casadi.evaluation import Certificate, Check, certify
 from irs_casadi.result import Result
+from irs_casadi.scenario import Scenario, preset
 
-EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_BAD_INPUT, EXIT_FAIL, EXIT_INTERRUPTED = 0, 2, 4, 130
+SCENARIO_CHECK = "scenario = claimed"
 
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="python -m irs_casadi.verify",
         description="Check a saved result against every constraint of the paper's problem, "
-                    "recompute its objective and Monte-Carlo its outage.")
+                    "recompute its objective and test its outage by Monte-Carlo.",
+        epilog="exit status: 0 every check holds; 4 a check failed (as solve); 2 bad input; "
+               "130 interrupted")
     ap.add_argument("result", help="result.json, or a directory holding it")
+    ap.add_argument("--scenario", type=Path, default=None, metavar="FILE.toml",
+                    help="check against this scenario (the one the result claims to solve) "
+                         "instead of the stored one")
+    ap.add_argument("--preset", default=None,
+                    help="check against a named scenario preset (paper, paper_t100, k10, ni, "
+                         "paper_calibrated)")
     ap.add_argument("--realizations", type=int, default=1000,
                     help="Monte-Carlo realizations per served slot and user (default 1000)")
-    ap.add_argument("--seed", type=int, default=0, help="Monte-Carlo seed (default 0)")
+    ap.add_argument("--seed", type=int, default=0,
+                    help="extra Monte-Carlo seed (>= 0), mixed with a hash of the result's "
+                         "content (default 0)")
     ap.add_argument("--rel-tol", type=float, default=1e-6,
                     help="relative tolerance of the deterministic checks (default 1e-6)")
     ap.add_argument("--write", action="store_true",
@@ -41,8 +63,42 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _claimed(args: argparse.Namespace) -> Scenario | None:
+    if args.scenario is not None and args.preset is not None:
+        raise ValueError("--scenario and --preset: give one of them")
+    if args.scenario is not None:
+        return Scenario.from_toml(args.scenario)
+    if args.preset is not None:
+        return preset(args.preset)
+    return None
+
+
+def scenario_differences(stored: dict[str, Any], claimed: Scenario) -> list[str]:
+    """Names of the scenario fields (``uav.x`` for UAV fields) whose values differ."""
+    want = claimed.to_dict()
+    diff = [k for k in want if k != "uav" and stored.get(k) != want[k]]
+    diff += [f"uav.{k}" for k in want["uav"] if stored.get("uav", {}).get(k) != want["uav"][k]]
+    return diff
+
+
+def certify_against(result: Result, claimed: Scenario | None, **kwargs: Any) -> Certificate:
+    """Certify ``result``; with ``claimed``, against that scenario (see module doc)."""
+    if claimed is None:
+        return certify(result, **kwargs)
+    diff = scenario_differences(result.scenario, claimed)
+    try:
+        as_claimed = result.replace(scenario=claimed.to_dict())
+    except ValueError as exc:   # e.g. N or K differ: the arrays do not fit
+        raise ValueError(f"result does not fit the claimed scenario: {exc}") from None
+    cert = certify(as_claimed, **kwargs)
+    detail = ("stored scenario differs in " + ", ".join(diff)) if diff else ""
+    check = Check(SCENARIO_CHECK, float(len(diff)), 0.0, float(len(diff)),
+                  float(len(diff)), not diff, "fields", detail)
+    return dataclasses.replace(cert, checks=(check, *cert.checks))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit status (0 ok, 1 a check failed, 2 bad input)."""
+    """Run the CLI; returns the exit status (0 ok, 4 a check failed, 2 bad input)."""
     args = _parser().parse_args(argv)
     if args.realizations < 1:
         print("verify: error: --realizations: must be >= 1", file=sys.stderr)
@@ -50,9 +106,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.rel_tol >= 0:
         print("verify: error: --rel-tol: must be >= 0", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if args.seed < 0:
+        print(f"verify: error: --seed: must be >= 0, got {args.seed}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
-        result = Result.load(args.result)
-        cert = certify(result, n_real=args.realizations, seed=args.seed, rel_tol=args.rel_tol)
+        with interrupt.catching_sigint():
+            claimed = _claimed(args)
+            result = Result.load(args.result)
+            cert = certify_against(result, claimed, n_real=args.realizations, seed=args.seed,
+                                   rel_tol=args.rel_tol)
     except ValueError as exc:
         print(f"verify: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT

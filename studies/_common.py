@@ -10,10 +10,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import os
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -23,6 +21,7 @@ import numpy as np
 from irs_casadi import sweep
 from irs_casadi.result import Result
 from irs_casadi.scenario import Scenario
+from irs_casadi.storage import atomic_write_json
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 DEFAULT_CACHE = Path("out") / "sweep-cache"
@@ -41,7 +40,23 @@ def parser(name: str, doc: str) -> argparse.ArgumentParser:
     p.add_argument("--serial", action="store_true", help="run in this process")
     p.add_argument("--dask", default=None, metavar="ADDRESS|local",
                    help="run on a Dask cluster (scheduler address, or 'local')")
+    p.add_argument("--preset", default=None, metavar="NAME",
+                   help="base scenario preset instead of Table II, e.g. paper_calibrated "
+                        "(default output folder studies/results/<name>-<preset without "
+                        "'paper_'>)")
     return p
+
+
+def preset_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The study's base scenario (``--preset``) as overrides of ``Scenario()`` ({} for
+    Table II); every run spec of the study starts from them."""
+    name = getattr(args, "preset", None)
+    return sweep.preset_overrides(name) if name else {}
+
+
+def base_scenario(args: argparse.Namespace) -> Scenario:
+    """The study's base scenario: Table II, or the ``--preset``."""
+    return Scenario().replace(**preset_overrides(args))
 
 
 def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[str, Any]],
@@ -57,16 +72,23 @@ def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[s
     suffix = "-quick" if args.quick else ""
     sub = getattr(args, "param", None)
     default_out = RESULTS_DIR / (f"{name}-{sub}" if sub else name)
+    if args.preset:
+        default_out = Path(f"{default_out}-{args.preset.removeprefix('paper_')}")
     out = args.out or Path(f"{default_out}{suffix}")
     try:
         if args.from_data is not None:
             data = load_data(args.from_data)
         else:
+            preset_overrides(args)     # an unknown preset is bad input before any solve
             data = compute(args)
+            data.setdefault("preset", args.preset)
             out.mkdir(parents=True, exist_ok=True)
             save_data(data, out / "data.json")
         out.mkdir(parents=True, exist_ok=True)
-        pngs = draw(data, out)
+        from irs_casadi import plotting
+
+        with plotting.paper_style():   # one style file for every figure
+            pngs = draw(data, out)
     except KeyboardInterrupt:
         print("\ninterrupted: finished runs are cached; rerun to resume", file=sys.stderr)
         return 130
@@ -83,6 +105,9 @@ def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[s
 def run(specs: Sequence[sweep.RunSpec], args: argparse.Namespace) -> list[sweep.RunRecord]:
     """Execute specs with the executor the CLI asked for (cached by input hash)."""
     executor = "dask" if args.dask else ("serial" if args.serial else "process")
+    base = preset_overrides(args)
+    if base:   # the spec's own overrides win over the preset's
+        specs = [dataclasses.replace(s, scenario={**base, **dict(s.scenario)}) for s in specs]
     records = sweep.run_sweep(specs, args.cache, executor=executor, workers=args.workers,
                               dask_address=args.dask)
     # A cached record carries the tags of whichever spec first computed it (another
@@ -189,27 +214,10 @@ def result_from_arrays(d: dict[str, Any]) -> Result:
                               d["objective"], history=d.get("history", []))
 
 
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _clean(obj.item())
-    return obj
-
-
 def save_data(data: dict[str, Any], path: Path) -> None:
-    """Write a study's data as JSON atomically (NaN -> null)."""
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(_clean(data), fh, separators=(",", ":"), allow_nan=False)
-    os.chmod(tmp, 0o644)   # mkstemp makes 0600; data is meant to be shared
-    os.replace(tmp, path)
+    """Write a study's data as compact JSON atomically (NaN -> null;
+    ``irs_casadi.storage``)."""
+    atomic_write_json(path, data, compact=True)
 
 
 def load_data(path: Path) -> dict[str, Any]:
@@ -223,17 +231,26 @@ def load_data(path: Path) -> dict[str, Any]:
         raise ValueError(f"{p}: not valid JSON ({exc})") from exc
 
 
-def figure(ncols: int = 1, nrows: int = 1, size: tuple[float, float] = (6.0, 4.0),
-           projection: str | None = None) -> tuple[Any, Any]:
-    """A matplotlib figure on the Agg canvas (no display needed) and its axes."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+def figure(ncols: int = 1, nrows: int = 1, size: tuple[float, float] | None = None,
+           projection: str | None = None, width: str | float | None = None,
+           height_in: float | None = None) -> tuple[Any, Any]:
+    """A figure in the project's paper format (``plotting.figure``) and its axes.
 
-    fig = Figure(figsize=(size[0] * ncols, size[1] * nrows))
-    FigureCanvasAgg(fig)
-    kw = {"projection": projection} if projection else {}
-    axes = [fig.add_subplot(nrows, ncols, i + 1, **kw) for i in range(nrows * ncols)]
-    return fig, axes[0] if len(axes) == 1 else axes
+    ``width``: "single" (3.5 in) or "double" (7.16 in, the default for several
+    columns) or inches; ``height_in`` the height (in). ``size`` (a panel's width and
+    height in any unit) only sets the panels' aspect ratio. Draw inside
+    ``plotting.paper_style()`` (``main_for`` does) for the project's fonts and sizes.
+    """
+    from irs_casadi import plotting
+
+    if width is None:
+        width = "double" if ncols > 1 else "single"
+    w = plotting.COLUMN_WIDTH_IN[width] if isinstance(width, str) else float(width)
+    if height_in is None:
+        aspect = size[1] / size[0] if size else 0.75
+        height_in = min(w / ncols * aspect * nrows, 9.0)
+    return plotting.figure(width=width, height_in=height_in, nrows=nrows, ncols=ncols,
+                           projection=projection)
 
 
 def break_gaps(ax: Any, dt: float) -> None:
@@ -248,11 +265,50 @@ def break_gaps(ax: Any, dt: float) -> None:
             line.set_data(np.insert(x, cut, np.nan), np.insert(y, cut, np.nan))
 
 
-def save_png(fig: Any, path: Path) -> Path:
-    """Save a figure to PNG (tight layout)."""
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    return path
+def save_figure(fig: Any, path: Path, caption: str | None = None) -> list[Path]:
+    """Save a figure as PNG and vector PDF (``plotting.save_figure``), and its caption
+    text (what the figure shows, and notes such as runs that failed) as
+    ``<stem>.caption.txt``. Returns the paths written (PNG first)."""
+    from irs_casadi import plotting
+
+    paths = plotting.save_figure(fig, path.with_suffix(".png"))
+    if caption:
+        cap = path.with_name(f"{path.stem}.caption.txt")
+        cap.write_text(caption.strip() + "\n")
+        paths.append(cap)
+    return paths
+
+
+def save_png(fig: Any, path: Path, caption: str | None = None) -> Path:
+    """``save_figure`` (PNG, PDF and caption); returns the PNG's path."""
+    return save_figure(fig, path, caption)[0]
+
+
+def _hashable(x: Any) -> Any:
+    return tuple(x) if isinstance(x, list) else x
+
+
+def _x_text(x: Any) -> str:
+    """A swept value for a note: numbers as %g, anything else (e.g. an IRS size) as is."""
+    if isinstance(x, (int, float)) and not isinstance(x, bool):
+        return f"{x:g}"
+    return str(x)
+
+
+def failure_notes(runs: Sequence[dict[str, Any]], label_key: str = "group",
+                  x_key: str | None = "x") -> list[str]:
+    """One note per failure status, e.g. "not drawn, infeasible: ST at 4, 5; PS at 5"
+    (runs whose status is not "solved"), for the data and the caption, never inside
+    the axes."""
+    by_status: dict[str, dict[str, list[str]]] = {}
+    for r in runs:
+        if r.get("status") != "solved":
+            where = _x_text(r[x_key]) if x_key and r.get(x_key) is not None else ""
+            by_status.setdefault(str(r.get("status")), {}).setdefault(
+                str(r.get(label_key)), []).append(where)
+    return [f"not drawn, {status}: " + "; ".join(
+        label + (f" at {', '.join(xs)}" if any(xs) else "") for label, xs in groups.items())
+        for status, groups in by_status.items()]
 
 
 def power_vs_x(args: argparse.Namespace, x_key: str, xs: Sequence[Any],
@@ -277,81 +333,60 @@ def power_vs_x(args: argparse.Namespace, x_key: str, xs: Sequence[Any],
         group = rec.tags["scheme"].upper() + (f", {rec.tags['setup']}"
                                               if rec.tags["setup"] else "")
         rows.append({**s, "x": rec.tags[x_key], "group": group})
-    return {"x_key": x_key, "rows": rows}
+    data = {"x_key": x_key, "rows": rows}
+    return {**data, "notes": power_vs_x_notes(data)}
 
 
-SCHEME_COLORS = {"PS": "tab:blue", "OMA": "tab:orange", "NI": "tab:green", "CFA": "tab:red",
-                 "PCSI": "tab:purple", "ST": "tab:brown"}
-SETUP_STYLES = ("-", "--", ":", "-.")
-
-
-def _restyle(ax: Any, setups: list[str]) -> None:
-    """Colour by scheme, line style by setup (the group label is "SCHEME[, setup]")."""
-    for line in ax.get_lines():
-        scheme, _, setup = str(line.get_label()).partition(", ")
-        if scheme in SCHEME_COLORS:
-            line.set_color(SCHEME_COLORS[scheme])
-        if setup in setups:
-            line.set_linestyle(SETUP_STYLES[setups.index(setup) % len(SETUP_STYLES)])
-            line.set_marker("os^D"[setups.index(setup) % 4])
+def power_vs_x_notes(data: dict[str, Any]) -> list[str]:
+    """Caption notes of a power-vs-x study: runs not drawn, and which points used the
+    surrogate when the runs mix surrogate and exact gains."""
+    notes = failure_notes(data["rows"])
+    rows = [r for r in data["rows"] if r["status"] == "solved"]
+    if len({r.get("gain") for r in rows}) > 1:
+        sur = sorted({_hashable(r["x"]) for r in rows if r.get("gain") == "surrogate"},
+                     key=lambda v: (not isinstance(v, (int, float)), v if isinstance(
+                         v, (int, float)) else 0.0, str(v)))
+        notes.append("surrogate gains at x = " + ", ".join(_x_text(x) for x in sur)
+                     + "; exact gains elsewhere")
+    return notes
 
 
 def draw_power_vs_x(data: dict[str, Any], out: Path, fname: str, x_label: str,
                     log_x: bool = False) -> list[Path]:
-    """Total, communication (log scale) and flight power against the swept value.
+    """Total, communication (dBm) and flight power against the swept value.
 
-    Colour = scheme, line style = setup, one legend for the figure. Runs that did not
-    solve are not drawn; they are listed under the panels (e.g. "infeasible: ST at 4, 5"),
-    as is the gain source when the runs mix surrogate and exact gains.
+    Colour and marker = scheme, line style = setup, one legend for the figure. Runs that
+    did not solve are not drawn; the caption file lists them (e.g. "not drawn:
+    infeasible: ST at 4, 5"), as it lists the gain source when the runs mix surrogate
+    and exact gains (``power_vs_x_notes``, also stored in data.json as ``notes``).
     """
-    import textwrap
+    from irs_casadi import plotting, units
 
-    from irs_casadi import plotting
-
-    rows = [r for r in data["rows"] if r["status"] == "solved"]
-    setups = list(dict.fromkeys(str(r["group"]).partition(", ")[2] for r in data["rows"]))
-    failed: dict[str, list[str]] = {}
-    for r in data["rows"]:
-        if r["status"] != "solved":
-            failed.setdefault(f"{r['status']}: {r['group']}", []).append(f"{r['x']:g}")
+    rows = [{**r, "comm_dbm": float(units.w_to_dbm(r["comm_w"]))
+             if (r.get("comm_w") or 0) > 0 else None}
+            for r in data["rows"] if r["status"] == "solved"]
     n_groups = len({r["group"] for r in rows})
-    parts = []
-    if failed:
-        parts.append("not drawn: " + "; ".join(f"{k} at {', '.join(v)}"
-                                               for k, v in failed.items()))
-    gains = {r.get("gain") for r in rows}
-    if len(gains) > 1:   # e.g. the shipped surrogate fits only Table II: say which is which
-        sur = sorted({r["x"] for r in rows if r.get("gain") == "surrogate"})
-        parts.append("surrogate gains at x = " + ", ".join(f"{x:g}" for x in sur)
-                     + "; exact gains elsewhere")
-    note = "\n".join(textwrap.wrap(". ".join(parts), 200)[:6])
-    n_rows_legend = -(-n_groups // 6)
-    n_note = note.count("\n") + 1 if note else 0
-    height = 3.6 + 0.25 * n_rows_legend + 0.15 * n_note
-    fig, axes = figure(ncols=3, size=(5.0, height))
-    titles = {"total_w": "average total power", "comm_w": "communication power",
-              "fly_w": "flight power"}
-    for ax, key in zip(axes, ("total_w", "comm_w", "fly_w"), strict=True):
-        if rows:
-            plotting.plot_power_vs_x(rows, ax, x_key="x", y_key=key, group_key="group",
-                                     x_label=x_label, y_label=f"{titles[key]} (W)")
-            _restyle(ax, setups)
+    n_rows_legend = -(-n_groups // 4)
+    fig, axes = figure(ncols=3, width="double",
+                       height_in=2.3 + 0.16 * n_rows_legend)
+    panels = (("total_w", "average total power (W)"),
+              ("comm_dbm", "communication power (dBm)"), ("fly_w", "flight power (W)"))
+    for ax, (key, label) in zip(axes, panels, strict=True):
+        pts = [r for r in rows if r.get(key) is not None]
+        if pts:
+            plotting.plot_power_vs_x(pts, ax, x_key="x", y_key=key, group_key="group",
+                                     x_label=x_label, y_label=label)
             if ax.get_legend():
                 ax.get_legend().remove()
-            if key == "comm_w" and all((r.get(key) or 0) > 0 for r in rows):
-                ax.set_yscale("log")
-            else:
-                ax.ticklabel_format(axis="y", useOffset=False, style="plain")
+            ax.ticklabel_format(axis="y", useOffset=False, style="plain")
         if log_x:
             ax.set_xscale("log")
-        ax.set_title(titles[key])
     handles, labels = axes[0].get_legend_handles_labels()
     if handles:
-        fig.legend(handles, labels, loc="upper center", fontsize=8,
-                   ncol=min(len(labels), 6), bbox_to_anchor=(0.5, 1.0), frameon=False)
-    if note:
-        fig.text(0.01, 0.01, note, fontsize=7, va="bottom", color="tab:red")
-    fig.tight_layout(rect=(0.0, (0.02 + 0.15 * n_note) / height, 1.0,
-                           1.0 - (0.05 + 0.22 * n_rows_legend) / height))
-    fig.savefig(out / fname, dpi=120)
-    return [out / fname]
+        fig.legend(handles, labels, loc="outside upper center", ncol=min(len(labels), 4))
+    notes = data.get("notes", power_vs_x_notes(data))
+    caption = f"{data.get('label') or x_label}: average total, communication and flight " \
+              f"power of each scheme."
+    if notes:
+        caption += " " + ". ".join(notes) + "."
+    return save_figure(fig, out / fname, caption)

@@ -26,24 +26,32 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
         if res is not None:
             entry["arrays"] = _common.run_arrays(res)
         runs.append(entry)
-    return {"study": NAME, "quick": bool(args.quick), "runs": runs}
+    notes = _common.failure_notes([{**r, "group": str(r["scheme"]).upper()} for r in runs],
+                                  x_key=None)
+    return {"study": NAME, "quick": bool(args.quick), "runs": runs, "notes": notes}
 
 
 def draw(data: dict[str, Any], out: Path) -> list[Path]:
     """Power (top) and rate (bottom) per scheme."""
     runs = [r for r in data["runs"] if "arrays" in r]
-    fig, axes = _common.figure(ncols=max(len(runs), 1), nrows=2)
-    axes = axes if isinstance(axes, list) else [axes]
     ncol = max(len(runs), 1)
+    fig, axes = _common.figure(ncols=ncol, nrows=2, size=(1.0, 0.62))
+    axes = axes if isinstance(axes, list) else [axes]
     for i, r in enumerate(runs):
         res = _common.result_from_arrays(r["arrays"])
-        plotting.plot_power_rate_vs_slot(res, axes[i], axes[ncol + i])
+        plotting.plot_power_rate_vs_slot(res, axes[i], axes[ncol + i], power_unit="dBm")
         for ax in (axes[i], axes[ncol + i]):
             _common.break_gaps(ax, res.scenario_obj().tau_s)
             ax.set_title(f"{ax.get_title().split(' (')[0]} ({r['scheme'].upper()}, "
                          f"T = {res.scenario_obj().T_s:g} s)")
-        axes[i].set_ylabel("transmit power (W)")
-    return [_common.save_png(fig, out / "comm_power_rate.png")]
+        axes[i].set_ylabel("transmit power (dBm)")
+    notes = _common.failure_notes([{**r, "group": r["scheme"].upper()} for r in data["runs"]],
+                                  x_key=None)
+    caption = ("Transmit power (dBm, top) and allocated rate (bit/s/Hz, bottom) of each GU "
+               "in the slots where it is scheduled, PS and OMA.")
+    if notes:
+        caption += " " + ". ".join(notes) + "."
+    return _common.save_figure(fig, out / "comm_power_rate.png", caption)
 
 
 def main(argv: list[str] | None = None) -> int:

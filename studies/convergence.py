@@ -53,7 +53,8 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
         runs.append({**_common.run_summary(rec), "label": label,
                      "history": _common.compact_history(res.history) if res is not None
                      else []})
-    return {"study": NAME, "quick": bool(args.quick), "runs": runs}
+    return {"study": NAME, "quick": bool(args.quick), "runs": runs,
+            "notes": _common.failure_notes(runs, label_key="label", x_key=None)}
 
 
 def _excess(history: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -74,7 +75,7 @@ def draw(data: dict[str, Any], out: Path) -> list[Path]:
     for study, fname, title in (("schemes", "convergence.png", "PS and baselines"),
                                 ("users", "converge_diff_k.png", "PS, different K")):
         runs = [r for r in data["runs"] if r["tags"].get("study") == study and r["history"]]
-        fig, (ax, ax_ex) = _common.figure(ncols=2, size=(6.0, 4.5))
+        fig, (ax, ax_ex) = _common.figure(ncols=2, size=(1.0, 0.8))
         if runs:
             plotting.plot_convergence({r["label"]: r["history"] for r in runs}, ax)
             plotting.plot_convergence({r["label"]: _excess(r["history"]) for r in runs},
@@ -88,12 +89,15 @@ def draw(data: dict[str, Any], out: Path) -> list[Path]:
             a.xaxis.set_major_locator(MaxNLocator(integer=True))
         if ax_ex.get_legend():
             ax_ex.get_legend().remove()
-        failed = [f"{r['label']} ({r['status']})" for r in data["runs"]
-                  if r["tags"].get("study") == study and r["status"] != "solved"]
-        if failed:
-            ax.text(0.0, -0.16, "not drawn: " + ", ".join(failed), transform=ax.transAxes,
-                    fontsize=8, va="top", color="tab:red")
-        paths.append(_common.save_png(fig, out / fname))
+        notes = _common.failure_notes([r for r in data["runs"]
+                                       if r["tags"].get("study") == study],
+                                      label_key="label", x_key=None)
+        caption = (f"Convergence of Algorithm 3 ({title}): average total power against the "
+                   "outer iteration (left) and its excess over the final value, log scale "
+                   "(right); black crosses: rejected iterates.")
+        if notes:
+            caption += " " + ". ".join(notes) + "."
+        paths += _common.save_figure(fig, out / fname, caption)
     return paths
 
 

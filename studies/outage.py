@@ -34,14 +34,16 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
                           "threshold_pooled": rep.threshold_pooled, "n_real": n_real,
                           "eps": float(np.nanmax(rep.eps)), "tau_s": res.scenario_obj().tau_s})
         runs.append(entry)
-    return {"study": NAME, "quick": bool(args.quick), "runs": runs}
+    notes = _common.failure_notes([{**r, "group": str(r["scheme"]).upper()} for r in runs],
+                                  x_key=None)
+    return {"study": NAME, "quick": bool(args.quick), "runs": runs, "notes": notes}
 
 
 def draw(data: dict[str, Any], out: Path) -> list[Path]:
     """One panel per scheme: outage of every served user against time, on a common
     scale, with the tolerated eps and the 95 % Monte-Carlo band around it."""
     runs = [r for r in data["runs"] if "per_slot" in r]
-    fig, axes = _common.figure(ncols=max(len(runs), 1), size=(5.5, 4.0))
+    fig, axes = _common.figure(ncols=max(len(runs), 1), size=(1.0, 1.0))
     axes = axes if isinstance(axes, list) else [axes]
     tables = [np.array([[np.nan if v is None else v for v in row] for row in r["per_slot"]],
                        dtype=float) for r in runs]
@@ -54,9 +56,16 @@ def draw(data: dict[str, Any], out: Path) -> list[Path]:
                    label=f"95 % MC band ({r['n_real']} draws)")
         ax.set_ylim(0.0, 1.1 * max(top, r["eps"] + half))
         pooled = ", ".join(f"{p:.4f}" for p in r["pooled"])
-        ax.set_title(f"{r['scheme'].upper()}: pooled outage per GU {pooled}", fontsize=10)
-        ax.legend(fontsize=7, loc="upper right", ncol=2)
-    return [_common.save_png(fig, out / "outage.png")]
+        ax.set_title(f"{r['scheme'].upper()}: pooled per GU {pooled}")
+        ax.legend(fontsize="x-small", loc="upper right", ncol=2)
+    notes = _common.failure_notes([{**r, "group": r["scheme"].upper()} for r in data["runs"]],
+                                  x_key=None)
+    caption = ("Monte-Carlo outage probability per slot of every served GU (full vector "
+               "channel, saved design), the tolerated eps (dashed) and the 95 % "
+               "Monte-Carlo band around it (grey).")
+    if notes:
+        caption += " " + ". ".join(notes) + "."
+    return _common.save_figure(fig, out / "outage.png", caption)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -59,6 +59,7 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
     xfun = spec.get("x", lambda v: v)
     for row in data["rows"]:
         row["x"] = xfun(row["x"])
+    data["notes"] = _common.power_vs_x_notes(data)   # in terms of the plotted x
     return {"study": NAME, "param": args.param, "label": spec["label"],
             "quick": bool(args.quick), **data}
 

@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 
 from irs_casadi import surrogate
-from irs_casadi.scenario import Scenario
 from studies import _common
 
 NAME = "surrogate_comparison"
@@ -35,7 +34,7 @@ def _extra(p: argparse.ArgumentParser) -> None:
 
 def compute(args: argparse.Namespace) -> dict[str, Any]:
     """Exact and network gains on the two grids (no solver involved)."""
-    scen = Scenario()          # Table II: eps = 0.01, a1_db = 0 (kappa_min = 0 dB)
+    scen = _common.base_scenario(args)   # Table II: eps = 0.01, a1_db = 0 (kappa_min = 0 dB)
     if scen.eps_sic != 0.01 or scen.a1_db != 0.0:
         raise ValueError("scenario: the comparison is defined for eps = 0.01, kappa_min = 0 dB")
     n_xy = 26 if args.quick else 81
@@ -106,7 +105,7 @@ def draw(data: dict[str, Any], out: Path) -> list[Path]:
     xs, ys, zs = (np.asarray(data[k]) for k in ("x_m", "y_m", "z_m"))
     pngs = []
     for role, d in data["roles"].items():
-        fig, axes = _common.figure(ncols=3, nrows=len(d["xy"]), size=(4.2, 3.5))
+        fig, axes = _common.figure(ncols=3, nrows=len(d["xy"]), size=(1.0, 0.92))
         for k, g in enumerate(d["xy"]):
             fe = np.asarray(g["exact_db"], dtype=float)
             fn = np.asarray(g["network_db"], dtype=float)
@@ -114,43 +113,55 @@ def draw(data: dict[str, Any], out: Path) -> list[Path]:
             err = 100.0 * (10 ** ((fn - fe) / 10) - 1.0)
             for j, (field, title) in enumerate(((fe, "exact"), (fn, "network"))):
                 ax = axes[3 * k + j]
-                im = ax.pcolormesh(xs, ys, field, vmin=lo, vmax=hi, shading="auto",
+                im = ax.pcolormesh(xs, ys, field, vmin=lo, vmax=hi, shading="auto", rasterized=True,
                                    cmap="viridis")
                 ax.figure.colorbar(im, ax=ax, label="f (dB)")
                 ax.set_title(f"GU {k + 1}: {title}")
+                ax.grid(False)
             ax = axes[3 * k + 2]
             lim = max(float(np.max(np.abs(err))), 1e-3)
-            im = ax.pcolormesh(xs, ys, err, vmin=-lim, vmax=lim, shading="auto", cmap="RdBu_r")
+            im = ax.pcolormesh(xs, ys, err, vmin=-lim, vmax=lim, shading="auto", cmap="RdBu_r",
+                               rasterized=True)
             ax.figure.colorbar(im, ax=ax, label="network / exact - 1 (%)")
             ax.set_title(f"GU {k + 1}: error, max {lim:.1f} %")
+            ax.grid(False)
             for j in range(3):
                 ax = axes[3 * k + j]
-                ax.plot(users[:, 0], users[:, 1], "w^", ms=5, mec="k")
-                ax.plot(users[k, 0], users[k, 1], "r^", ms=8, mec="k")
-                ax.plot(irs[0], irs[1], "ws", ms=6, mec="k")
+                ax.plot(users[:, 0], users[:, 1], "w^", ms=3.5, mec="k", ls="none")
+                ax.plot(users[k, 0], users[k, 1], "r^", ms=5, mec="k", ls="none")
+                ax.plot(irs[0], irs[1], "ws", ms=4, mec="k", ls="none")
                 ax.set_xlabel("x (m)")
                 ax.set_ylabel("y (m)")
                 ax.set_aspect("equal")
         fig.suptitle(f"outage-guaranteed gain f, role {role}, UAV altitude "
                      f"{data['altitude_xy_m']:.0f} m (eps = 0.01, kappa_min = 0 dB)")
-        pngs.append(_common.save_png(fig, out / f"comparisons_xy_{role}.png"))
-    fig, axes = _common.figure(ncols=len(data["z_points_xy_m"]), size=(4.5, 3.8))
+        pngs += _common.save_figure(
+            fig, out / f"comparisons_xy_{role}.png",
+            f"Outage-guaranteed gain f (dB) of the {role} role over the x-y plane at UAV "
+            f"altitude {data['altitude_xy_m']:.0f} m for each GU: exact (left), ReLU network "
+            "(middle) and relative error (right); eps = 0.01, kappa_min = 0 dB. Triangles: "
+            "GUs (red: the one evaluated), square: IRS.")
+    fig, axes = _common.figure(ncols=len(data["z_points_xy_m"]), size=(1.0, 0.9))
     styles = {"sic": ("C0", "SIC/OMA"), "nsic": ("C1", "non-SIC")}
     for k, (px, py) in enumerate(data["z_points_xy_m"]):
         ax = axes[k]
         for role, d in data["roles"].items():
             color, label = styles.get(role, ("C2", role))
             g = d["z"][k]
-            ax.plot(zs, g["exact_db"], "-", color=color, label=f"exact, {label}")
+            ax.plot(zs, g["exact_db"], color=color, ls="-" if role == "sic" else "--",
+                    marker="none", label=f"exact, {label}")
             step = max(1, len(zs) // 20)
-            ax.plot(zs[::step], np.asarray(g["network_db"])[::step], "o",
-                    color=color, mfc="none", label=f"network, {label}")
+            ax.plot(zs[::step], np.asarray(g["network_db"])[::step],
+                    "o" if role == "sic" else "s", color=color, mfc="none", ls="none",
+                    label=f"network, {label}")
         ax.set_title(f"GU {k + 1}, UAV at ({px:.0f}, {py:.0f}) m")
         ax.set_xlabel("UAV altitude z (m)")
-        ax.set_ylabel("outage-guaranteed gain f (dB)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    pngs.append(_common.save_png(fig, out / "comparisons_z.png"))
+        ax.set_ylabel("gain f (dB)")
+        ax.legend(fontsize="x-small")
+    pngs += _common.save_figure(
+        fig, out / "comparisons_z.png",
+        "Outage-guaranteed gain f (dB) against UAV altitude at three horizontal points, "
+        "exact (lines) and ReLU network (markers), SIC/OMA and non-SIC roles.")
     return pngs
 
 

@@ -34,17 +34,25 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
         if res is not None:
             entry["arrays"] = _common.run_arrays(res, fields=("trajectory_m",))
         runs.append(entry)
-    return {"study": NAME, "quick": bool(args.quick), "runs": runs}
+    notes = _common.failure_notes(
+        [{**r, "group": f"{str(r['scheme']).upper()} at T = {r['tags']['T_s']:g} s"}
+         for r in runs], x_key=None)
+    return {"study": NAME, "quick": bool(args.quick), "runs": runs, "notes": notes}
 
 
 def draw(data: dict[str, Any], out: Path) -> list[Path]:
     """Bird's-eye, altitude and 3D views, one figure each, one panel per duration."""
     durations = sorted({r["tags"]["T_s"] for r in data["runs"]})
+    notes = _common.failure_notes(
+        [{**r, "group": f"{r['scheme'].upper()} at T = {r['tags']['T_s']:g} s"}
+         for r in data["runs"]], x_key=None)
     paths = []
-    for fname, fn, proj in (("birdseye.png", plotting.plot_trajectory_xy, None),
-                            ("altitude.png", plotting.plot_altitude, None),
-                            ("3d.png", plotting.plot_trajectory_3d, "3d")):
-        fig, axes = _common.figure(ncols=len(durations), projection=proj)
+    for fname, fn, proj, what in (
+            ("birdseye.png", plotting.plot_trajectory_xy, None, "Bird's-eye view"),
+            ("altitude.png", plotting.plot_altitude, None, "Altitude against time"),
+            ("3d.png", plotting.plot_trajectory_3d, "3d", "3D view")):
+        fig, axes = _common.figure(ncols=len(durations), projection=proj,
+                                   size=(1.0, 1.12 if fname == "birdseye.png" else 0.8))
         axes = axes if isinstance(axes, list) else [axes]
         for ax, t_s in zip(axes, durations, strict=True):
             runs = [r for r in data["runs"] if r["tags"]["T_s"] == t_s and "arrays" in r]
@@ -52,9 +60,11 @@ def draw(data: dict[str, Any], out: Path) -> list[Path]:
                 fn([_common.result_from_arrays(r["arrays"]) for r in runs], ax,
                    labels=[r["scheme"].upper() for r in runs])
             ax.set_title(f"T = {t_s:g} s")
-            if runs and proj == "3d":   # keep the legend off the axes box
-                ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(-0.15, 1.0))
-        paths.append(_common.save_png(fig, out / fname))
+        caption = (f"{what} of the UAV trajectory of each scheme, one panel per duration "
+                   f"T (R_min = 3 bit/s/Hz); GUs: triangles, IRS: square.")
+        if notes:
+            caption += " " + ". ".join(notes) + "."
+        paths += _common.save_figure(fig, out / fname, caption)
     return paths
 
 

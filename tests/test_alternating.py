@@ -32,12 +32,55 @@ def test_stopping_rules_compose_and_name_themselves():
         alternating.MaxIterations(0)
 
 
-def test_visiting_order_is_shortest_path():
-    s = Scenario()
+def _tour_length_m(s: Scenario, order) -> float:
+    """Horizontal length (m) of t0 -> users in ``order`` -> tF, written out here."""
+    pts = [np.asarray(s.t0_m)[:2], *(s.users[k, :2] for k in order), np.asarray(s.tF_m)[:2]]
+    return float(sum(np.hypot(*(b - a)) for a, b in itertools.pairwise(pts)))
+
+
+def _brute_force_orders(s: Scenario) -> list[tuple[float, tuple[int, ...]]]:
+    """Every visiting order with its tour length (m), shortest first (vectorized)."""
+    perms = np.array(list(itertools.permutations(range(s.K))))
+    ends = np.broadcast_to
+    pts = np.concatenate([ends(np.asarray(s.t0_m)[:2], (len(perms), 1, 2)), s.users[perms, :2],
+                          ends(np.asarray(s.tF_m)[:2], (len(perms), 1, 2))], axis=1)
+    lengths = np.linalg.norm(np.diff(pts, axis=1), axis=2).sum(axis=1)
+    best = np.argsort(lengths, kind="stable")[:2]
+    # the two shortest, re-measured with the plain loop above
+    return [(_tour_length_m(s, perms[i]), tuple(int(k) for k in perms[i])) for i in best]
+
+
+# K = 5 (exhaustive branch): the shortest tour is (1, 3, 2, 0, 4), 124 m shorter than the
+# greedy nearest-neighbour tour (2, 0, 4, 3, 1) and >= 20 m shorter than any other tour.
+USERS_K5 = ((340.0, 200.0, 0.0), (80.0, 350.0, 0.0), (260.0, 160.0, 0.0),
+            (240.0, 430.0, 0.0), (450.0, 180.0, 0.0))
+# K = 8 (nearest-neighbour branch): a layout where greedy finds the brute-force optimum
+# (3, 4, 7, 6, 5, 0, 2, 1), 28 m shorter than the runner-up.
+USERS_K8 = ((140.0, 270.0, 0.0), (220.0, 450.0, 0.0), (40.0, 360.0, 0.0), (300.0, 30.0, 0.0),
+            (350.0, 30.0, 0.0), (370.0, 260.0, 0.0), (450.0, 50.0, 0.0), (410.0, 50.0, 0.0))
+
+
+@pytest.mark.parametrize("users_m, expected", [
+    (USERS_K5, [1, 3, 2, 0, 4]),
+    (USERS_K8, [3, 4, 7, 6, 5, 0, 2, 1]),
+])
+def test_visiting_order_is_shortest_path(users_m, expected):
+    s = Scenario(users_m=users_m)
     order = alternating.visiting_order(s)
-    assert sorted(order) == [0, 1, 2]
-    # Table II: from (0,0) the shortest tour passes user 0 first
-    assert order == [0, 1, 2]
+    assert sorted(order) == list(range(s.K))
+    tours = _brute_force_orders(s)
+    assert tuple(expected) == tours[0][1] and tours[1][0] - tours[0][0] > 10.0
+    assert order == expected, (order, _tour_length_m(s, order), tours[0])
+    # relabelling the users relabels the order (it depends on positions, not indices)
+    perm = np.random.default_rng(len(users_m)).permutation(s.K)
+    s2 = Scenario(users_m=tuple(users_m[i] for i in perm))
+    assert [int(perm[k]) for k in alternating.visiting_order(s2)] == expected
+
+
+def test_visiting_order_table_ii():
+    s = Scenario()
+    assert alternating.visiting_order(s) == list(_brute_force_orders(s)[0][1])
+    assert alternating.visiting_order(s) == [0, 1, 2]
 
 
 def test_initial_trajectory_is_flyable_and_passes_users():

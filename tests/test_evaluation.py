@@ -71,6 +71,19 @@ def rebuilt(res: Result, trajectory_m=None, power_w=None, rate_bps_hz=None) -> R
     return Result.from_arrays(res.scheme, sc, t, res.schedule, p, r, objective_w(sc, t, p))
 
 
+def assert_pooled_outage_is_eps(res: Result, n_real: int, seed: int) -> None:
+    """``outage_monte_carlo`` pooled per user within 3 binomial sigma of the target eps,
+    two-sided: an under-powered design fails, and so does an over-powered one."""
+    sc = res.scenario_obj()
+    rep = outage_monte_carlo(sc, res.trajectory_m, res.schedule, res.power_w,
+                             res.rate_bps_hz, n_real=n_real, rng=np.random.default_rng(seed))
+    served = rep.trials > 0
+    eps = np.nanmean(np.where(rep.role == "", np.nan, rep.eps.astype(float)), axis=0)
+    std = np.sqrt(eps * (1 - eps) / np.maximum(rep.trials, 1))
+    dev = np.abs(rep.pooled - eps)[served]
+    assert np.all(dev <= 3 * std[served]), (rep.pooled, eps, std)
+
+
 @pytest.fixture(scope="module")
 def feasible() -> Result:
     return feasible_oma(small())
@@ -99,8 +112,12 @@ def test_feasible_design_has_outage_exactly_eps(feasible, feasible_cert):
     served = ~np.isnan(ana)
     assert served.sum() == sc.N                      # one user per OMA slot
     assert np.allclose(ana[served], sc.eps_oma, rtol=1e-6, atol=0)
+    # the analytic value comes from the same closed form as the design's power; the
+    # public Monte-Carlo of the full vector channel is the independent check: pooled per
+    # user within 3 sigma of eps in BOTH directions (an over-powered design fails too)
+    assert_pooled_outage_is_eps(feasible, n_real=4000, seed=21)
     rep = feasible_cert.outage
-    # MC pooled per user within 3 std of eps, in both directions
+    # the certificate's own MC agrees (two-sided as well)
     std = np.sqrt(sc.eps_oma * (1 - sc.eps_oma) / rep.trials)
     assert np.all(np.abs(rep.pooled - sc.eps_oma) <= 3 * std), (rep.pooled, std)
     assert np.array_equal(rep.trials, [10 * 2000, 10 * 2000])
@@ -323,10 +340,21 @@ def test_perfect_csi_is_deterministic():
 
 
 def test_no_irs_scenario():
-    cert = certify(feasible_oma(small(use_irs=False)), n_real=1000, seed=6)
+    res = feasible_oma(small(use_irs=False))
+    cert = certify(res, n_real=1000, seed=6)
     assert cert.ok, cert.summary()
     ana = cert.analytic_outage
-    assert np.allclose(ana[~np.isnan(ana)], 0.01, rtol=1e-6)
+    np.testing.assert_allclose(ana[~np.isnan(ana)], 0.01, rtol=1e-6, atol=0)
+    # independent of the closed form the power came from: the Monte-Carlo outage of the
+    # direct Rician link is eps within 3 sigma, both ways (20 slots x 20000 draws)
+    assert_pooled_outage_is_eps(res, n_real=20_000, seed=16)
+    # and the IRS really is off: the design power is that of the direct link alone
+    sc = res.scenario_obj()
+    users = res.schedule[:, 0]
+    f_direct = outage.guaranteed_gain(sc, res.trajectory_m, sc.users[users], "oma")
+    f_irs = outage.guaranteed_gain(sc.replace(use_irs=True, alpha_rg=2.0), res.trajectory_m,
+                                   sc.users[users], "oma")
+    assert np.all(f_irs > f_direct * 1.01)
 
 
 def test_memory_chunking_and_validation(feasible):
@@ -337,6 +365,28 @@ def test_memory_chunking_and_validation(feasible):
     again = outage_monte_carlo(*args, n_real=200, rng=np.random.default_rng(0),
                                max_chunk_bytes=1)
     assert np.array_equal(tiny.per_slot, again.per_slot, equal_nan=True)   # seeded
+    # chunking must not change which slot a count belongs to: a design whose outage is
+    # certain in every third slot (rate + 40 bit/s/Hz) and impossible elsewhere (1e-12)
+    # gives exactly that pattern for one slot per chunk, a few slots per chunk (the
+    # chunks do not divide N) and the default single chunk
+    sc = feasible.scenario_obj()
+    n = np.arange(sc.N)
+    certain = n % 3 == 0
+    rate = feasible.rate_bps_hz.copy()
+    served = rate > 0
+    rate[served] = np.where(certain[np.nonzero(served)[0]], rate[served] + 40.0, 1e-12)
+    pattern = np.where(served, certain[:, None].astype(float), np.nan)
+    for chunk_bytes in (1, 3 * 200 * sc.M * 16 + 1, 256 * 2**20):
+        rep = outage_monte_carlo(*args[:4], rate, n_real=200, rng=np.random.default_rng(1),
+                                 max_chunk_bytes=chunk_bytes)
+        assert np.array_equal(rep.per_slot, pattern, equal_nan=True), chunk_bytes
+    # and on the real design the default chunking agrees with one slot per chunk within
+    # Monte-Carlo noise (the random stream is consumed per chunk, so not bit for bit)
+    big = outage_monte_carlo(*args, n_real=2000, rng=np.random.default_rng(2))
+    one = outage_monte_carlo(*args, n_real=2000, rng=np.random.default_rng(3),
+                             max_chunk_bytes=1)
+    std = np.sqrt(2 * 0.01 * 0.99 / big.trials)
+    assert np.all(np.abs(big.pooled - one.pooled) <= 4 * std), (big.pooled, one.pooled)
     with pytest.raises(ValueError, match=r"^rng"):
         outage_monte_carlo(*args, n_real=10, rng=0)
     with pytest.raises(ValueError, match=r"^rng"):

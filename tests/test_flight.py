@@ -7,7 +7,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from irs_casadi import flight
+from irs_casadi import alternating, flight, flight_constraints
 from irs_casadi.scenario import Scenario, preset
 
 
@@ -133,3 +133,49 @@ def test_average_ignores_nonmoving_velocity():
         flight.segment_velocities_mps(s, traj[:1])
     with pytest.raises(ValueError, match=r"^trajectory_m"):
         flight.segment_velocities_mps(s, traj[:, :2])
+
+
+# ---------------------------------------------------------------------- C9-C14
+def test_flight_violation_names_each_constraint():
+    s = Scenario(N=20)
+    traj = _straight(s)
+    assert flight_constraints.is_flyable(s, traj)
+    assert all(v == 0.0 for v in flight_constraints.flight_violation(s, traj).values())
+    cases = {"start_m": (0, 0, 3.0), "end_m": (s.N - 1, 1, -3.0),
+             "box_m": (5, 2, s.tmax[2] + 2.0 - traj[5, 2]),
+             "speed_mps": (10, 0, 1.5 * s.vmax_mps * s.tau_s),
+             "acc_mps2": (10, 0, 0.6 * s.amax_mps2 * s.tau_s**2)}
+    for key, (n, i, d) in cases.items():
+        bad = traj.copy()
+        bad[n, i] += d
+        viol = flight_constraints.flight_violation(s, bad)
+        assert viol[key] > 0, (key, viol)
+        assert not flight_constraints.is_flyable(s, bad)
+    assert flight_constraints.flight_violation(s, traj, traj[0, 2] + 10.0)["altitude_m"] > 0
+
+
+def test_projection_is_the_closest_flyable_trajectory():
+    """The builder's C9-C14 (via the projection): a flyable input comes back unchanged, a
+    zigzag comes back flyable, at least as close as any other flyable trajectory tried."""
+    s = Scenario(N=40)
+    straight = _straight(s)
+    out = alternating.project_flight_constraints(s, straight)
+    np.testing.assert_allclose(out, straight, atol=1e-4)   # IPOPT tol 1e-9 on a scaled objective
+    zig = straight.copy()
+    zig[1:-1, 0] += 40.0 * (-1.0) ** np.arange(1, s.N - 1)      # C13 violated
+    zig[1:-1, 2] = s.tmax[2] + 20.0                              # C12 violated
+    assert not flight_constraints.is_flyable(s, zig)
+    proj = alternating.project_flight_constraints(s, zig)
+    assert flight_constraints.is_flyable(s, proj)
+    d_proj = np.sum((proj - zig) ** 2)
+    for alpha in (0.0, 0.5, 0.9):                                 # flyable alternatives
+        other = straight.copy()
+        other[1:-1, 2] = s.tmax[2]
+        other = straight + alpha * (other - straight)
+        if flight_constraints.is_flyable(s, other):
+            assert d_proj <= np.sum((other - zig) ** 2) + 1e-6
+    flat = alternating.project_flight_constraints(
+        Scenario(N=40, t0_m=(0.0, 0.0, 100.0), tF_m=(500.0, 500.0, 100.0)), zig, 100.0)
+    np.testing.assert_array_equal(flat[:, 2], 100.0)
+    with pytest.raises(ValueError, match=r"^N"):
+        flight_constraints.add_flight_constraints(ca.Opti(), Scenario(N=2))

@@ -122,12 +122,27 @@ def test_gain_table_shapes_and_values() -> None:
     assert np.all(t2["oma"] > t2["sic"])
     # the non-SIC user's gain (IRS aligned elsewhere) is never above the aligned one
     assert np.all(table["nsic"] <= table["sic"] * (1 + 1e-12))
-    net = random_network([6, 8, 1], rng)
-    st = gains.SurrogateGains(SC, {"sic": net, "nsic": net, "oma": net})
-    with np.errstate(divide="ignore"):
-        u = st.inv_gain(np.repeat(traj, SC.K, 0), np.tile(np.arange(SC.K), 7), "nsic")
-    if np.all(u > 0):
-        np.testing.assert_allclose(st.gain_table(traj)["nsic"], 1.0 / u.reshape(7, SC.K))
+    # surrogate table: three different networks, each shifted so that u > 0 on traj
+    # (random weights give both signs), checked entry by entry against 1 / forward
+    nets = {}
+    for role in ("sic", "nsic", "oma"):
+        raw = random_network([6, 8, 1], rng)
+        u_raw = raw.forward(stack_inputs(np.repeat(traj, SC.K, 0), np.tile(SC.users, (7, 1))))
+        nets[role] = raw.with_affine_io(np.zeros(6), np.ones(6), 1.0 - float(u_raw.min()), 1.0)
+    st = gains.SurrogateGains(SC, nets)
+    st_table = st.gain_table(traj)
+    assert set(st_table) == {"sic", "nsic", "oma"}
+    for role, arr in st_table.items():
+        assert arr.shape == (7, SC.K)
+        for n in range(7):
+            for k in range(SC.K):
+                q = stack_inputs(traj[n:n + 1], SC.users[k:k + 1])
+                u_nk = float(nets[role].forward(q)[0])
+                assert u_nk >= 1.0 - 1e-9
+                assert arr[n, k] == pytest.approx(1.0 / u_nk, rel=1e-12, abs=0)
+    # distinct networks: the roles' tables are not copies of each other
+    assert not np.allclose(st_table["nsic"], st_table["sic"], rtol=1e-6, atol=0)
+    assert not np.allclose(st_table["oma"], st_table["sic"], rtol=1e-6, atol=0)
 
 
 def test_input_validation() -> None:

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import pytest
 
 from irs_casadi import _math, noma
 
 NOISE_W = 1e-19
+LN2 = float(np.log(2.0))
 
 
 def test_direct_rate_and_threshold_are_inverse():
@@ -71,3 +73,91 @@ def test_math_helpers_dispatch():
     f = ca.Function("m", [sym], [_math.fmax(sym, 1.0)])
     np.testing.assert_array_equal(np.asarray(f(x)).ravel(), [1.0, 2.0, 8.0])
     assert not _math.is_symbolic(x) and _math.is_symbolic(ca.DM(1.0))
+
+
+# ---------------------------------------------------------------------- RateModel
+def test_rate_model_validates_noise():
+    for bad in (0.0, -1.0, float("nan"), float("inf"), True, "1e-19"):
+        with pytest.raises(ValueError, match=r"^noise_w"):
+            noma.RateModel(bad)
+
+
+def test_min_power_inverts_the_rates_and_stage_one_takes_the_min():
+    rng = np.random.default_rng(4)
+    rm = noma.RateModel(NOISE_W)
+    f_sic = 10.0 ** rng.uniform(-17, -14, 40)
+    f_nsic = 10.0 ** rng.uniform(-17, -14, 40)
+    g = rm.effective_nsic_gain(f_nsic, f_sic)
+    np.testing.assert_array_equal(g, np.where(f_nsic < f_sic, f_nsic, f_sic))
+    r1, r2 = rng.uniform(0.0, 6.0, 40), rng.uniform(0.0, 4.0, 40)
+    p1, p2 = rm.min_power_w(r1, r2, f_sic, g)
+    np.testing.assert_allclose(rm.direct_bps_hz(p1, f_sic), r1, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(rm.interfered_bps_hz(p2, p1, g), r2, rtol=1e-10, atol=1e-12)
+    # 1 % less power misses the rate: the powers are minimal, not just sufficient
+    assert np.all(rm.interfered_bps_hz(0.99 * p2, p1, g)[r2 > 0.1] < r2[r2 > 0.1])
+    assert np.all(rm.direct_bps_hz(0.99 * p1, f_sic)[r1 > 0.1] < r1[r1 > 0.1])
+    # r2 = 0 is OMA
+    q1, q2 = rm.min_power_w(r1, 0.0 * r2, f_sic, g)
+    np.testing.assert_array_equal(q1, p1)
+    assert np.all(q2 == 0.0)
+    # the normalized form: powers in units of 1/a, total in the convex form
+    a, b = f_sic / NOISE_W, g / NOISE_W
+    s1, s2 = rm.slot_power_w(r1, r2, a, b)
+    np.testing.assert_allclose(s1, p1, rtol=1e-12)
+    np.testing.assert_allclose(s2, p2, rtol=1e-12)
+    np.testing.assert_allclose(rm.slot_total_power(r1, r2, 1.0 / a, 1.0 / b - 1.0 / a),
+                               p1 + p2, rtol=1e-9)
+
+
+def test_peak_capacity_is_the_rate_at_peak_power():
+    rm = noma.RateModel(NOISE_W)
+    g = np.array([1e-18, 1e-16, 3e-15])
+    cap = rm.peak_capacity_bps_hz(g, 0.5)
+    np.testing.assert_allclose(cap, np.log2(1.0 + 0.5 * g / NOISE_W), rtol=1e-15)
+    np.testing.assert_array_equal(cap, rm.direct_bps_hz(0.5, g))
+
+
+def test_rate_model_casadi_matches_numpy():
+    rm = noma.RateModel(NOISE_W)
+    x = ca.MX.sym("x", 4)
+    vals = np.array([0.3, 0.05, 2e-17, 7e-17])
+    exprs = [rm.direct_bps_hz(x[0], x[2]), rm.interfered_bps_hz(x[0], x[1], x[3]),
+             rm.effective_nsic_gain(x[2], x[3]), rm.peak_capacity_bps_hz(x[2], x[0]),
+             *rm.slot_power_w(x[0], x[1], x[2] / NOISE_W, x[3] / NOISE_W),
+             rm.slot_total_power(x[0], x[1], x[2], x[3]),
+             rm.perspective_rate_bps_hz(x[0], x[1], x[2])]
+    got = [float(v) for v in ca.Function("f", [x], exprs)(vals)]
+    p, pi_, g1, g2 = vals
+    want = [rm.direct_bps_hz(p, g1), rm.interfered_bps_hz(p, pi_, g2), min(g1, g2),
+            rm.peak_capacity_bps_hz(g1, p), *rm.slot_power_w(p, pi_, g1 / NOISE_W, g2 / NOISE_W),
+            rm.slot_total_power(p, pi_, g1, g2), rm.perspective_rate_bps_hz(p, pi_, g1)]
+    np.testing.assert_allclose(got, want, rtol=1e-13)
+
+
+def test_rate_tangents_are_derivatives_and_upper_bounds():
+    rm = noma.RateModel(1.0)
+    f = rm.rate_tangents()
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        s, y, g = rng.uniform(0.05, 1.0), 10 ** rng.uniform(-3, 0), 10 ** rng.uniform(0, 3)
+        h, ds, dy = (float(v) for v in f(s, y, g))
+        assert h == pytest.approx(s * np.log2(1 + y * g / s), rel=1e-13)
+        # hand-derived partials of the perspective (independent of the AD)
+        q = s + y * g
+        assert ds == pytest.approx(np.log(q / s) / LN2 - y * g / (q * LN2), rel=1e-10)
+        assert dy == pytest.approx(s * g / (q * LN2), rel=1e-10)
+        # concave: the tangent plane lies above h everywhere
+        s2, y2 = rng.uniform(0.01, 1.0, 50), 10 ** rng.uniform(-4, 0, 50)
+        h2 = s2 * np.log2(1 + y2 * g / s2)
+        assert np.all(h + ds * (s2 - s) + dy * (y2 - y) >= h2 - 1e-12)
+    # the vectorized expansion used by the SCA is the same plane
+    sv, yv, gv = (ca.MX.sym(n, 3) for n in "syg")
+    sl, yl = ca.MX.sym("sl", 3), ca.MX.sym("yl", 3)
+    up = ca.Function("u", [sv, yv, gv, sl, yl], [rm.tangent_upper_bound(sv, yv, gv, sl, yl)])
+    a = [np.array([0.2, 0.5, 0.9]), np.array([0.1, 0.3, 0.02]), np.array([3.0, 40.0, 800.0]),
+         np.array([0.3, 0.5, 0.6]), np.array([0.2, 0.1, 0.05])]
+    got = np.asarray(up(*a)).ravel()
+    for i in range(3):
+        h, ds, dy = (float(v) for v in f(a[3][i], a[4][i], a[2][i]))
+        assert got[i] == pytest.approx(h + ds * (a[0][i] - a[3][i]) + dy * (a[1][i] - a[4][i]),
+                                       rel=1e-12)

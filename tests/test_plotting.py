@@ -30,11 +30,41 @@ def make(scheme: str = "st", lift_m: float = 0.0) -> Result:
                               objective_w(sc, t, power), history=hist)
 
 
-def test_save_trajectory_png_overlays_results(tmp_path):
+def _has_line(ax, x: np.ndarray, y: np.ndarray) -> bool:
+    """Some line of ``ax`` draws exactly the points (x, y)."""
+    for ln in ax.get_lines():
+        xd, yd = np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)
+        if xd.shape == x.shape and np.allclose(xd, x, rtol=1e-12, atol=1e-9) \
+                and np.allclose(yd, y, rtol=1e-12, atol=1e-9):
+            return True
+    return False
+
+
+def test_save_trajectory_png_overlays_results(tmp_path, monkeypatch):
     a, b = make("st"), make("ps", lift_m=50.0)
+    saved: list[Figure] = []
+    real_savefig = Figure.savefig
+
+    def spy(fig, *args, **kw):                 # record the figure that is written
+        saved.append(fig)
+        return real_savefig(fig, *args, **kw)
+
+    monkeypatch.setattr(Figure, "savefig", spy)
     path = plotting.save_trajectory_png([a, b], tmp_path / "sub" / "traj.png", title="t")
     data = path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    assert len(saved) == 1
+    fig = saved[0]
+    assert fig.get_suptitle() == "t"
+    # one axes draws x-y, another z against time; both results are overlaid on each
+    tau = a.scenario_obj().tau_s
+    time_s = np.arange(a.N) * tau
+    for res in (a, b):
+        t = res.trajectory_m
+        assert any(_has_line(ax, t[:, 0], t[:, 1]) for ax in fig.axes), res.scheme
+        assert any(_has_line(ax, time_s, t[:, 2]) for ax in fig.axes), res.scheme
+    # the two altitude profiles differ (the overlay is not one result drawn twice)
+    assert not np.allclose(a.trajectory_m[:, 2], b.trajectory_m[:, 2])
 
 
 def test_xy_and_altitude_draw_each_result():
@@ -91,7 +121,8 @@ def test_power_rate_and_power_vs_x():
     ax_p, ax_r = fig.subplots(1, 2)
     plotting.plot_power_rate_vs_slot(res, ax_p, ax_r)
     l0 = ax_p.get_lines()[0]
-    assert np.allclose(l0.get_ydata(), res.power_w[::2, 0])   # user 0 served in even slots
+    # user 0 is served in the even slots
+    np.testing.assert_allclose(l0.get_ydata(), res.power_w[::2, 0], rtol=1e-12, atol=0)
     assert np.allclose(ax_r.get_lines()[1].get_ydata(), 6.0)
     ax = fig.subplots()
     rows = [{"x": 100, "total_w": 120.0, "scheme": "ps"}, {"x": 50, "total_w": 121.5,

@@ -189,3 +189,35 @@ def test_from_arrays_velocity_convention():
     seg = np.diff(res.trajectory_m, axis=0) / tau
     assert np.allclose(res.velocity_mps[:-1], seg)
     assert np.array_equal(res.velocity_mps[-1], res.velocity_mps[-2])
+
+
+def test_npz_is_written_before_the_json_that_points_to_it(tmp_path, monkeypatch):
+    order: list[str] = []
+    real = os.replace
+
+    def recording(src, dst):
+        order.append(os.path.basename(dst))
+        real(src, dst)
+
+    monkeypatch.setattr(os, "replace", recording)
+    make_result(with_phases=True).save(tmp_path)
+    assert order == ["result.npz", "result.json"]
+
+
+def test_one_atomic_writer_and_one_json_converter(tmp_path):
+    import math
+
+    import numpy as np
+
+    from irs_casadi import storage
+
+    assert result_mod.jsonable is storage.jsonable
+    doc = storage.jsonable({"a": np.float64(1.5), "b": np.array([1, 2]), "c": math.nan,
+                            "d": (np.int64(3), np.bool_(True)), "e": np.str_("x")})
+    assert doc == {"a": 1.5, "b": [1, 2], "c": None, "d": [3, True], "e": "x"}
+    assert type(doc["e"]) is str
+    with pytest.raises(ValueError, match="cannot store"):
+        storage.jsonable({"x": object()})
+    p = storage.atomic_write_json(tmp_path / "d.json", {"v": np.inf}, compact=True)
+    assert p.read_text() == '{"v":null}' and (os.stat(p).st_mode & 0o777) == 0o644
+    assert [q.name for q in tmp_path.iterdir()] == ["d.json"]

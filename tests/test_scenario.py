@@ -185,7 +185,7 @@ def test_invalid_toml(field, changes, tmp_path: Path):
     p.write_text(dumps_toml(changes))
     with pytest.raises(ValueError) as err:
         Scenario.from_toml(p)
-    assert str(err.value).startswith(field), str(err.value)
+    assert str(err.value).startswith(f"{p}: {field}"), str(err.value)   # file, then field
 
 
 @pytest.mark.parametrize(("field", "changes"), INVALID, ids=[f"{f}-{i}" for i, (f, _) in

@@ -11,6 +11,8 @@ from scipy import optimize
 from irs_casadi import noma, outage
 from irs_casadi import scheduling as sp1
 from irs_casadi.scenario import Scenario
+from irs_casadi.scheduling import dual as sp1_dual
+from irs_casadi.scheduling import problem as sp1_problem
 
 ROLES = ("sic", "nsic", "oma")
 
@@ -165,21 +167,30 @@ def test_gains_are_validated(paper60):
 
 def test_option_response_is_the_minimum_over_a_fine_grid():
     rng = np.random.default_rng(3)
-    grid = np.linspace(0.0, 25.0, 801)
-    r1g, r2g = np.meshgrid(grid, grid, indexing="ij")
     for _ in range(60):
         a = 10 ** rng.uniform(0, 4)
         b = a * rng.uniform(0.3, 1.0)
         lam1, lam2 = 10 ** rng.uniform(-3, 1, 2)
         xp = 10 ** rng.uniform(-1, 2)
-        r1, r2, p, lagr = sp1._option_response(np.array(lam1), np.array(lam2), np.array(a),
+        # grid over the rates reachable at peak power (each user alone)
+        r1g, r2g = np.meshgrid(np.linspace(0.0, np.log2(1 + a * xp), 801),
+                               np.linspace(0.0, np.log2(1 + b * xp), 801), indexing="ij")
+        r1, r2, p, lagr = sp1_dual.option_response(np.array(lam1), np.array(lam2), np.array(a),
                                                np.array(b), xp)
         p1, p2 = sp1.slot_power_from_rates(r1g, r2g, a, b)
         lg = np.where(p1 + p2 <= xp, p1 + p2 - lam1 * r1g - lam2 * r2g, np.inf).min()
         q1, q2 = sp1.slot_power_from_rates(r1, r2, a, b)
+        # the returned point is feasible and p is its power ...
+        assert r1 >= 0 and r2 >= 0
         assert q1 + q2 == pytest.approx(float(p), rel=1e-9, abs=1e-12)
         assert p <= xp * (1 + 1e-12)
+        # ... and the returned Lagrangian is the Lagrangian of that point, so it is
+        # achievable (>= the true minimum) ...
+        assert lagr == pytest.approx(float(p - lam1 * r1 - lam2 * r2), rel=1e-12, abs=1e-12)
+        # ... and not above the grid minimum (<= the true minimum up to the grid)
         assert lagr <= lg + 1e-12 * max(1.0, abs(lg))
+        # two-sided: the grid minimum is close to the closed form (measured <= 1.1e-3)
+        assert lg - lagr <= 3e-3 * max(1.0, abs(lg))
 
 
 @pytest.mark.parametrize("seed, allow_noma", [(11, True), (12, True), (4, False)])
@@ -313,9 +324,9 @@ def test_rounding_that_starves_a_user_at_peak_power_is_repaired():
     # Lagrangian argmin schedule leaves it 0.7 % short, which no power can restore
     sc = Scenario(N=80, bandwidth_hz=1e6, rmin_bps_hz=0.02)
     g = gain_table(sc, line(sc))
-    prob = sp1._build_problem(sc, g, True)
-    dual = sp1._dual_heuristic(prob)
-    value, _, deficient = sp1._fixed_value(prob, dual.choice, dual.p_unit_w, dual.lam)
+    prob = sp1_problem.build_problem(sc, g, True)
+    dual = sp1_dual.dual_heuristic(prob)
+    value, _, deficient = sp1_dual.fixed_value(prob, dual.choice, dual.p_unit_w, dual.lam)
     assert not np.isfinite(value) and list(deficient) == [1]
     res = sp1.solve_scheduling(sc, g)
     check_allocation(sc, g, res)
@@ -345,3 +356,31 @@ def test_sca_is_monotone_from_the_heuristic_start(paper60_result):
     assert objs[0] <= res.heuristic_comm_power_w * (1 + 1e-6)
     assert all(b <= a * (1 + 1e-6) for a, b in itertools.pairwise(objs))
     assert all(h["ipopt_iter"] > 0 and h["wall_time_s"] > 0 for h in res.history)
+
+
+def _same_result(x: sp1.SchedulingResult, y: sp1.SchedulingResult) -> bool:
+    keys = ("objective_w", "ipopt_iter")
+    return (np.array_equal(x.schedule, y.schedule) and np.array_equal(x.power_w, y.power_w)
+            and x.comm_power_w == y.comm_power_w and x.lower_bound_w == y.lower_bound_w
+            and [[h.get(k) for k in keys] for h in x.history]
+            == [[h.get(k) for k in keys] for h in y.history])
+
+
+def test_result_does_not_depend_on_call_history(paper60):
+    # A, then B (another problem with the same model structure), then A again: the
+    # cached models carry no state between calls, so A is reproduced bit for bit and
+    # B equals B solved with a fresh cache
+    sc, g = paper60
+    g_b = {r: 1.3 * v for r, v in g.items()}
+    sp1.MODEL_CACHE.clear()
+    a1 = sp1.solve_scheduling(sc, g)
+    builds = sp1.MODEL_CACHE.builds
+    b1 = sp1.solve_scheduling(sc, g_b)
+    assert sp1.MODEL_CACHE.builds == builds       # B re-used A's models (same structure)
+    a2 = sp1.solve_scheduling(sc, g)
+    assert a1.status == b1.status == "solved" and a1.history and b1.history
+    assert b1.comm_power_w < a1.comm_power_w       # B really is another problem
+    assert _same_result(a1, a2)
+    sp1.MODEL_CACHE.clear()
+    b2 = sp1.solve_scheduling(sc, g_b)
+    assert _same_result(b1, b2)

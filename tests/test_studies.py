@@ -10,6 +10,7 @@ runs (the paper's N = 500 / 1000) are the studies' default CLI, not tests.
 from __future__ import annotations
 
 import importlib
+import itertools
 import json
 from pathlib import Path
 from typing import Any
@@ -69,6 +70,30 @@ def statuses(data: dict[str, Any], key: str = "runs") -> list[str]:
     return [r["status"] for r in data[key]]
 
 
+#: Algorithm 3 stops at a relative change of 1e-4 (RelativeChange(1e-4)), so two totals
+#: of different runs are only ordered up to that share of the total (12 mW at 122 W);
+#: measured run-to-run movement under solver-tolerance changes is up to 1.6e-5
+#: (``python -m irs_casadi.regression --spread``).
+TOTAL_RTOL = 1e-4
+#: Communication power moves up to 12 % under solver-tolerance changes at 1 Hz (same
+#: measurement), so an ordering claim on comm power needs a margin above that.
+COMM_MARGIN = 1.2
+
+
+def by(rows: list[dict[str, Any]], scheme: str, key: str) -> list[float]:
+    """``key`` of one scheme's rows, sorted by the swept value x."""
+    sel = sorted((r for r in rows if r["scheme"] == scheme), key=lambda r: r["x"])
+    return [r[key] for r in sel]
+
+
+def assert_increasing(total_w: list[float], comm_w: list[float]) -> None:
+    """Totals non-decreasing up to TOTAL_RTOL; comm power up by more than COMM_MARGIN."""
+    for a, b in itertools.pairwise(total_w):
+        assert b >= a * (1 - TOTAL_RTOL), (total_w, a, b)
+    for a, b in itertools.pairwise(comm_w):
+        assert b > COMM_MARGIN * a, comm_w
+
+
 def test_trajectories_quick(tmp_path: Path, cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "trajectories"
     data = run_quick("trajectories", out, cache)
@@ -109,9 +134,18 @@ def test_outage_quick(tmp_path: Path, cache: Path, monkeypatch: pytest.MonkeyPat
     assert [r["scheme"] for r in data["runs"]] == ["ps", "oma", "ni"]
     assert statuses(data) == ["solved"] * 3
     for r in data["runs"]:
-        assert np.asarray(r["per_slot"], dtype=float).shape == (40, 3)
-        # pooled outage near the tolerated eps = 0.01 (MC noise: N = 40 slots x 300 draws)
-        assert all(0.0 <= p <= 0.03 for p in r["pooled"])
+        per_slot = np.asarray(r["per_slot"], dtype=float)
+        assert per_slot.shape == (40, 3)
+        # pooled outage of each user within 3 binomial sigma of eps = 0.01, both ways
+        # (an over-powered design fails as well as an under-powered one); the trials of
+        # a user are its served slots x the draws per slot
+        eps = r["eps"]
+        assert eps == 0.01
+        trials = np.sum(~np.isnan(per_slot), axis=0) * r["n_real"]
+        assert np.all(trials >= 10 * r["n_real"])
+        sigma = np.sqrt(eps * (1 - eps) / trials)
+        dev = np.abs(np.asarray(r["pooled"]) - eps)
+        assert np.all(dev <= 3 * sigma), (r["scheme"], r["pooled"], 3 * sigma)
     check_pngs(out, ["outage.png"])
     check_redraw("outage", out, tmp_path, monkeypatch, ["outage.png"])
 
@@ -141,9 +175,20 @@ def test_convergence_quick(tmp_path: Path, cache: Path, monkeypatch: pytest.Monk
     assert labels[-3:] == ["K=1", "K=2", "K=3"]
     assert statuses(data) == ["solved"] * len(labels)
     for r in data["runs"]:
-        totals = [h["objective"]["total_w"] for h in r["history"] if h.get("accepted")]
+        hist = r["history"]
+        totals = [h["objective"]["total_w"] for h in hist if h.get("accepted")]
         assert len(totals) >= 2
-        assert totals[-1] <= totals[0] + 1e-9   # Algorithm 3 never increases the objective
+        # Algorithm 3 never increases the objective: every accepted step, not just overall
+        for a, b in itertools.pairwise(totals):
+            assert b <= a + 1e-9, (r["label"], totals)
+        # a rejected iterate is one that did not decrease the last accepted objective
+        best = np.inf
+        for h in hist:
+            if h.get("accepted"):
+                best = h["objective"]["total_w"]
+            else:
+                assert h["objective"]["total_w"] >= best - 1e-9, (r["label"], hist)
+        assert r["total_w"] == pytest.approx(totals[-1], rel=1e-12, abs=0)
     pngs = ["convergence.png", "converge_diff_k.png"]
     check_pngs(out, pngs)
     check_redraw("convergence", out, tmp_path, monkeypatch, pngs)
@@ -157,6 +202,13 @@ def test_rmin_quick(tmp_path: Path, cache: Path, monkeypatch: pytest.MonkeyPatch
     # PS is feasible everywhere; ST may be infeasible at high R_min (documented)
     assert all(got[(x, "ps")] == "solved" for x in (1.0, 3.0, 5.0))
     assert all(st in ("solved", "infeasible") for (_, s), st in got.items() if s == "st")
+    # a higher rate target never costs less; comm power grows by far more than its noise
+    rows = [r for r in data["rows"] if r["status"] == "solved"]
+    for scheme in ("ps", "st"):
+        xs = by(rows, scheme, "x")
+        if scheme == "ps":
+            assert xs == [1.0, 3.0, 5.0]
+        assert_increasing(by(rows, scheme, "total_w"), by(rows, scheme, "comm_w"))
     check_pngs(out, ["rmin.png"])
     check_redraw("rmin", out, tmp_path, monkeypatch, ["rmin.png"])
 
@@ -168,6 +220,18 @@ def test_number_of_users_quick(tmp_path: Path, cache: Path,
     got = {(r["x"], r["scheme"]): r["status"] for r in data["rows"]}
     assert set(got) == {(k, s) for k in (1, 2, 3) for s in ("ps", "oma", "st")}
     assert set(got.values()) == {"solved"}
+    rows = data["rows"]
+    # more users never cost less, for every scheme
+    for scheme in ("ps", "oma", "st"):
+        assert by(rows, scheme, "x") == [1, 2, 3]
+        assert_increasing(by(rows, scheme, "total_w"), by(rows, scheme, "comm_w"))
+    # PS <= OMA: one user is the same problem; with K >= 2 NOMA saves comm power
+    ps_t, oma_t = by(rows, "ps", "total_w"), by(rows, "oma", "total_w")
+    ps_c, oma_c = by(rows, "ps", "comm_w"), by(rows, "oma", "comm_w")
+    assert ps_t[0] == pytest.approx(oma_t[0], rel=TOTAL_RTOL)
+    for k in (1, 2):
+        assert ps_t[k] <= oma_t[k] * (1 + TOTAL_RTOL), (ps_t, oma_t)
+        assert COMM_MARGIN * ps_c[k] < oma_c[k], (ps_c, oma_c)
     check_pngs(out, ["number_of_users.png"])
     check_redraw("number_of_users", out, tmp_path, monkeypatch, ["number_of_users.png"])
 
@@ -181,6 +245,23 @@ def test_sensitivity_quick(param: str, n_values: int, tmp_path: Path, cache: Pat
     assert data["param"] == param
     assert len(data["rows"]) == 2 * n_values
     assert {r["status"] for r in data["rows"]} == {"solved"}
+    rows = data["rows"]
+    assert sorted({r["scheme"] for r in rows}) == ["ni", "ps"]
+    # the direction each parameter must move the power (quick: two values per scheme)
+    lo_hi = {s: (by(rows, s, "total_w"), by(rows, s, "comm_w")) for s in ("ps", "ni")}
+    ps_t = lo_hi["ps"][0]
+    if param == "eps":            # a looser outage target needs less power
+        for t, c in lo_hi.values():
+            assert t[1] <= t[0] * (1 + TOTAL_RTOL) and COMM_MARGIN * c[1] < c[0], (t, c)
+    elif param == "duration":     # the longer flight is slower and closer to 120 W
+        for t, _ in lo_hi.values():
+            assert t[1] < t[0] * (1 - 0.05), t
+    elif param == "alpha_rg":     # a weaker IRS link (larger exponent) does not help PS
+        assert ps_t[0] <= ps_t[1] * (1 + TOTAL_RTOL), ps_t
+    elif param == "irs_size":     # a larger IRS does not cost PS power
+        m = by(rows, "ps", "x")
+        big, small = (1, 0) if np.prod(m[1]) > np.prod(m[0]) else (0, 1)
+        assert ps_t[big] <= ps_t[small] * (1 + TOTAL_RTOL), (m, ps_t)
     png = [f"sensitivity_{param}.png"]
     check_pngs(out, png)
     check_redraw("sensitivity", out, tmp_path, monkeypatch, png, "--param", param)

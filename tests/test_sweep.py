@@ -1,26 +1,41 @@
-"""Sweep engine: cache keys, resume after interruption, process pool vs Dask."""
+"""Sweep engine: cache keys, resume after interruption (deterministic hooks, no sleeps),
+process pool vs Dask, spec validation, errors retried, narrow code fingerprint."""
 
 from __future__ import annotations
 
-import json
-import os
-import signal
-import subprocess
-import sys
-import textwrap
-import time
+import shutil
+from pathlib import Path
 
 import pytest
 
-from irs_casadi import sweep
+from irs_casadi import interrupt, schemes, sweep
 
 BASE = {"N": 16, "users_m": [[300.0, 150.0, 0.0], [50.0, 400.0, 0.0]]}
 OPTS = {"gain": "exact", "max_iter": 2, "realizations": 200}
-SLOW = {**BASE, "N": 150}   # each run takes ~1 s: slow enough to interrupt a sweep midway
+RATES = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
+REPO = Path(__file__).resolve().parents[1]
 
 
 def four_specs() -> list[sweep.RunSpec]:
     return sweep.grid_specs(BASE, {"rmin_bps_hz": [1.0, 2.0]}, ["st", "oma"], OPTS)
+
+
+def six_specs() -> list[sweep.RunSpec]:
+    return sweep.grid_specs(BASE, {"rmin_bps_hz": RATES}, ["st"], OPTS)
+
+
+@pytest.fixture
+def executions(monkeypatch) -> list[str]:
+    """Keys of the runs actually executed (not read from the cache), in order."""
+    calls: list[str] = []
+    real = sweep._execute
+
+    def counting(spec, opts, run_dir, record):
+        calls.append(record.key)
+        return real(spec, opts, run_dir, record)
+
+    monkeypatch.setattr(sweep, "_execute", counting)
+    return calls
 
 
 def test_keys_depend_on_inputs_not_tags():
@@ -34,17 +49,18 @@ def test_keys_depend_on_inputs_not_tags():
         sweep.RunSpec(options={"nope": 1})
 
 
-def test_failed_run_is_recorded_and_does_not_stop(tmp_path):
+def test_failed_run_is_recorded_and_does_not_stop(tmp_path, executions):
     specs = [sweep.RunSpec(scenario={**BASE, "rmin_bps_hz": 40.0}, scheme="st", options=OPTS),
              sweep.RunSpec(scenario=BASE, scheme="st", options=OPTS)]
     recs = sweep.run_sweep(specs, tmp_path, executor="serial", progress=False)
     assert recs[0].status == "infeasible"
     assert recs[1].status == "solved" and recs[1].certified is True
-    # cached: a second call recomputes nothing (records identical, files untouched)
-    mtimes = {p: p.stat().st_mtime_ns for p in tmp_path.rglob("record.json")}
+    assert executions == [r.key for r in recs]
+    # cached: a second call executes nothing and returns the same records
     again = sweep.run_sweep(specs, tmp_path, executor="serial", progress=False)
-    assert [r.key for r in again] == [r.key for r in recs]
-    assert {p: p.stat().st_mtime_ns for p in tmp_path.rglob("record.json")} == mtimes
+    assert executions == [r.key for r in recs]
+    assert [(r.key, r.status, r.objective) for r in again] == \
+        [(r.key, r.status, r.objective) for r in recs]
 
 
 def test_process_pool_and_dask_agree(tmp_path):
@@ -61,32 +77,140 @@ def test_process_pool_and_dask_agree(tmp_path):
         assert a.certified == b.certified
 
 
-def test_interrupted_sweep_resumes_without_recomputing(tmp_path):
-    cache = tmp_path / "cache"
-    script = tmp_path / "run.py"
-    script.write_text(textwrap.dedent(f"""
-        import sys
-        from irs_casadi import sweep
-        specs = sweep.grid_specs({SLOW!r}, {{"rmin_bps_hz": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}},
-                                 ["ps"], {OPTS!r})
-        sweep.run_sweep(specs, {str(cache)!r}, executor="serial", progress=False)
-    """))
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.Popen([sys.executable, str(script)], env=env)
-    deadline = time.time() + 200
-    while time.time() < deadline and len(list(cache.rglob("record.json"))) < 1:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    proc.wait(timeout=60)
-    done = {p.parent.name: p.stat().st_mtime_ns for p in cache.rglob("record.json")}
-    assert 1 <= len(done) < 6, "interrupt came too late to test resuming"
-    specs = sweep.grid_specs(SLOW, {"rmin_bps_hz": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}, ["ps"],
-                             OPTS)
-    recs = sweep.run_sweep(specs, cache, executor="serial", progress=False)
+def test_interrupted_sweep_resumes_without_recomputing(tmp_path, executions):
+    # interrupt from inside the sweep right after its 2nd finished run (no timing)
+    def stop_after_two(rec: sweep.RunRecord) -> None:
+        if len(executions) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_sweep(six_specs(), tmp_path, executor="serial", progress=False,
+                        on_record=stop_after_two)
+    done = list(executions)
+    assert len(done) == 2
+    assert sorted(p.parent.name for p in tmp_path.rglob(sweep.RECORD)) == sorted(done)
+    recs = sweep.run_sweep(six_specs(), tmp_path, executor="serial", progress=False)
     assert all(r.status == "solved" for r in recs)
-    after = {p.parent.name: p.stat().st_mtime_ns for p in cache.rglob("record.json")}
-    for key, mtime in done.items():
-        assert after[key] == mtime, "a finished run was recomputed"
-    assert len(after) == 6
-    rec = json.loads((cache / recs[0].key / "record.json").read_text())
-    assert rec["status"] == "solved"
+    assert executions[:2] == done and len(executions) == 6     # 4 new runs, none twice
+    assert len(set(executions)) == 6
+    assert {r.key for r in recs} == set(executions)
+
+
+def test_a_run_interrupted_inside_is_never_recorded(tmp_path, monkeypatch):
+    # the solver swallows the signal (as IPOPT does): the flag alone must stop the sweep
+    real = schemes.run_scheme
+    calls = []
+
+    def swallowing(*args, **kwargs):
+        calls.append(1)
+        res = real(*args, **kwargs)
+        if len(calls) == 2:
+            interrupt.request()
+        return res
+
+    monkeypatch.setattr(schemes, "run_scheme", swallowing)
+    specs = six_specs()
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_sweep(specs, tmp_path, executor="serial", progress=False)
+    recorded = {p.parent.name for p in tmp_path.rglob(sweep.RECORD)}
+    assert recorded == {specs[0].key()}
+    assert not interrupt.interrupted()    # the flag is cleared on leaving the sweep
+
+
+def test_errors_are_retried_not_cached(tmp_path, executions):
+    models = tmp_path / "models"
+    models.mkdir()
+    spec = sweep.RunSpec(scenario=BASE, scheme="ps",
+                         options={"max_iter": 1, "realizations": 100,
+                                  "models_dir": str(models)})
+    (rec,) = sweep.run_sweep([spec], tmp_path / "cache", executor="serial", progress=False)
+    assert rec.status == "error" and "surrogate" in rec.message
+    run_dir = tmp_path / "cache" / rec.key
+    assert not (run_dir / sweep.RECORD).exists()
+    assert (run_dir / sweep.FAILURE_RECORD).is_file()
+    # fix the cause (ship the models) and rerun: the run is executed again and solves
+    for d in (REPO / "models").iterdir():
+        if d.is_dir():
+            shutil.copytree(d, models / d.name)
+    (rec2,) = sweep.run_sweep([spec], tmp_path / "cache", executor="serial", progress=False)
+    assert executions == [rec.key, rec.key]
+    assert rec2.status == "solved"
+    assert (run_dir / sweep.RECORD).is_file() and not (run_dir / sweep.FAILURE_RECORD).exists()
+
+
+def test_impossible_geometry_is_infeasible_without_a_solve(tmp_path, monkeypatch):
+    def no_solve(*args, **kwargs):
+        raise AssertionError("solved although a proof applies")
+
+    monkeypatch.setattr(schemes, "run_scheme", no_solve)
+    spec = sweep.RunSpec(scenario={**BASE, "T_s": 5.0}, scheme="st", options=OPTS)
+    (rec,) = sweep.run_sweep([spec], tmp_path, executor="serial", progress=False)
+    assert rec.status == "infeasible" and "start-to-end distance" in rec.message
+    assert sweep.load_record(tmp_path, rec.key) is not None    # a proof is cached
+
+
+BAD_SPECS = [
+    ("[grid]\nrmin_bps_hz = 2\n", "grid.rmin_bps_hz"),
+    ("base = 5\n", "base"),
+    ("grid = 5\n", "grid"),
+    ("[grid]\nrmin_bps_hz = []\n", "grid.rmin_bps_hz"),
+    ("[grid]\nschemes = [\"ps\", \"nope\"]\n", "scheme"),
+    ("[grid]\nschemes = []\n", "grid.schemes"),
+    ("[options]\nmax_iter = 0\n", "options.max_iter"),
+    ("[options]\nrealizations = 2.5\n", "options.realizations"),
+    ("[options]\nseed = -1\n", "options.seed"),
+    ("[options]\nformulation = \"cvx\"\n", "formulation"),
+    ("[options]\nbogus = 1\n", "options.bogus"),
+    ("[options]\nmodels_dir = \"/nonexistent/models\"\n", "options.models_dir"),
+    ("[options]\ncertify = 1\n", "options.certify"),
+    ("[base]\nN = 1e20\n", "N"),
+    ("[base]\np_peak_dbm = 400\n", "p_peak_dbm"),
+    ("[base]\nN = 100\n[options]\nformulation = \"bigm\"\n", "options.formulation"),
+    ("[extra]\nx = 1\n", "extra"),
+]
+
+
+@pytest.mark.parametrize(("text", "needle"), BAD_SPECS, ids=[n for _, n in BAD_SPECS])
+def test_bad_spec_is_refused_before_anything_runs(tmp_path, capsys, text, needle):
+    p = tmp_path / "spec.toml"
+    p.write_text(text)
+    with pytest.raises(ValueError) as err:
+        sweep.specs_from_toml(p)
+    assert str(err.value).startswith(f"{p}: ") and needle in str(err.value), str(err.value)
+    assert sweep.main([str(p), "--cache", str(tmp_path / "cache"), "--serial"]) == 2
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0]
+    assert not (tmp_path / "cache").exists()
+
+
+def test_random_bytes_spec_names_the_file(tmp_path):
+    p = tmp_path / "spec.toml"
+    p.write_bytes(bytes(range(256)))
+    with pytest.raises(ValueError, match=r"spec\.toml: not a text file"):
+        sweep.specs_from_toml(p)
+
+
+def test_a_single_scheme_string_is_one_scheme(tmp_path):
+    p = tmp_path / "spec.toml"
+    p.write_text('[grid]\nschemes = "ps"\nrmin_bps_hz = [1.0, 2.0]\n')
+    specs = sweep.specs_from_toml(p)
+    assert [s.scheme for s in specs] == ["ps", "ps"]
+
+
+def test_fingerprint_covers_result_code_only():
+    pkg = Path(sweep.__file__).resolve().parent
+    files = sweep.fingerprint_files()
+    top = {f.name for f in files if f.parent == pkg}
+    assert not {"plotting.py", "sweep.py", "solve.py", "verify.py"} & top
+    assert {"evaluation.py", "scenario.py", "channel.py", "gains.py"} <= top
+    assert any(f.suffix == ".json" and "models" in f.parts for f in files)
+    # subpackages count (a package split must not drop code from the fingerprint)
+    for sub in pkg.iterdir():
+        if sub.is_dir() and (sub / "__init__.py").is_file():
+            assert sub / "__init__.py" in sweep.fingerprint_files()
+
+
+def test_progress_is_quiet_when_stderr_is_not_a_terminal(tmp_path, capsys):
+    spec = sweep.RunSpec(scenario={**BASE, "T_s": 5.0}, scheme="st", options=OPTS)
+    sweep.run_sweep([spec], tmp_path, executor="serial", progress=True)
+    assert capsys.readouterr().err == ""

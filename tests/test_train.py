@@ -25,6 +25,12 @@ def _data(n: int = 3000) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
     return q, u, lo, hi
 
 
+#: big enough to learn u = 1/f (four decades over the box) in about 1.5 s: median relative
+#: error 12-20 % on fresh samples over seeds 0-4, against 92 % for the best constant.
+LEARN = dict(hidden=(128, 64), samples=20000, epochs=40, batch_size=512, lr=3e-3,
+             patience=100, fresh_samples=2000)
+
+
 def test_fit_is_deterministic_and_learns() -> None:
     q, u, lo, hi = _data()
     st = train.TrainSettings(**TINY, seed=3)
@@ -36,11 +42,17 @@ def test_fit_is_deterministic_and_learns() -> None:
     assert not np.array_equal(a.weights[0], c.weights[0])
     hist = [h["val_loss"] for h in a.history]
     assert min(hist) < 0.5 * hist[0]
-    # the scaling is folded in: raw metres in, u in SI out
-    net = a.network()
-    assert net.hidden_sizes == (16, 8)
-    pred = net.forward(q[2100:])
-    assert np.median(np.abs(pred - u[2100:]) / u[2100:]) < 1.0
+    assert a.network().hidden_sizes == (16, 8)
+    # it learns: a larger run predicts fresh samples (another data seed) to < 30 % median
+    # relative error; the scaling is folded in (raw metres in, u in SI out)
+    s = Scenario()
+    q_l, u_l = sur.generate_dataset(s, "sic", LEARN["samples"], np.random.default_rng(0))
+    net = train.fit(q_l, u_l, lo, hi, train.TrainSettings(**LEARN, seed=0)).network()
+    q_f, u_f = sur.generate_dataset(s, "sic", 3000, np.random.default_rng(11))
+    rel = np.abs(net.forward(q_f) - u_f) / u_f
+    const = np.abs(np.median(u_l) - u_f) / u_f
+    assert np.median(rel) < 0.30, np.median(rel)
+    assert np.median(rel) < 0.5 * np.median(const)
 
 
 def test_early_stopping_keeps_best_heldout_state() -> None:

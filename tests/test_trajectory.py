@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.optimize import nnls
@@ -81,6 +83,25 @@ def assert_flyable(sc: Scenario, traj: np.ndarray, tol: float = 1e-6) -> None:
     assert np.all(np.sqrt(np.sum(v**2, axis=1)) <= sc.vmax_mps * (1 + tol))
     acc = np.sqrt(np.sum(np.diff(v, axis=0) ** 2, axis=1)) / sc.tau_s
     assert np.all(acc <= sc.amax_mps2 * (1 + tol) + tol)
+
+
+def assert_reaches_share(sc: Scenario, sched: np.ndarray, p: np.ndarray, prov, init: np.ndarray,
+                         res, share: float, settings: TrajectorySettings) -> None:
+    """The flight-power decrease of ``res`` is at least ``share`` of the reachable one: the
+    decrease reached by restarting the solver three times from its own result (50 SCA
+    iterations, tol 1e-9 each), so a loop that stops early is caught even though the
+    reference runs the same code."""
+    long = dataclasses.replace(settings, max_sca_iter=50, tol=1e-9)
+    best = res
+    for _ in range(3):
+        nxt = solve_trajectory(sc, sched, p, prov, best.trajectory_m, long)
+        assert nxt.status == "solved", nxt.message
+        best = nxt if nxt.fly_power_w < best.fly_power_w else best
+    fly0 = flight.average_power(sc, init)
+    reachable = fly0 - best.fly_power_w
+    assert reachable > 0.1
+    print(f"decrease {fly0 - res.fly_power_w:.4f} W of reachable {reachable:.4f} W")
+    assert fly0 - res.fly_power_w >= share * reachable
 
 
 def fitted_network(sc: Scenario, rng: np.random.Generator, sizes=(8, 6),
@@ -175,16 +196,21 @@ def test_fixed_altitude_keeps_z_constant() -> None:
     res = solve_trajectory(sc, sched, p, prov, init, TrajectorySettings(fixed_altitude_m=100.0))
     assert res.status == "solved", res.message
     np.testing.assert_array_equal(res.trajectory_m[:, 2], 100.0)
-    assert res.fly_power_w < flight.average_power(sc, init)
     assert np.all(true_avg_rates(sc, sched, p, prov, res.trajectory_m) >= sc.rmin - 1e-6)
+    # most of the reachable decrease: at least 99 % of what restarts from the result
+    # reach at the same altitude (one SCA step alone gets about 96 %)
+    assert_reaches_share(sc, sched, p, prov, init, res, 0.99,
+                         TrajectorySettings(fixed_altitude_m=100.0))
     with pytest.raises(ValueError, match=r"^fixed_altitude_m"):
         solve_trajectory(sc, sched, p, prov, init, TrajectorySettings(fixed_altitude_m=150.0))
 
 
 def test_noma_rates_use_the_min_of_nsic_and_sic_gains() -> None:
-    sc = Scenario(N=30, users_m=USERS2, bandwidth_hz=1e6)
+    # the SIC user (50, 400) is the farther one along the trajectory: SIC stage I
+    # (its own gain, decoding the partner's message) limits the non-SIC user's rate
+    sc = Scenario(N=30, users_m=USERS2[::-1], bandwidth_hz=1e6)
     prov = gains.ExactGains(sc)
-    init = bumped(sc)
+    init = bumped(sc, amp_xy_m=-100.0)
     sched, p = noma_powers(sc, init, prov, 1.01)
     assert np.all(true_avg_rates(sc, sched, p, prov, init) >= sc.rmin)
     res = solve_trajectory(sc, sched, p, prov, init)
@@ -195,9 +221,12 @@ def test_noma_rates_use_the_min_of_nsic_and_sic_gains() -> None:
     n = np.arange(0, sc.N, 2)
     fs = prov.gain(traj[n], np.zeros(len(n), int), "sic")
     fn = prov.gain(traj[n], np.ones(len(n), int), "nsic")
+    assert np.all(fs < 0.9 * fn)          # stage I binds in every NOMA slot
     expected = noma.rate_interfered_bps_hz(p[n, 1], p[n, 0], np.minimum(fs, fn), sc.noise_w)
     np.testing.assert_allclose(res.rates_bps_hz[n, 1], expected, rtol=1e-10)
-    assert res.fly_power_w < flight.average_power(sc, init)
+    # the non-SIC user's C5 binds, so the stage-I-limited rates shape the trajectory
+    assert true_avg_rates(sc, sched, p, prov, traj)[1] - sc.rmin[1] < 1e-3
+    assert_reaches_share(sc, sched, p, prov, init, res, 0.99, TrajectorySettings())
 
 
 def test_restores_rates_when_the_provider_is_more_pessimistic_than_the_design() -> None:
@@ -290,7 +319,9 @@ def test_bigm_matches_the_forward_pass_and_the_affine_formulation() -> None:
     assert info["max_model_rel_error"] < 1e-5, info
     diff = (big.fly_power_w - aff.fly_power_w) / aff.fly_power_w
     print(f"bigm {big.fly_power_w:.4f} W vs affine {aff.fly_power_w:.4f} W ({100 * diff:+.3f} %)")
-    assert abs(diff) < 0.01
+    # the flight power can move by at most 1.7 % here (input to the physical bound); the
+    # two formulations model the same network and must agree far closer than that
+    assert abs(diff) < 1e-3
     # big-M constants over the trust region: far fewer indicators, same validity
     tight = solve_trajectory(sc, sched, p, prov, init,
                              TrajectorySettings(formulation="bigm", bigm_bounds="trust"))
@@ -325,7 +356,32 @@ def test_optimize_power_trades_comm_power_for_flight_power() -> None:
     assert total_joint < total_fixed - 0.1
     assert joint.fly_power_w < fixed.fly_power_w - 0.1   # the fixed powers held it back
     np.testing.assert_array_equal(fixed.power_w, p)
-    with pytest.raises(ValueError, match=r"^optimize_power"):
-        TrajectorySettings(optimize_power=True, formulation="bigm")
     with pytest.raises(ValueError, match=r"^power_w"):     # C4 violated by the start
         solve_trajectory(sc, sched, p * 1e4, prov, init, TrajectorySettings(optimize_power=True))
+
+
+def test_bigm_optimizes_powers_like_the_affine_formulation() -> None:
+    rng = np.random.default_rng(7)
+    sc = Scenario(N=10, users_m=USERS2)
+    net = fitted_network(sc, rng)
+    prov = gains.SurrogateGains(sc, {"sic": net, "nsic": net, "oma": net})
+    init = bumped(sc)
+    sched, p = noma_powers(sc, init, prov, 1.0)         # C5 tight: minimal powers
+    out = {}
+    for form in ("affine", "bigm"):
+        for joint in (False, True):
+            res = solve_trajectory(sc, sched, p, prov, init,
+                                   TrajectorySettings(formulation=form, optimize_power=joint))
+            assert res.status == "solved", res.message
+            assert_flyable(sc, res.trajectory_m)
+            pw = res.power_w
+            assert np.all(pw >= 0) and np.all(pw[p == 0] == 0)                        # C2, C3
+            assert np.all(pw.sum(axis=1) <= sc.p_peak_w * (1 + 1e-9))                 # C4
+            assert np.all(true_avg_rates(sc, sched, pw, prov, res.trajectory_m)
+                          >= sc.rmin - 1e-6)                                          # C5
+            out[form, joint] = res.fly_power_w + res.comm_power_w
+            big = res
+    assert big.bigm["indicators_binary"] and big.bigm["max_model_rel_error"] < 1e-5
+    assert np.any(np.abs(big.power_w - p) > 1e-3 * p.max())     # the powers did move
+    assert out["bigm", True] < out["bigm", False]                # and it paid off
+    assert abs(out["bigm", True] - out["affine", True]) < 1e-3 * out["affine", True]

@@ -8,14 +8,24 @@ from irs_casadi import units
 
 
 def test_known_values():
-    assert np.isclose(units.db_to_lin(-50.0), 1e-5, rtol=1e-14)
-    assert np.isclose(units.db_to_lin(2.0), 1.5848931924611136, rtol=1e-14)
-    assert np.isclose(units.dbm_to_w(36.0), 3.981071705534973, rtol=1e-14)
-    assert np.isclose(units.dbm_to_w(-160.0), 1e-19, rtol=1e-14)
-    assert np.isclose(units.dbm_to_w(30.0), 1.0, rtol=1e-15)
-    assert np.isclose(units.dbw_to_w(-50.0), 1e-5, rtol=1e-14)
-    assert np.isclose(units.lin_to_db(100.0), 20.0, rtol=1e-15)
-    assert np.isclose(units.w_to_dbm(1e-3), 0.0, atol=1e-12)
+    # atol=0 everywhere: the default atol=1e-8 of np.isclose would accept 0 for 1e-19
+    def close(got, want, rtol=1e-14):
+        np.testing.assert_allclose(got, want, rtol=rtol, atol=0)
+
+    close(units.db_to_lin(-50.0), 1e-5)
+    close(units.db_to_lin(-100.0), 1e-10)
+    close(units.db_to_lin(2.0), 1.5848931924611136)
+    close(units.dbm_to_w(36.0), 3.981071705534973)
+    close(units.dbm_to_w(-160.0), 1e-19)                # Table II noise density, 1 Hz
+    close(units.dbm_to_w(30.0), 1.0, rtol=1e-15)
+    close(units.dbw_to_w(-50.0), 1e-5)
+    close(units.dbw_to_w(-130.0), 1e-13)
+    close(units.lin_to_db(100.0), 20.0, rtol=1e-15)
+    close(units.lin_to_db(1e-19), -190.0)
+    close(units.w_to_dbm(1e-19), -160.0)
+    np.testing.assert_allclose(units.w_to_dbm(1e-3), 0.0, rtol=0, atol=1e-12)
+    # vectorized over tiny values: each element, not just the largest one
+    close(units.dbm_to_w(np.array([-160.0, -170.0, -200.0])), [1e-19, 1e-20, 1e-23])
 
 
 def test_round_trips_vectorized():

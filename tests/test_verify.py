@@ -1,4 +1,5 @@
-"""``python -m irs_casadi.verify``: exit statuses 0 / 1 / 2, one-line errors, --write."""
+"""``python -m irs_casadi.verify``: exit statuses 0 / 4 / 2, one-line errors, --write,
+--scenario / --preset, npz references confined to the result's folder."""
 
 from __future__ import annotations
 
@@ -57,9 +58,9 @@ def test_exit_0_on_a_feasible_result_and_write(saved):
     assert cert["ok"] is True and cert["n_real"] == 300 and cert["seed"] == 0
 
 
-def test_exit_1_when_a_check_fails(saved):
+def test_exit_4_when_a_check_fails(saved):
     proc = run_verify([str(saved / "bad"), "--realizations", "100", "--seed", "3"], saved)
-    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert proc.returncode == 4, proc.stdout + proc.stderr   # the same status as solve
     line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("C4 peak power"))
     assert "FAIL" in line
     assert "Traceback" not in proc.stderr
@@ -97,3 +98,69 @@ def test_exit_2_on_bad_input_in_process(saved, capsys):
         assert len(lines) == 1 and needle in lines[0] and out == "", (name, err)
     assert verify.main([str(saved / "good"), "--realizations", "0"]) == 2
     assert "--realizations" in capsys.readouterr().err
+
+
+def _tampered(d: Path) -> Path:
+    """The good result with halved rates and its stored R_min edited to 0."""
+    good = Result.load(d / "good")
+    scen = {**good.scenario, "rmin_bps_hz": 0.0}
+    good.replace(scenario=scen, rate_bps_hz=good.rate_bps_hz / 2).save(d / "tampered")
+    return d / "tampered"
+
+
+def test_scenario_option_checks_the_claimed_scenario(saved, capsys):
+    from irs_casadi import verify
+
+    tampered = _tampered(saved)
+    claimed = saved / "claimed.toml"
+    Result.load(saved / "good").scenario_obj().to_toml(claimed)
+    # against its own (edited) scenario the tampered result passes ...
+    assert verify.main([str(tampered), "--realizations", "100"]) == 0
+    capsys.readouterr()
+    # ... against the scenario it claims to solve it fails: C5 and the scenario check
+    assert verify.main([str(tampered), "--realizations", "100", "--scenario",
+                        str(claimed)]) == 4
+    out = capsys.readouterr().out
+    assert "FAIL" in next(ln for ln in out.splitlines() if ln.startswith("C5 average rate"))
+    line = next(ln for ln in out.splitlines() if ln.startswith(verify.SCENARIO_CHECK))
+    assert "FAIL" in line and "rmin_bps_hz" in line
+    # the untampered result passes against the same claimed scenario
+    assert verify.main([str(saved / "good"), "--realizations", "100", "--scenario",
+                        str(claimed)]) == 0
+    # a preset with other N cannot fit the arrays: bad input naming the problem
+    assert verify.main([str(saved / "good"), "--preset", "paper"]) == 2
+    assert "claimed scenario" in capsys.readouterr().err
+    assert verify.main([str(saved / "good"), "--preset", "nope"]) == 2
+    assert "preset" in capsys.readouterr().err
+
+
+def test_npz_reference_outside_the_folder_is_refused(saved, capsys):
+    from irs_casadi import verify
+
+    outside = saved / "outside.npz"
+    good = Result.load(saved / "good")
+    np.savez(outside, power_w=good.power_w)
+    (saved / "inner").mkdir(exist_ok=True)
+    doc = json.loads((saved / "good" / "result.json").read_text())
+    doc["power_w"] = {"$npz": "../outside.npz", "key": "power_w",
+                      "shape": list(good.power_w.shape)}
+    (saved / "inner" / "result.json").write_text(json.dumps(doc))
+    assert verify.main([str(saved / "inner")]) == 2
+    err = capsys.readouterr().err
+    assert "outside the result's folder" in err and "power_w" in err
+    doc["power_w"]["$npz"] = str(outside)          # an absolute path is refused too
+    (saved / "inner" / "result.json").write_text(json.dumps(doc))
+    assert verify.main([str(saved / "inner")]) == 2
+    assert "outside the result's folder" in capsys.readouterr().err
+    # the same reference inside the folder loads
+    np.savez(saved / "inner" / "arr.npz", power_w=good.power_w)
+    doc["power_w"]["$npz"] = "arr.npz"
+    (saved / "inner" / "result.json").write_text(json.dumps(doc))
+    assert np.array_equal(Result.load(saved / "inner").power_w, good.power_w)
+
+
+def test_bad_seed_exits_2(saved, capsys):
+    from irs_casadi import verify
+
+    assert verify.main([str(saved / "good"), "--seed", "-1"]) == 2
+    assert "--seed" in capsys.readouterr().err

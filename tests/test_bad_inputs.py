@@ -1,0 +1,106 @@
+"""Bad input named precisely (issue 10, item 5): the train CLI's options, a surrogate
+sidecar's floor and probe, and scenario values out of range (with plain numbers)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from irs_casadi import surrogate, train
+from irs_casadi.scenario import Scenario, preset
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--check", "models/x/sic.npz", "--samples", "0"], "--samples"),
+    (["--samples", "0"], "--samples"),
+    (["--samples", "-5", "--role", "sic"], "--samples"),
+    (["--seed", "-1"], "--seed"),
+])
+def test_train_cli_refuses_bad_counts(tmp_path, capsys, monkeypatch, args, needle):
+    def no_work(*a, **k):
+        raise AssertionError("ran although the input was refused")
+
+    monkeypatch.setattr(train, "check", no_work)
+    monkeypatch.setattr(train, "train_role", no_work)
+    assert train.main([*args, "--out", str(tmp_path)] if "--check" not in args else args) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.fixture
+def model_copy(tmp_path) -> Path:
+    src = REPO / "models" / Scenario().label_hash()
+    if not src.is_dir():
+        pytest.skip("no shipped model for the default scenario")
+    dst = tmp_path / "models" / src.name
+    shutil.copytree(src, dst)
+    return dst
+
+
+@pytest.mark.parametrize("floor", ["abc", -1.0, None, True])
+def test_sidecar_floor_is_named(model_copy, floor):
+    side = model_copy / "sic.json"
+    meta = json.loads(side.read_text())
+    meta["inv_gain_floor"] = floor
+    side.write_text(json.dumps(meta))
+    with pytest.raises(ValueError) as err:
+        surrogate.load(side)
+    assert str(side) in str(err.value) and "inv_gain_floor" in str(err.value)
+
+
+@pytest.mark.parametrize("probe", [{"q_m": "x", "u": [1.0]}, {"q_m": [[1, 2, 3]]},
+                                   {"q_m": [[100, 100, 150, 300, 150, 0]], "u": [1.0, 2.0]},
+                                   [1, 2]])
+def test_sidecar_probe_is_named(model_copy, probe):
+    side = model_copy / "sic.json"
+    meta = json.loads(side.read_text())
+    meta["probe"] = probe
+    side.write_text(json.dumps(meta))
+    with pytest.raises(ValueError) as err:
+        surrogate.load_for_scenario(Scenario(), "sic", models_dir=model_copy.parent)
+    assert str(side) in str(err.value) and "probe" in str(err.value)
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    ({"p_peak_dbm": 1e6}, "p_peak_dbm: must lie in [-60, 60], got 1000000.0"),
+    ({"p_peak_dbm": 400}, "p_peak_dbm"),
+    ({"beta0_db": 1e6}, "beta0_db"),
+    ({"noise_dbm": 50.0}, "noise_dbm"),
+    ({"a2_db": 30.0}, "a2_db"),
+    ({"T_s": True}, "T_s: expected a number, got True"),
+    ({"eps_sic": False}, "eps_sic"),
+    ({"irs_elements": [True, True]}, "irs_elements"),
+    ({"users_m": [[True, 2, 0]]}, "users_m"),
+    ({"N": np.float64(40.5)}, "N: expected an integer, got 40.5"),
+    ({"T_s": np.float64(-2.0)}, "T_s: must be finite and > 0, got -2.0"),
+    ({"rmin_bps_hz": "3"}, "rmin_bps_hz"),
+])
+def test_scenario_values_out_of_range(kwargs, needle):
+    with pytest.raises(ValueError) as err:
+        Scenario(**kwargs)
+    assert needle in str(err.value) and "np." not in str(err.value), str(err.value)
+
+
+def test_preset_user_count_must_be_an_integer(tmp_path):
+    for bad in (4.7, True, "3"):
+        with pytest.raises(ValueError, match=r"^K: "):
+            preset("k10", K=bad)
+    assert preset("k10", K=4.0).K == 4
+    p = tmp_path / "k.toml"
+    p.write_text('preset = "k10"\nK = 4.7\n')
+    with pytest.raises(ValueError, match=r"k\.toml: K: "):
+        Scenario.from_toml(p)
+
+
+def test_random_bytes_in_a_scenario_file_name_the_file(tmp_path):
+    p = tmp_path / "noise.toml"
+    p.write_bytes(np.random.default_rng(0).bytes(200))
+    with pytest.raises(ValueError) as err:
+        Scenario.from_toml(p)
+    assert str(err.value).startswith(f"{p}: ")

@@ -1,0 +1,72 @@
+"""The ``irs-casadi`` console script: declared in pyproject, dispatches to the modules'
+``main(argv)`` with their options and exit statuses."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from irs_casadi import cli
+
+
+def test_help_lists_every_subcommand(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for name in ("solve", "verify", "train", "sweep"):
+        assert f"  {name}" in out
+    assert cli.main([]) == 2
+    assert "subcommand is required" in capsys.readouterr().err
+    assert cli.main(["solv"]) == 2
+    assert "unknown subcommand 'solv'" in capsys.readouterr().err
+
+
+def test_subcommand_help_is_the_modules_own(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["solve", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "--scheme" in out and "--sp2-power" in out
+    assert cli.main(["verify", "--help"]) == 0
+    assert "--realizations" in capsys.readouterr().out
+
+
+def test_bad_input_keeps_the_modules_exit_status(capsys: pytest.CaptureFixture[str],
+                                                 tmp_path: Path) -> None:
+    assert cli.main(["solve", "--scheme", "nope", "--out", str(tmp_path)]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert cli.main(["verify", str(tmp_path / "missing.json")]) == 2
+    assert not any(tmp_path.iterdir())
+
+
+def test_solve_then_verify_through_the_script(tmp_path: Path) -> None:
+    """``python -m irs_casadi.cli`` (what the console script runs) from another folder."""
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "irs_casadi.cli", "solve", "--no-plot",
+                           "--quiet", "--realizations", "100", "--out", str(out), "N=30"],
+                          cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((out / "result.json").read_text())
+    assert doc["certificate"]["ok"] is True and doc["scenario"]["N"] == 30
+    proc = subprocess.run([sys.executable, "-m", "irs_casadi.cli", "verify",
+                           str(out / "result.json"), "--realizations", "100"],
+                          cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "certificate: OK" in proc.stdout
+
+
+def test_train_without_torch_says_which_extra(monkeypatch: pytest.MonkeyPatch,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib
+
+    real = importlib.import_module
+
+    def no_torch(name: str, *a: object, **k: object) -> object:
+        if name == "irs_casadi.train":
+            raise ModuleNotFoundError("No module named 'torch'", name="torch")
+        return real(name, *a, **k)
+
+    monkeypatch.setattr(cli.importlib, "import_module", no_torch)
+    assert cli.main(["train", "--help"]) == 2
+    assert "irs-casadi[train]" in capsys.readouterr().err

@@ -1,0 +1,96 @@
+"""The IPOPT helper: options, statuses, solve with the interrupt check, model cache."""
+
+from __future__ import annotations
+
+import casadi as ca
+import pytest
+
+from irs_casadi import interrupt, ipopt
+
+
+def _qp(lo: float, hi: float, max_iter: int = 100) -> tuple[ca.Opti, ca.MX]:
+    """min (x - 2)^2 + exp(x) subject to lo <= x <= hi (infeasible when lo > hi)."""
+    opti = ca.Opti()
+    x = opti.variable()
+    opti.minimize((x - 2) ** 2 + ca.exp(x))
+    opti.subject_to(x >= lo)
+    opti.subject_to(x <= hi)
+    ipopt.use_ipopt(opti, ipopt.ipopt_options(max_iter=max_iter, tol=1e-10))
+    return opti, x
+
+
+def test_options_defaults_warm_extra_and_validation() -> None:
+    o = ipopt.ipopt_options(max_iter=7, tol=1e-5)
+    assert o == {"print_level": 0, "sb": "yes", "max_iter": 7, "tol": 1e-5,
+                 "linear_solver": "mumps"}
+    w = ipopt.ipopt_options(max_iter=7, tol=1e-5, warm=True, hsllib="/x/libhsl.so",
+                            linear_solver="ma27", extra={"mu_init": 1e-3, "acceptable_iter": 3})
+    assert w["warm_start_init_point"] == "yes" and w["warm_start_bound_push"] == 1e-9
+    assert w["mu_init"] == 1e-3            # extra overrides the warm-start set
+    assert w["hsllib"] == "/x/libhsl.so" and w["linear_solver"] == "ma27"
+    assert w["acceptable_iter"] == 3
+    assert "warm_start_same_structure" not in w
+    for kw, name in (({"max_iter": 0, "tol": 1e-6}, "max_iter"),
+                     ({"max_iter": 5, "tol": 0.0}, "tol"),
+                     ({"max_iter": 5, "tol": 1e-6, "print_level": 13}, "print_level")):
+        with pytest.raises(ValueError, match=rf"^{name}"):
+            ipopt.ipopt_options(**kw)
+    assert ipopt.OK_STATUSES == {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
+
+
+def test_solve_reports_success_failure_and_limits() -> None:
+    opti, x = _qp(-5.0, 5.0)
+    out = ipopt.solve_opti(opti)
+    assert out.ok and out.status == "Solve_Succeeded" and out.iterations > 0
+    assert out.wall_time_s >= 0 and out.last is out.sol
+    # stationarity of (x - 2)^2 + exp(x): 2 (x - 2) + exp(x) = 0
+    xs = float(out.sol.value(x))
+    assert abs(2 * (xs - 2) + ca.exp(xs)) < 1e-8
+    bad, xb = _qp(1.0, 0.0)                       # infeasible
+    out = ipopt.solve_opti(bad)
+    assert not out.ok and out.sol is None and out.status not in ipopt.OK_STATUSES
+    assert out.last is not None                   # opti.debug: the last iterate
+    float(out.last.value(xb))
+    lim, _ = _qp(-5.0, 5.0, max_iter=1)
+    out = ipopt.solve_opti(lim, limited=True)
+    assert out.status == "Maximum_Iterations_Exceeded" and not out.ok and out.sol is None
+    out = ipopt.solve_opti(lim)                   # not limited: the same status, no raise
+    assert out.status == "Maximum_Iterations_Exceeded" and not out.ok
+
+
+def test_interrupt_is_checked_after_the_solve(monkeypatch: pytest.MonkeyPatch) -> None:
+    opti, _ = _qp(-5.0, 5.0)
+    seen = []
+
+    def fake_check() -> None:
+        seen.append(opti.stats()["return_status"])   # runs after the solve finished
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(interrupt, "check", fake_check)
+    with pytest.raises(KeyboardInterrupt):
+        ipopt.solve_opti(opti)
+    assert seen == ["Solve_Succeeded"]
+
+
+def test_model_cache_is_an_lru_of_models_only() -> None:
+    cache = ipopt.ModelCache(maxsize=2)
+    built = []
+
+    def build(tag: str):
+        def make():
+            built.append(tag)
+            return {"tag": tag}
+        return make
+
+    a = cache.get("a", build("a"))
+    assert cache.get("a", build("a2")) is a and built == ["a"]
+    cache.get("b", build("b"))
+    cache.get("a", build("a3"))                   # a is now the most recent
+    cache.get("c", build("c"))                    # evicts b
+    assert "b" not in cache and "a" in cache and "c" in cache and len(cache) == 2
+    assert cache.builds == 3
+    cache.clear()
+    assert len(cache) == 0
+    assert cache.get("a", build("a4"))["tag"] == "a4"
+    with pytest.raises(ValueError, match=r"^maxsize"):
+        ipopt.ModelCache(0)
