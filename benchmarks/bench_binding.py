@@ -2,8 +2,9 @@
 
 Runs ``python -m irs_casadi.solve`` for each case and column and prints one table row
 per case: the certified total power (W), the exit status and the wall time of the
-default command, of ``--gain exact`` and of the straight-line start (``--init
-straight``, when the CLI has it), plus the default scenario as a guard (121.567 W).
+default command, of ``--gain exact``, of the straight-line start (``--init straight``)
+and of three starts in parallel (``--starts 3``: paper, straight, paper@200), plus the
+default scenario as a guard (121.567 W).
 
     python benchmarks/bench_binding.py                       # every case, default column
     python benchmarks/bench_binding.py --columns default exact --cases oma1k ps1k
@@ -36,6 +37,7 @@ COLUMNS: dict[str, list[str]] = {
     "default": [],
     "exact": ["--gain", "exact"],
     "straight": ["--init", "straight"],
+    "multistart": ["--starts", "3"],
 }
 
 

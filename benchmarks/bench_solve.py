@@ -22,8 +22,8 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from irs_casadi import alternating, evaluation, schemes  # noqa: E402
-from irs_casadi.scenario import Scenario  # noqa: E402
+from irs_casadi import alternating, evaluation, schemes
+from irs_casadi.scenario import Scenario
 
 
 def run(scenario: Scenario, scheme: str = "ps", gain: str = "surrogate",

@@ -10,7 +10,9 @@ not decrease is rejected and the previous one is kept, so the reported objective
 never increases between accepted iterations.
 
 Stopping rules are composable (``RelativeChange(1e-3) | MaxIterations(10) |
-TimeBudget(60)``); the first one that fires stops the loop and names itself.
+TimeBudget(60)``, module ``stopping``); the first one that fires stops the loop and
+names itself. The initial trajectories and the projection onto C9-C14 are in
+``initial_trajectory``; both are re-exported here.
 
 Where communication binds (issue 9; ``AlternatingSettings`` documents each switch):
 
@@ -38,210 +40,52 @@ is the paper's Algorithm 3.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
-from irs_casadi import direct, feasibility, flight, gains, interrupt, ipopt, restoration
+from irs_casadi import (
+    direct,
+    feasibility,
+    flight,
+    gains,
+    interrupt,
+    restoration,
+    timesharing,
+    validation,
+)
 from irs_casadi.direct import DirectSettings
-from irs_casadi.flight_constraints import add_flight_constraints, flight_violation, is_flyable
+from irs_casadi.initial_trajectory import (
+    initial_trajectory,
+    polyline_trajectory,
+    project_flight_constraints,
+    straight_trajectory,
+    visiting_order,
+)
 from irs_casadi.restoration import RestorationSettings
 from irs_casadi.scenario import Scenario
 from irs_casadi.scheduling import SchedulingResult, SchedulingSettings, solve_scheduling
+from irs_casadi.stopping import (
+    AnyOf,
+    MaxIterations,
+    RelativeChange,
+    StoppingRule,
+    TimeBudget,
+    default_stopping,
+    relative_tol,
+)
 from irs_casadi.trajectory import TrajectorySettings, solve_trajectory
 
-
-# ---------------------------------------------------------------------- stopping rules
-class StoppingRule:
-    """A termination criterion over the list of accepted objectives (W)."""
-
-    def reason(self, objectives_w: Sequence[float], elapsed_s: float) -> str | None:
-        """Return a short reason string when the loop should stop, else None."""
-        raise NotImplementedError
-
-    def __or__(self, other: StoppingRule) -> AnyOf:
-        return AnyOf((self, other))
-
-
-@dataclass(frozen=True)
-class AnyOf(StoppingRule):
-    """Stop when any of the rules fires."""
-
-    rules: tuple[StoppingRule, ...]
-
-    def reason(self, objectives_w: Sequence[float], elapsed_s: float) -> str | None:
-        for rule in self.rules:
-            r = rule.reason(objectives_w, elapsed_s)
-            if r is not None:
-                return r
-        return None
-
-    def __or__(self, other: StoppingRule) -> AnyOf:
-        return AnyOf((*self.rules, other))
-
-
-@dataclass(frozen=True)
-class RelativeChange(StoppingRule):
-    """|P^j - P^(j-1)| / P^j <= tol (epsilon_3 of Algorithm 3)."""
-
-    tol: float = 1e-4
-
-    def __post_init__(self) -> None:
-        if not self.tol > 0:
-            raise ValueError(f"tol: must be > 0, got {self.tol!r}")
-
-    def reason(self, objectives_w: Sequence[float], elapsed_s: float) -> str | None:
-        if len(objectives_w) >= 2:
-            a, b = objectives_w[-2], objectives_w[-1]
-            if abs(a - b) <= self.tol * abs(b):
-                return f"relative change {abs(a - b) / abs(b):.2e} <= {self.tol:g}"
-        return None
-
-
-@dataclass(frozen=True)
-class MaxIterations(StoppingRule):
-    """At most ``n`` outer iterations (I_3,max)."""
-
-    n: int = 10
-
-    def __post_init__(self) -> None:
-        if int(self.n) < 1:
-            raise ValueError(f"n: must be >= 1, got {self.n!r}")
-
-    def reason(self, objectives_w: Sequence[float], elapsed_s: float) -> str | None:
-        # objectives_w[0] belongs to the initial trajectory (iteration 0)
-        if len(objectives_w) - 1 >= self.n:
-            return f"max iterations {self.n}"
-        return None
-
-
-@dataclass(frozen=True)
-class TimeBudget(StoppingRule):
-    """Stop starting new iterations after ``seconds`` of wall time."""
-
-    seconds: float = 600.0
-
-    def __post_init__(self) -> None:
-        if not self.seconds > 0:
-            raise ValueError(f"seconds: must be > 0, got {self.seconds!r}")
-
-    def reason(self, objectives_w: Sequence[float], elapsed_s: float) -> str | None:
-        if elapsed_s >= self.seconds:
-            return f"time budget {self.seconds:g} s"
-        return None
-
-
-def default_stopping() -> StoppingRule:
-    """The paper's setting: I_3,max = 10 and a small relative change."""
-    return RelativeChange(1e-4) | MaxIterations(10)
-
-
-# ---------------------------------------------------------------------- initial trajectory
-def visiting_order(scenario: Scenario) -> list[int]:
-    """Order in which the initial trajectory passes the users: shortest horizontal path
-    t0 -> users -> tF (exhaustive for K <= 7, nearest neighbour beyond)."""
-    t0 = np.asarray(scenario.t0_m)[:2]
-    tf = np.asarray(scenario.tF_m)[:2]
-    xy = scenario.users[:, :2]
-
-    def length(order: Sequence[int]) -> float:
-        pts = np.vstack([t0, xy[list(order)], tf])
-        return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-
-    if scenario.K <= 7:
-        return list(min(itertools.permutations(range(scenario.K)), key=length))
-    order: list[int] = []
-    here = t0
-    left = set(range(scenario.K))
-    while left:
-        k = min(left, key=lambda j: float(np.linalg.norm(xy[j] - here)))
-        order.append(k)
-        left.remove(k)
-        here = xy[k]
-    return order
-
-
-def polyline_trajectory(scenario: Scenario, waypoints_m: np.ndarray) -> np.ndarray:
-    """N positions at constant speed along a polyline through ``waypoints_m`` (W, 3)."""
-    seg = np.linalg.norm(np.diff(waypoints_m, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    target = np.linspace(0.0, s[-1], scenario.N)
-    return np.column_stack([np.interp(target, s, waypoints_m[:, i]) for i in range(3)])
-
-
-def straight_trajectory(scenario: Scenario) -> np.ndarray:
-    """Straight line t0 -> tF at the constant speed D / ((N-1) tau) (baseline ST)."""
-    return polyline_trajectory(scenario, np.vstack([scenario.t0_m, scenario.tF_m]))
-
-
-def project_flight_constraints(scenario: Scenario, trajectory_m: np.ndarray,
-                               fixed_altitude_m: float | None = None) -> np.ndarray:
-    """Closest trajectory (least squares) that satisfies C9-C14.
-
-    Endpoints (C10, C11), box (C12), acceleration (C13) and speed (C14), built by
-    ``flight_constraints.add_flight_constraints`` and solved once with IPOPT. Raises
-    RuntimeError if IPOPT fails (or, for N = 2, if the endpoints are not flyable).
-    """
-    ref_np = np.asarray(trajectory_m, dtype=float)
-    if scenario.N < 3:             # no free position: the endpoints are the trajectory
-        traj = np.vstack([scenario.t0_m, scenario.tF_m]).astype(float)
-        if not is_flyable(scenario, traj, fixed_altitude_m):
-            raise RuntimeError("initial trajectory projection failed: the endpoints "
-                               f"violate C12-C14: {flight_violation(scenario, traj)}")
-        return traj
-    opti = ca.Opti()
-    fv = add_flight_constraints(opti, scenario, fixed_altitude_m=fixed_altitude_m)
-    scale = max(float(np.max(scenario.tmax - scenario.tmin)), 1.0)
-    ref = ca.DM(fv.interior(ref_np))
-    opti.minimize(ca.sumsqr((fv.x - ref) / scale) / scenario.N)
-    rows = fv.rows
-    fv.set_bounds(opti, np.repeat(np.asarray(scenario.tmin)[:rows, None], scenario.N - 2, 1),
-                  np.repeat(np.asarray(scenario.tmax)[:rows, None], scenario.N - 2, 1))
-    fv.set_initial(opti, scenario, ref_np)
-    ipopt.use_ipopt(opti, ipopt.ipopt_options(max_iter=3000, tol=1e-9))
-    out = ipopt.solve_opti(opti)
-    if not out.ok:
-        raise RuntimeError(f"initial trajectory projection failed: {out.status}")
-    return fv.trajectory(scenario, out.sol.value(fv.x))
-
-
-def initial_trajectory(scenario: Scenario, altitude_m: float = 100.0,
-                       fixed_altitude_m: float | None = None) -> np.ndarray:
-    """The paper's initial trajectory: piecewise linear at ``altitude_m`` through all users
-    between the start and the final point, constant speed, then projected onto the
-    flight constraints (so the first SP2 starts from a flyable trajectory).
-
-    If the tour is too long to fly within T at 90 % of V_max, it is blended towards the
-    straight start-to-end line until it is not (docs/deviations.md).
-    """
-    alt = min(max(altitude_m, scenario.tmin[2]), scenario.tmax[2])
-    order = visiting_order(scenario)
-    pts = [np.asarray(scenario.t0_m)]
-    for k in order:
-        pts.append(np.array([scenario.users[k, 0], scenario.users[k, 1], alt]))
-    pts.append(np.asarray(scenario.tF_m))
-    poly = polyline_trajectory(scenario, np.vstack(pts))
-    if fixed_altitude_m is not None:
-        poly[:, 2] = fixed_altitude_m
-    # When T is too short to fly through every user, pull the polyline towards the
-    # straight line (which is flyable whenever the endpoints are reachable at all).
-    straight = straight_trajectory(scenario)
-    if fixed_altitude_m is not None:
-        straight[:, 2] = fixed_altitude_m
-    for lam in np.linspace(1.0, 0.0, 11):
-        cand = straight + lam * (poly - straight)
-        speed = np.linalg.norm(np.diff(cand, axis=0), axis=1) / scenario.tau_s
-        if np.max(speed) <= 0.9 * scenario.vmax_mps:
-            poly = cand
-            break
-    else:
-        poly = straight
-    return project_flight_constraints(scenario, poly, fixed_altitude_m)
+# the stopping rules and the initial trajectories live in their own modules; they stay
+# importable from here
+__all__ = ["AlternatingOutcome", "AlternatingSettings", "AnyOf", "DirectSettings",
+           "InfeasibleError", "MaxIterations", "RelativeChange", "RestorationSettings",
+           "StoppingRule", "TimeBudget", "alternate", "default_stopping",
+           "initial_trajectory", "polyline_trajectory", "project_flight_constraints",
+           "relative_tol", "straight_trajectory", "visiting_order"]
 
 
 # ---------------------------------------------------------------------- Algorithm 3
@@ -298,12 +142,9 @@ class AlternatingSettings:
         if not isinstance(self.stopping, StoppingRule):
             raise ValueError(f"stopping: expected a StoppingRule, got {self.stopping!r}")
         for name in ("optimize_trajectory", "recovery", "polish"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name}: expected True or False, got {getattr(self, name)!r}")
+            validation.flag(name, getattr(self, name))
         for name in ("max_rejections", "polish_iterations"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-                raise ValueError(f"{name}: must be an integer >= 0, got {v!r}")
+            validation.integer(name, getattr(self, name), least=0)
         v = self.recovery_shrink
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < 1:
             raise ValueError(f"recovery_shrink: must lie in (0, 1), got {v!r}")
@@ -369,7 +210,7 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
     sp1_provider : gain provider whose ``gain_table`` feeds subproblem 1 (exact gains).
     init_trajectory_m : array (N, 3), a flyable initial trajectory (m).
     settings : AlternatingSettings.
-    progress : called with each history entry (phase-1 entries carry ``"phase": 1``).
+    progress : called with each history entry (see ``docs/result-format.md``: ``stage``).
     """
     settings = settings or AlternatingSettings()
     t_start = time.perf_counter()
@@ -437,7 +278,7 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
         stop_reason = _phase2(scenario, sp2_provider, sp1_provider, settings, settings.stopping,
                               state, history, progress, "", max_worse=worse)
         if _polish_applies(sp2_provider, settings, state, stop_reason):
-            rule = RelativeChange(_relative_tol(settings.stopping)) \
+            rule = RelativeChange(relative_tol(settings.stopping)) \
                 | MaxIterations(settings.polish_iterations)
             state.objectives = [state.obj["total_w"]]
             polish = _phase2(scenario, sp1_provider, sp1_provider, settings, rule, state,
@@ -480,8 +321,16 @@ def _direct_start(scenario: Scenario, sp1_provider: Any, traj: np.ndarray,
     def project(sc: Scenario, tr: np.ndarray) -> np.ndarray:
         return project_flight_constraints(sc, tr, alt)
 
-    def coarse_sp1(sc: Scenario, tr: np.ndarray) -> SchedulingResult:
-        return solve_scheduling(sc, sp1_provider.gain_table(tr), settings.scheduling)
+    def coarse_sp1(sc: Scenario, tr: np.ndarray) -> Any:
+        g = sp1_provider.gain_table(tr)
+        res = solve_scheduling(sc, g, settings.scheduling)
+        if res.status == "solved":
+            return res
+        # no design yet: start the NLP at the relaxation's rounding of largest margin
+        # (its status says whether it meets R_min; the NLP only needs the point)
+        rd = timesharing.binary_design(sc, g, settings.scheduling.allow_noma)[1]
+        return dataclasses.replace(res, status="solved", schedule=rd.schedule,
+                                   rate_bps_hz=rd.rate_bps_hz)
 
     entry: dict[str, Any] = {"iteration": 0, "stage": "direct start", "accepted": False}
     try:
@@ -524,14 +373,6 @@ class _Phase2:
     it: int
     warnings: list[str]
     t_start: float
-
-
-def _relative_tol(rule: StoppingRule) -> float:
-    rules = rule.rules if isinstance(rule, AnyOf) else (rule,)
-    for r in rules:
-        if isinstance(r, RelativeChange):
-            return r.tol
-    return RelativeChange().tol
 
 
 def _polish_applies(sp2_provider: Any, settings: AlternatingSettings, state: _Phase2,

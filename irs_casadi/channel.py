@@ -29,11 +29,12 @@ realizations are along the second axis, (B, R).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from irs_casadi import geometry
+from irs_casadi import _math, geometry
 from irs_casadi.scenario import Scenario
 
 #: Largest number of complex scatter values drawn at once by the sampler.
@@ -54,7 +55,12 @@ def rician_factor_ag(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike) -> n
     -------
     array of shape broadcast(t, user)[:-1] (linear).
     """
-    return scenario.a1 * np.exp(scenario.a2 * geometry.elevation_rad(t_m, user_m))
+    return rician_factor_at(scenario, geometry.elevation_rad(t_m, user_m))
+
+
+def rician_factor_at(scenario: Scenario, theta_rad: Any) -> Any:
+    """kappa^AG = A1 exp(A2 theta) at elevation angles ``theta_rad`` (NumPy or CasADi)."""
+    return scenario.a1 * _math.exp(scenario.a2 * theta_rad)
 
 
 def element_index(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +90,8 @@ def upa_phase_rad(scenario: Scenario, u_x: ArrayLike, u_y: ArrayLike) -> np.ndar
 
 @dataclass(frozen=True)
 class LinkStats:
-    """Deterministic parts of the UAV-GU and cascaded UAV-IRS-GU links; arrays of shape (B,).
+    """Deterministic parts of the UAV-GU and cascaded UAV-IRS-GU links; arrays of shape (B,)
+    (CasADi expressions (1, B) from :func:`link_stats_at` on expressions).
 
     Attributes
     ----------
@@ -115,21 +122,69 @@ def link_stats(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike) -> LinkSta
     t = np.asarray(t_m, dtype=float)
     u = np.asarray(user_m, dtype=float)
     t, u = np.broadcast_arrays(t, u)
+    return link_stats_at(scenario, geometry.distance_m(t, u), geometry.elevation_rad(t, u),
+                         geometry.distance_m(t, scenario.irs),
+                         geometry.distance_m(u, scenario.irs))
+
+
+def link_stats_at(scenario: Scenario, d_ag_m: Any, theta_ag_rad: Any, d_ar_m: Any,
+                  d_rg_m: Any) -> LinkStats:
+    """Link statistics from the distances and the elevation: the one formula.
+
+    NumPy arrays give arrays; CasADi expressions give expressions (``direct.gain_expr``
+    builds the exact gain of the optimizer on it), so both use the same path loss,
+    Rician split and IRS terms.
+
+    Parameters
+    ----------
+    d_ag_m : UAV-GU distances (m); theta_ag_rad : elevation theta_k^AG (rad), same shape.
+    d_ar_m : UAV-IRS distances (m); d_rg_m : IRS-GU distances (m) (broadcast).
+    """
     beta0 = scenario.beta0
-    d_ag = geometry.distance_m(t, u)
-    kappa = rician_factor_ag(scenario, t, u)
-    a_k = d_ag**scenario.alpha_ag * (1.0 + kappa)
-    d_ar = geometry.distance_m(t, scenario.irs)
-    d_rg = geometry.distance_m(u, scenario.irs)
-    b_k = d_ar**scenario.alpha_ar * d_rg**scenario.alpha_rg * (1.0 + scenario.kappa_rg)
+    kappa = rician_factor_at(scenario, theta_ag_rad)
+    a_k = d_ag_m**scenario.alpha_ag * (1.0 + kappa)
+    b_k = d_ar_m**scenario.alpha_ar * d_rg_m**scenario.alpha_rg * (1.0 + scenario.kappa_rg)
     return LinkStats(
-        direct_los_amp=np.sqrt(beta0 * kappa / a_k),
+        direct_los_amp=_math.sqrt(beta0 * kappa / a_k),
         direct_scatter_var=beta0 / a_k,
-        direct_los_phase_rad=-2.0 * np.pi * d_ag / scenario.wavelength_m,
-        refl_los_amp=np.sqrt(beta0**2 * scenario.kappa_rg / b_k),
+        direct_los_phase_rad=-2.0 * np.pi * d_ag_m / scenario.wavelength_m,
+        refl_los_amp=_math.sqrt(beta0**2 * scenario.kappa_rg / b_k),
         refl_scatter_var=beta0**2 / b_k,
         kappa_ag=kappa,
     )
+
+
+def scatter_variance(scenario: Scenario, stats: LinkStats) -> Any:
+    """Total variance of h_k's scattered part: beta0/A_k + M beta0^2/B_k (NumPy or CasADi).
+
+    PAPER-NOTES 2 (``irs_variance="m2"`` gives the paper's M^2); without the IRS:
+    beta0/A_k. Any unit-modulus IRS phases give the same variance.
+    """
+    if not scenario.use_irs:
+        return stats.direct_scatter_var
+    m_factor = scenario.M if scenario.irs_variance == "m" else scenario.M**2
+    return stats.direct_scatter_var + m_factor * stats.refl_scatter_var
+
+
+def role_stats(scenario: Scenario, stats: LinkStats, role: str) -> tuple[Any, Any]:
+    """Closed-form (|mu|, sigma^2) of the effective channel of a user in a role.
+
+    "sic", "oma": IRS aligned to this user, |mu| = a_d + M a_r; "nsic" (aligned to the
+    partner): max(a_d - M a_r, 0) with ``nsic_mean="worst"`` (a lower bound over every
+    partner), a_d + a_r with the paper's ``"paper"``. Without the IRS: a_d. NumPy or
+    CasADi alike (``outage.effective_stats``, ``direct.gain_expr``).
+    """
+    if role not in ("sic", "nsic", "oma"):
+        raise ValueError(f"role: must be 'sic', 'nsic' or 'oma', got {role!r}")
+    var = scatter_variance(scenario, stats)
+    los, refl = stats.direct_los_amp, stats.refl_los_amp
+    if not scenario.use_irs:
+        return los, var
+    if role in ("sic", "oma"):
+        return los + scenario.M * refl, var
+    if scenario.nsic_mean == "worst":        # nsic, lower bound over every partner
+        return _math.fmax(los - scenario.M * refl, 0.0), var
+    return los + refl, var                   # nsic, the paper's marcum_q_function_3
 
 
 def uav_irs_channel(scenario: Scenario, t_m: ArrayLike) -> np.ndarray:
@@ -236,11 +291,7 @@ def effective_variance(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike) ->
     -------
     array (B,) (W/W).
     """
-    s = link_stats(scenario, t_m, user_m)
-    if not scenario.use_irs:
-        return s.direct_scatter_var
-    m_factor = scenario.M if scenario.irs_variance == "m" else scenario.M**2
-    return s.direct_scatter_var + m_factor * s.refl_scatter_var
+    return scatter_variance(scenario, link_stats(scenario, t_m, user_m))
 
 
 def end_to_end_channel(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,

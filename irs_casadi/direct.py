@@ -16,7 +16,8 @@ IPOPT), with per slot n and option o (OMA user k, or NOMA pair [k SIC, k' non-SI
   x = sqrt(2) |mu| / sigma and q the square root of the ncx2 eps-quantile in the
   noncentrality x^2, tabulated once per eps as a CasADi B-spline
   (:func:`quantile_spline`), |mu| and sigma^2 from the closed-form link statistics
-  written in CasADi (:func:`gain_expr`; tested equal to ``outage.guaranteed_gain``),
+  (``channel.link_stats_at``, ``channel.role_stats``: the NumPy formulas, on CasADi
+  expressions; :func:`gain_expr`, tested equal to ``outage.guaranteed_gain``),
 - the flight constraints C9-C14 (``flight_constraints.add_flight_constraints``) and
   the flight power P_h(|v_h|) + G v_z of the N - 1 segments (``flight``).
 
@@ -36,10 +37,11 @@ import casadi as ca
 import numpy as np
 from scipy import stats
 
-from irs_casadi import flight, interrupt, ipopt
+from irs_casadi import channel, flight, geometry, interrupt, ipopt, validation
 from irs_casadi.flight_constraints import add_flight_constraints
 from irs_casadi.noma import RateModel
 from irs_casadi.scenario import Scenario
+from irs_casadi.scheduling.problem import option_users
 
 #: range and resolution of the quantile table in x = sqrt(2) |mu| / sigma
 _X_MAX = 400.0
@@ -76,14 +78,9 @@ class DirectSettings:
 
     def __post_init__(self) -> None:
         for name, least in (("ipopt_max_iter", 1), ("coarse_slots", 3)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < least:
-                raise ValueError(f"{name}: must be an integer >= {least}, got {v!r}")
-        if isinstance(self.ipopt_tol, bool) or not isinstance(self.ipopt_tol, (int, float)) \
-                or not self.ipopt_tol > 0:
-            raise ValueError(f"ipopt_tol: must be a number > 0, got {self.ipopt_tol!r}")
-        if not isinstance(self.noma_options, bool):
-            raise ValueError(f"noma_options: expected True or False, got {self.noma_options!r}")
+            validation.integer(name, getattr(self, name), least)
+        validation.positive("ipopt_tol", self.ipopt_tol)
+        validation.flag("noma_options", self.noma_options)
         r = self.trust_radius_m
         if r is not None and (isinstance(r, bool) or not isinstance(r, (int, float))
                               or not r > 0):
@@ -112,32 +109,16 @@ def _dist(T: Any, p: np.ndarray) -> Any:
 def gain_expr(scenario: Scenario, T: Any, user: int, role: str) -> Any:
     """Exact outage-guaranteed gain f (1, B) of a user and role at positions T (3, B).
 
-    The closed-form link statistics of ``channel.link_stats`` and
-    ``outage.effective_stats`` (aligned IRS for "sic"/"oma"; "nsic" per
-    ``scenario.nsic_mean``) in CasADi, then the quantile B-spline.
+    The link statistics and the role's (|mu|, sigma^2) are ``channel.link_stats_at``
+    and ``channel.role_stats`` (the formulas ``outage.guaranteed_gain`` uses, here on
+    CasADi distances), then the quantile B-spline.
     """
     u = scenario.users[user]
-    beta0 = scenario.beta0
     d_ag = _dist(T, u)
     theta = ca.asin((T[2, :] - u[2]) / d_ag)
-    kappa = scenario.a1 * ca.exp(scenario.a2 * theta)
-    a_k = d_ag**scenario.alpha_ag * (1.0 + kappa)
-    los = ca.sqrt(beta0 * kappa / a_k)
-    var = beta0 / a_k
-    mean = los
-    if scenario.use_irs:
-        d_ar = _dist(T, scenario.irs)
-        d_rg = float(np.linalg.norm(u - scenario.irs))
-        b_k = d_ar**scenario.alpha_ar * d_rg**scenario.alpha_rg * (1.0 + scenario.kappa_rg)
-        refl = ca.sqrt(beta0**2 * scenario.kappa_rg / b_k)
-        mf = scenario.M if scenario.irs_variance == "m" else scenario.M**2
-        var = var + mf * beta0**2 / b_k
-        if role in ("sic", "oma"):
-            mean = los + scenario.M * refl
-        elif scenario.nsic_mean == "worst":
-            mean = ca.fmax(los - scenario.M * refl, 0.0)
-        else:
-            mean = los + refl
+    stats = channel.link_stats_at(scenario, d_ag, theta, _dist(T, scenario.irs),
+                                  float(geometry.distance_m(u, scenario.irs)))
+    mean, var = channel.role_stats(scenario, stats, role)
     x = ca.fmin(np.sqrt(2.0) * mean / ca.sqrt(var), _X_MAX)
     q = quantile_spline(float(scenario.eps(role)))
     qx = q.map(int(T.shape[1]))(x)
@@ -168,18 +149,6 @@ class DirectResult:
     iterations: int
     wall_time_s: float
     message: str
-
-
-def _options(scenario: Scenario, allow_noma: bool) -> tuple[np.ndarray, np.ndarray]:
-    act = [int(k) for k in np.flatnonzero(scenario.rmin > 0)]
-    u1, u2 = list(act), [-1] * len(act)
-    if allow_noma:
-        for k in act:
-            for kp in act:
-                if k != kp:
-                    u1.append(k)
-                    u2.append(kp)
-    return np.asarray(u1, dtype=int), np.asarray(u2, dtype=int)
 
 
 def _start_values(scenario: Scenario, schedule: np.ndarray, rate_bps_hz: np.ndarray,
@@ -219,14 +188,64 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
     settings = settings or DirectSettings()
     t0 = time.perf_counter()
     N = scenario.N
-    s2, p_peak = scenario.noise_w, scenario.p_peak_w
-    u1, u2 = _options(scenario, allow_noma)
-    n_opt = u1.size
-    noma = u2 >= 0
+    u1, u2 = option_users(scenario.rmin, allow_noma)
     traj0 = np.asarray(init_trajectory_m, dtype=float)
     opti = ca.Opti()
     fv = add_flight_constraints(opti, scenario, fixed_altitude_m=fixed_altitude_m)
-    T = fv.positions                                     # (3, N)
+    cm = _comm_model(opti, scenario, fv.positions, u1, u2, rate_margin_bps_hz)
+    fly = _flight_power(scenario, fv)
+    comm = cm.energy / N
+    opti.minimize(fly + comm)
+    lo = np.asarray(scenario.tmin)[: fv.rows, None] * np.ones((1, N - 2))
+    hi = np.asarray(scenario.tmax)[: fv.rows, None] * np.ones((1, N - 2))
+    if settings.trust_radius_m is not None:
+        lo, hi = fv.trust_bounds(scenario, traj0, settings.trust_radius_m)
+    fv.set_bounds(opti, lo, hi)
+    fv.set_initial(opti, scenario, traj0)
+    s0 = _set_start(opti, scenario, cm, traj0, schedule, rate_bps_hz)
+    ipopt.use_ipopt(opti, ipopt.ipopt_options(
+        max_iter=settings.ipopt_max_iter, tol=settings.ipopt_tol,
+        linear_solver=settings.linear_solver, hsllib=settings.hsllib,
+        extra=dict(settings.ipopt_extra)))
+    out = ipopt.solve_opti(opti, limited=True)
+    interrupt.check()
+    wall = time.perf_counter() - t0
+    sol = out.sol if out.ok else out.last     # an iteration limit still gives a point
+    if sol is None:
+        return DirectResult("solver_failure", traj0, float("nan"), float("nan"), s0, u1, u2,
+                            out.iterations, wall, f"IPOPT: {out.status}")
+    traj = fv.trajectory(scenario, sol.value(fv.x))
+    return DirectResult("solved" if out.ok else "solver_failure", traj,
+                        float(sol.value(fly + comm)), float(sol.value(comm)),
+                        np.asarray(sol.value(cm.S)).reshape(u1.size, N), u1, u2,
+                        out.iterations, wall, f"IPOPT: {out.status}")
+
+
+@dataclass
+class _CommModel:
+    """The direct NLP's communication part: options, variables and energy (internal).
+
+    ``S``, ``R1`` (n_opt, N): shares and first-user rates; ``R2``, ``W`` (n_noma, N) or
+    None: second-user rates and the SIC stage-I epigraph of 1/f; ``energy``: the
+    time-shared energy sum_n sum_o s P(r) (W x slots).
+    """
+
+    u1: np.ndarray
+    u2: np.ndarray
+    S: Any
+    R1: Any
+    R2: Any
+    W: Any
+    energy: Any
+
+
+def _comm_model(opti: ca.Opti, scenario: Scenario, T: Any, u1: np.ndarray, u2: np.ndarray,
+                rate_margin_bps_hz: float) -> _CommModel:
+    """Variables, C4 (peak power), C5 (R_min + margin) and the energy at positions T (3, N)."""
+    N = scenario.N
+    s2, p_peak = scenario.noise_w, scenario.p_peak_w
+    n_opt = u1.size
+    noma = u2 >= 0
     # exact gains (inverse, scaled by the noise: s2 / f, so powers are s2 u (2^r - 1))
     inv: dict[tuple[int, str], Any] = {}
 
@@ -268,22 +287,27 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
     for k in np.flatnonzero(scenario.rmin > 0):
         target = scenario.rmin[k] + rate_margin_bps_hz
         opti.subject_to(rate_rows[int(k)] / (N * target) >= 1.0)              # C5
+    return _CommModel(u1, u2, S, R1, R2, W, energy)
+
+
+def _flight_power(scenario: Scenario, fv: Any) -> Any:
+    """Average flight power P_h(|v_h|) + G v_z of the N - 1 segments (smoothed |v_h|)."""
     V = fv.velocities
     speed = ca.sqrt(V[0, :] ** 2 + V[1, :] ** 2 + _SPEED_SMOOTHING_MPS**2)
-    fly = ca.sum2(flight.horizontal_power_w(scenario.uav, speed, scenario.flight_model)
-                  + scenario.uav.weight_n * V[2, :]) / (N - 1)
-    comm = energy / N
-    opti.minimize(fly + comm)
-    lo = np.asarray(scenario.tmin)[: fv.rows, None] * np.ones((1, N - 2))
-    hi = np.asarray(scenario.tmax)[: fv.rows, None] * np.ones((1, N - 2))
-    if settings.trust_radius_m is not None:
-        lo, hi = fv.trust_bounds(scenario, traj0, settings.trust_radius_m)
-    fv.set_bounds(opti, lo, hi)
-    fv.set_initial(opti, scenario, traj0)
+    return ca.sum2(flight.horizontal_power_w(scenario.uav, speed, scenario.flight_model)
+                   + scenario.uav.weight_n * V[2, :]) / (scenario.N - 1)
+
+
+def _set_start(opti: ca.Opti, scenario: Scenario, cm: _CommModel, traj0: np.ndarray,
+               schedule: np.ndarray, rate_bps_hz: np.ndarray) -> np.ndarray:
+    """Initial shares, rates and epigraph values of the binary start; returns the shares."""
+    u1, u2 = cm.u1, cm.u2
+    noma = u2 >= 0
+    p_peak = scenario.p_peak_w
     s0, r10, r20 = _start_values(scenario, schedule, rate_bps_hz, u1, u2)
     # an option that is off starts at half its peak-power rate: at s = 0 and r = 0 the
     # gradient of s r vanishes in both, and the option could never switch on
-    for o in range(n_opt):
+    for o in range(u1.size):
         off = s0[o] <= 0
         cap1 = np.log2(1.0 + p_peak / _inv_value(scenario, traj0, int(u1[o]),
                                                  "oma" if not noma[o] else "sic"))
@@ -292,32 +316,17 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
             cap2 = np.log2(1.0 + p_peak / _inv_value(scenario, traj0, int(u2[o]), "nsic"))
             r10[o, off] = 0.25 * cap1[off]
             r20[o, off] = 0.25 * cap2[off]
-    opti.set_initial(S, s0)
-    opti.set_initial(R1, r10)
-    if R2 is not None:
-        opti.set_initial(R2, r20[noma])
+    opti.set_initial(cm.S, s0)
+    opti.set_initial(cm.R1, r10)
+    if cm.R2 is not None:
+        opti.set_initial(cm.R2, r20[noma])
         g0 = {}
         for jj, o in enumerate(np.flatnonzero(noma)):
             k, kp = int(u1[o]), int(u2[o])
             g0[jj] = np.maximum(_inv_value(scenario, traj0, kp, "nsic"),
                                 _inv_value(scenario, traj0, k, "sic"))
-        opti.set_initial(W, np.vstack([g0[jj] for jj in range(len(g0))]))
-    ipopt.use_ipopt(opti, ipopt.ipopt_options(
-        max_iter=settings.ipopt_max_iter, tol=settings.ipopt_tol,
-        linear_solver=settings.linear_solver, hsllib=settings.hsllib,
-        extra=dict(settings.ipopt_extra)))
-    out = ipopt.solve_opti(opti, limited=True)
-    interrupt.check()
-    wall = time.perf_counter() - t0
-    sol = out.sol if out.ok else out.last     # an iteration limit still gives a point
-    if sol is None:
-        return DirectResult("solver_failure", traj0, float("nan"), float("nan"), s0, u1, u2,
-                            out.iterations, wall, f"IPOPT: {out.status}")
-    traj = fv.trajectory(scenario, sol.value(fv.x))
-    return DirectResult("solved" if out.ok else "solver_failure", traj,
-                        float(sol.value(fly + comm)), float(sol.value(comm)),
-                        np.asarray(sol.value(S)).reshape(n_opt, N), u1, u2, out.iterations,
-                        wall, f"IPOPT: {out.status}")
+        opti.set_initial(cm.W, np.vstack([g0[jj] for jj in range(len(g0))]))
+    return s0
 
 
 def _inv_value(scenario: Scenario, traj: np.ndarray, k: int, role: str) -> np.ndarray:
@@ -330,7 +339,7 @@ def resample_trajectory(trajectory_m: np.ndarray, n: int) -> np.ndarray:
     """A trajectory (M, 3) resampled to n positions by a cubic spline in the slot index.
 
     The result keeps the endpoints; it is not projected onto the flight constraints
-    (``alternating.project_flight_constraints`` does that).
+    (``initial_trajectory.project_flight_constraints`` does that).
     """
     from scipy.interpolate import CubicSpline
 

@@ -11,6 +11,14 @@ the problem is infeasible for every trajectory. The converse also holds: otherwi
 straight line at constant speed lies in the (convex) box C12 and has zero acceleration
 (C13), so the flight constraints alone are satisfiable exactly when this proof does not
 apply (``flight_geometry_proof`` returns None).
+
+Rate targets (``rate_bound_proof``, issue 9). At slot n the UAV lies in the box and
+within n tau vmax of t0 and (N - 1 - n) tau vmax of tF; over that set every
+outage-guaranteed gain is bounded above (``gain_upper_bounds``), and rates grow with the
+gains, so the time-sharing relaxation at those bounds (``timesharing``) bounds every
+trajectory's rates. Its certified dual bound below the targets is a proof for every
+trajectory. It costs seconds at N = 500 (ncx2 quantiles, an LP), so the optimizer calls
+it only when it has no design (``proofs`` keeps to the cheap geometry check).
 """
 
 from __future__ import annotations

@@ -6,11 +6,15 @@ caller would take the run for a solver failure. ``catching_sigint`` installs a h
 for SIGINT and SIGTERM that sets a flag and raises ``KeyboardInterrupt``; ``check``
 (called after every solve) re-raises the interrupt if a solver swallowed it. A SIGTERM
 (e.g. ``kill``, a batch scheduler's time limit) is handled exactly like Ctrl-C, so the
-same clean-up runs (no staging folder, no half-written result).
+same clean-up runs (no staging folder, no half-written result). Python runs the handler
+only between bytecodes, so a signal that arrives inside a long IPOPT solve takes effect
+when that solve returns; a second signal stops the process at once (the default action:
+the clean-up is then skipped).
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
 from collections.abc import Iterator
@@ -23,6 +27,10 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _handler(signum: int, frame: Any) -> None:
+    if _FLAG.is_set():   # a second signal: the user insists, stop at once (default action)
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+        return
     _FLAG.set()
     raise KeyboardInterrupt
 

@@ -3,7 +3,7 @@
 A start is named by a string:
 
 - ``"paper"``: the paper's initial trajectory (through every user, visiting order of
-  the shortest tour, at 100 m; ``alternating.initial_trajectory``);
+  the shortest tour, at 100 m; ``initial_trajectory.initial_trajectory``);
 - ``"paper@Z"``: the same at altitude Z (m), e.g. ``"paper@200"``;
 - ``"reverse"``: the paper's tour visited in the reverse order;
 - ``"straight"``: the straight line t0 -> tF at constant speed;
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi import alternating
+from irs_casadi import initial_trajectory as initial
 from irs_casadi.scenario import Scenario
 
 EXECUTORS = ("process", "serial", "dask")
@@ -65,19 +65,19 @@ def start_trajectory(scenario: Scenario, name: str,
     """The flyable (N, 3) start trajectory (m) named ``name`` (module docstring)."""
     check_start(name)
     if name == "straight":
-        traj = alternating.straight_trajectory(scenario)
+        traj = initial.straight_trajectory(scenario)
         if fixed_altitude_m is not None:
             traj[:, 2] = fixed_altitude_m
         return traj
     if name == "paper":
-        return alternating.initial_trajectory(scenario, fixed_altitude_m=fixed_altitude_m)
+        return initial.initial_trajectory(scenario, fixed_altitude_m=fixed_altitude_m)
     if name.startswith("paper@"):
-        return alternating.initial_trajectory(scenario, float(name.split("@", 1)[1]),
+        return initial.initial_trajectory(scenario, float(name.split("@", 1)[1]),
                                               fixed_altitude_m=fixed_altitude_m)
     if name == "reverse":
         rev = scenario.replace(t0_m=scenario.tF_m, tF_m=scenario.t0_m)
-        traj = alternating.initial_trajectory(rev, fixed_altitude_m=fixed_altitude_m)[::-1]
-        return alternating.project_flight_constraints(scenario, np.ascontiguousarray(traj),
+        traj = initial.initial_trajectory(rev, fixed_altitude_m=fixed_altitude_m)[::-1]
+        return initial.project_flight_constraints(scenario, np.ascontiguousarray(traj),
                                                       fixed_altitude_m)
     from irs_casadi.result import load_result
 
@@ -87,7 +87,7 @@ def start_trajectory(scenario: Scenario, name: str,
         from irs_casadi import direct
 
         traj = direct.resample_trajectory(traj, scenario.N)
-    return alternating.project_flight_constraints(scenario, traj, fixed_altitude_m)
+    return initial.project_flight_constraints(scenario, traj, fixed_altitude_m)
 
 
 def _run_one(base: dict[str, Any], scheme_name: str, options: Any, start: str) -> Any:

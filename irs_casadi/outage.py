@@ -132,17 +132,8 @@ def effective_stats(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
     """
     if role not in ("sic", "nsic", "oma"):
         raise ValueError(f"role: must be 'sic', 'nsic' or 'oma', got {role!r}")
-    s = channel.link_stats(scenario, t_m, user_m)
-    var = channel.effective_variance(scenario, t_m, user_m)
-    if not scenario.use_irs:
-        return s.direct_los_amp, var
-    if role in ("sic", "oma"):
-        mean = s.direct_los_amp + scenario.M * s.refl_los_amp
-    elif scenario.nsic_mean == "worst":      # nsic, lower bound over every partner
-        mean = np.maximum(s.direct_los_amp - scenario.M * s.refl_los_amp, 0.0)
-    else:                                    # nsic, the paper's marcum_q_function_3
-        mean = s.direct_los_amp + s.refl_los_amp
-    return mean, var
+    # the one formula of (|mu|, s2), shared with the optimizer's CasADi gain
+    return channel.role_stats(scenario, channel.link_stats(scenario, t_m, user_m), role)
 
 
 def perfect_csi_gain(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,

@@ -5,8 +5,9 @@ optimizer's models and IPOPT's sparse factorizations grow linearly in the number
 (slot, user) pairs; the certificate's Monte-Carlo works in chunks of a fixed budget).
 Calibration (``/usr/bin/time -v python -m irs_casadi.solve --no-plot --quiet
 --realizations 50 N=<n>``, K = 3, 2 cores, 24 GiB): peak RSS 273 MB at N = 500 and
-480 MB at N = 2000, i.e. about 200 MB of libraries plus about 46 kB per (slot, user).
-The estimate takes 300 MB plus 60 kB per (slot, user), about 30 % above both points.
+480 MB at N = 2000; with the reworked subproblem 2, 2.65 GB at N = 5000 (resident
+memory in outer iteration 2), i.e. growth faster than linear above N = 2000. The
+estimate takes 300 MB plus 200 kB per (slot, user): 3.3 GB at N = 5000.
 ``check_size`` refuses a scenario whose estimate exceeds the machine's physical memory,
 naming N, so an impossible size fails in a second instead of after minutes of building.
 """
@@ -18,7 +19,7 @@ import os
 from irs_casadi.scenario import Scenario
 
 BASE_BYTES = 300 * 10**6
-BYTES_PER_SLOT_USER = 60 * 10**3
+BYTES_PER_SLOT_USER = 200 * 10**3
 
 
 def estimate_bytes(scenario: Scenario) -> float:

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi import interrupt, timesharing
+from irs_casadi import interrupt, timesharing, validation
 from irs_casadi.scenario import Scenario
 from irs_casadi.trajectory import TrajectorySettings, solve_trajectory
 
@@ -58,9 +58,7 @@ class RestorationSettings:
 
     def __post_init__(self) -> None:
         for name in ("max_iter", "stall_iter"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{name}: must be an integer >= 1, got {v!r}")
+            validation.integer(name, getattr(self, name))
         m = self.margin_bps_hz
         if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float))
                               or not np.isfinite(m) or m < 0):

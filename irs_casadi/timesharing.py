@@ -36,13 +36,16 @@ Units: gains W/W, rates bit/s/Hz, powers W; inside, powers in units of P_peak.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy import optimize, sparse
 
+from irs_casadi import validation
 from irs_casadi.noma import RateModel
 from irs_casadi.scenario import Scenario
+from irs_casadi.scheduling.problem import check_gains, option_users
 
 _RATES = RateModel(1.0)          # normalized: gains P_peak f / s2, powers / P_peak
 _GAIN_FLOOR = 1e-300
@@ -67,13 +70,8 @@ class TimeSharingSettings:
 
     def __post_init__(self) -> None:
         for name in ("tol_bps_hz", "milp_time_limit_s"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) \
-                    or v <= 0:
-                raise ValueError(f"{name}: must be a finite number > 0, got {v!r}")
-        v = self.max_rounds
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ValueError(f"max_rounds: must be an integer >= 1, got {v!r}")
+            validation.positive(name, getattr(self, name))
+        validation.integer("max_rounds", self.max_rounds)
 
 
 # ---------------------------------------------------------------------- options
@@ -117,28 +115,13 @@ def build_options(scenario: Scenario, gains: dict[str, ArrayLike],
     gains : {"oma"[, "sic", "nsic"]} -> arrays (N, K) of outage-guaranteed gains (W/W);
         "sic" and "nsic" only with ``allow_noma``.
     """
-    N, K = scenario.N, scenario.K
-    need = ("oma", "sic", "nsic") if allow_noma else ("oma",)
-    g = {}
-    for role in need:
-        if role not in gains:
-            raise ValueError(f"gains: missing role {role!r}")
-        arr = np.asarray(gains[role], dtype=float)
-        if arr.shape != (N, K) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-            raise ValueError(f"gains: {role!r} must be a finite array (N, K) = ({N}, {K}) "
-                             f">= 0, got shape {arr.shape}")
-        g[role] = np.maximum(arr * scenario.p_peak_w / scenario.noise_w, _GAIN_FLOOR)
+    N = scenario.N
+    checked = check_gains(scenario, gains, allow_noma)
+    g = {role: np.maximum(arr * scenario.p_peak_w / scenario.noise_w, _GAIN_FLOOR)
+         for role, arr in checked.items()}
     rmin = np.asarray(scenario.rmin, dtype=float)
     act = np.flatnonzero(rmin > 0)
-    u1 = [int(k) for k in act]
-    u2 = [-1] * len(u1)
-    if allow_noma:
-        for k in act:
-            for kp in act:
-                if k != kp:
-                    u1.append(int(k))
-                    u2.append(int(kp))
-    u1a, u2a = np.asarray(u1, dtype=int), np.asarray(u2, dtype=int)
+    u1a, u2a = option_users(rmin, allow_noma)
     a = np.empty((N, u1a.size))
     b = np.zeros((N, u1a.size))
     n_oma = act.size
@@ -428,6 +411,50 @@ def round_binary(scenario: Scenario, ts: TimeSharing,
     col_o = np.concatenate([ts.col_opt[lp_keep], go])
     col_1 = np.concatenate([ts.col_r1[lp_keep], g1])
     col_2 = np.concatenate([ts.col_r2[lp_keep], g2])
+    res = _rounding_milp(opt, frac, pairs_n, pairs_o, col_s, col_o, col_1, col_2,
+                         settings.milp_time_limit_s)
+    C = col_s.size
+    if res.x is None:
+        return _rounded_fail(scenario, ts, "rounding failed",
+                             f"rounding MILP found no point: {res.message}", frac.size)
+    w = np.clip(res.x[:C], 0.0, None)
+    # per slot: the option with the largest weight; rates = convex combination of its columns
+    wsum = np.zeros((N, opt.u1.size))
+    np.add.at(wsum, (col_s, col_o), w)
+    o_n = wsum.argmax(axis=1)
+    on = wsum[np.arange(N), o_n] > 1e-9
+    mine = on[col_s] & (col_o == o_n[col_s])
+    rr1 = np.zeros(N)
+    rr2 = np.zeros(N)
+    tot = np.zeros(N)
+    np.add.at(rr1, col_s[mine], w[mine] * col_1[mine])
+    np.add.at(rr2, col_s[mine], w[mine] * col_2[mine])
+    np.add.at(tot, col_s[mine], w[mine])
+    # a combination of one option's boundary points, normalized, lies in its region
+    rr1 = np.where(on, rr1 / np.maximum(tot, 1e-300), 0.0)
+    rr2 = np.where(on, rr2 / np.maximum(tot, 1e-300), 0.0)
+    sched, power, rate = _design(scenario, opt, o_n, on, rr1, rr2)
+    margin = float(np.min(rate.mean(axis=0)[act] - opt.rmin[act]))
+    if ts.infeasible:     # the rounding of largest margin still helps a phase 1
+        return Rounded("infeasible", sched, power, rate, margin, ts.margin_bps_hz, frac.size,
+                       ts.proof_message())
+    if margin >= 0:
+        return Rounded("ok", sched, power, rate, margin, ts.margin_bps_hz, frac.size,
+                       f"binary margin {margin:.3g} bit/s/Hz (relaxation {ts.margin_bps_hz:.3g},"
+                       f" {frac.size} split slots)")
+    return Rounded("rounding failed", sched, power, rate, margin, ts.margin_bps_hz, frac.size,
+                   f"the time-sharing relaxation is feasible (margin {ts.margin_bps_hz:.3g} "
+                   f"bit/s/Hz) but the best binary rounding misses a target by "
+                   f"{-margin:.3g} bit/s/Hz ({frac.size} split slots)")
+
+
+def _rounding_milp(opt: Options, frac: np.ndarray, pairs_n: np.ndarray, pairs_o: np.ndarray,
+                   col_s: np.ndarray, col_o: np.ndarray, col_1: np.ndarray, col_2: np.ndarray,
+                   time_limit_s: float) -> Any:
+    """The rounding MILP (HiGHS): max t over column weights w (C), binaries z of the split
+    slots' (slot, option) pairs and t; returns scipy's result (x = [w, z, t])."""
+    N = opt.N
+    act = opt.active
     C = col_s.size
     # binaries z for the (slot, option) pairs of the split slots
     zf = np.isin(pairs_n, frac)
@@ -490,43 +517,12 @@ def round_binary(scenario: Scenario, ts: TimeSharing,
                              np.concatenate([np.ones(C + Z), [t_hi]]))
     cons = optimize.LinearConstraint(a_mat, lo, hi)
     res = optimize.milp(c, constraints=cons, integrality=integrality, bounds=bounds,
-                        options={"time_limit": settings.milp_time_limit_s})
+                        options={"time_limit": time_limit_s})
     if res.x is None:   # HiGHS rejects a solution at 1e-6 row violation: retry unpresolved
         res = optimize.milp(c, constraints=cons, integrality=integrality, bounds=bounds,
-                            options={"time_limit": settings.milp_time_limit_s,
+                            options={"time_limit": time_limit_s,
                                      "presolve": False})
-    if res.x is None:
-        return _rounded_fail(scenario, ts, "rounding failed",
-                             f"rounding MILP found no point: {res.message}", frac.size)
-    w = np.clip(res.x[:C], 0.0, None)
-    # per slot: the option with the largest weight; rates = convex combination of its columns
-    wsum = np.zeros((N, opt.u1.size))
-    np.add.at(wsum, (col_s, col_o), w)
-    o_n = wsum.argmax(axis=1)
-    on = wsum[np.arange(N), o_n] > 1e-9
-    mine = on[col_s] & (col_o == o_n[col_s])
-    rr1 = np.zeros(N)
-    rr2 = np.zeros(N)
-    tot = np.zeros(N)
-    np.add.at(rr1, col_s[mine], w[mine] * col_1[mine])
-    np.add.at(rr2, col_s[mine], w[mine] * col_2[mine])
-    np.add.at(tot, col_s[mine], w[mine])
-    # a combination of one option's boundary points, normalized, lies in its region
-    rr1 = np.where(on, rr1 / np.maximum(tot, 1e-300), 0.0)
-    rr2 = np.where(on, rr2 / np.maximum(tot, 1e-300), 0.0)
-    sched, power, rate = _design(scenario, opt, o_n, on, rr1, rr2)
-    margin = float(np.min(rate.mean(axis=0)[act] - opt.rmin[act]))
-    if ts.infeasible:     # the rounding of largest margin still helps a phase 1
-        return Rounded("infeasible", sched, power, rate, margin, ts.margin_bps_hz, frac.size,
-                       ts.proof_message())
-    if margin >= 0:
-        return Rounded("ok", sched, power, rate, margin, ts.margin_bps_hz, frac.size,
-                       f"binary margin {margin:.3g} bit/s/Hz (relaxation {ts.margin_bps_hz:.3g},"
-                       f" {frac.size} split slots)")
-    return Rounded("rounding failed", sched, power, rate, margin, ts.margin_bps_hz, frac.size,
-                   f"the time-sharing relaxation is feasible (margin {ts.margin_bps_hz:.3g} "
-                   f"bit/s/Hz) but the best binary rounding misses a target by "
-                   f"{-margin:.3g} bit/s/Hz ({frac.size} split slots)")
+    return res
 
 
 def _design(scenario: Scenario, opt: Options, o_n: np.ndarray, on: np.ndarray,

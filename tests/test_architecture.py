@@ -17,7 +17,9 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "irs_casadi"
 OPTIMIZER = frozenset({"scheduling", "trajectory", "alternating", "schemes", "surrogate",
                        "network", "gains", "train", "timesharing", "ipopt",
-                       "flight_constraints", "sweep", "solve", "regression", "api"})
+                       "flight_constraints", "sweep", "solve", "regression", "api",
+                       "direct", "restoration", "multistart", "stopping",
+                       "initial_trajectory"})
 SOLVERS = OPTIMIZER - {"surrogate", "network"}
 
 
@@ -76,6 +78,7 @@ def test_the_scan_sees_the_package():
     assert "scheduling" in _closure("alternating", MODS)
     assert "torch" in {n.split(".")[0] for n in _imports(MODS["train"])}
     assert {"channel", "noma", "schedule"} <= _closure("evaluation", MODS)
+    assert OPTIMIZER <= set(MODS), sorted(OPTIMIZER - set(MODS))   # no stale name
 
 
 @pytest.mark.parametrize("module", ["evaluation", "verify"])

@@ -132,3 +132,29 @@ def test_starts_and_init_options_validate(tmp_path):
     traj = multistart.start_trajectory(scen, "paper@200")
     assert traj.shape == (scen.N, 3) and np.allclose(traj[[0, -1]], [scen.t0_m, scen.tF_m])
     assert np.max(traj[:, 2]) > 150.0
+
+
+def test_multistart_keeps_the_best_start_and_lists_every_outcome():
+    opts = schemes.RunOptions(gain="exact", starts=2, executor="serial",
+                              alternating=alternating.AlternatingSettings(
+                                  stopping=alternating.MaxIterations(1)))
+    res = schemes.run_scheme(small(), "ps", opts)
+    table = res.solver["starts"]
+    assert [t["start"] for t in table] == ["paper", "straight"]
+    solved = [t["total_w"] for t in table if t["status"] == "solved"]
+    assert res.objective["total_w"] == pytest.approx(min(solved))
+    assert res.solver["best_start"] in ("paper", "straight")
+
+
+def test_init_from_a_saved_result_warm_starts(tmp_path):
+    scen = small()
+    first = schemes.run_scheme(scen, "ps", schemes.RunOptions(
+        gain="exact", alternating=alternating.AlternatingSettings(
+            stopping=alternating.MaxIterations(2))))
+    first.save(tmp_path / "r")
+    again = schemes.run_scheme(scen, "ps", schemes.RunOptions(
+        gain="exact", init=str(tmp_path / "r"), alternating=alternating.AlternatingSettings(
+            stopping=alternating.MaxIterations(1))))
+    # the warm start begins where the first run ended: iteration 0 is (about) its design
+    assert again.history[0]["objective"]["total_w"] <= first.objective["total_w"] * (1 + 1e-3)
+    assert again.objective["total_w"] <= first.objective["total_w"] * (1 + 1e-3)

@@ -309,3 +309,21 @@ def test_high_rate_default_scenario_solves(tmp_path, capsys):
     data = json.loads((tmp_path / "o" / "result.json").read_text())
     assert data["certificate"]["ok"] is True
     assert data["objective"]["total_w"] < 121.7   # the initial detour costs ~158 W
+
+
+def test_a_second_signal_stops_at_once():
+    # the first signal is handled gracefully (it may wait for an IPOPT solve to return);
+    # a second one takes the default action
+    code = ("import os, signal\n"
+            "from irs_casadi import interrupt\n"
+            "with interrupt.catching_sigint():\n"
+            "    try:\n"
+            "        os.kill(os.getpid(), signal.SIGTERM)\n"
+            "    except KeyboardInterrupt:\n"
+            "        print('graceful', flush=True)\n"
+            "    assert interrupt.interrupted()\n"
+            "    os.kill(os.getpid(), signal.SIGTERM)\n"
+            "    print('not reached', flush=True)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.stdout == "graceful\n" and proc.returncode == -signal.SIGTERM, proc

@@ -82,7 +82,7 @@ def test_edge_trajectory_gets_a_binary_design_the_heuristic_missed() -> None:
     ts, rd = timesharing.binary_design(scen, g, allow_noma=False)
     assert 0.0 < ts.margin_bps_hz < 0.1
     assert rd.status == "ok", rd.message
-    assert np.all((rd.schedule[:, 0] == rd.schedule[:, 1]))           # OMA only
+    assert np.all(rd.schedule[:, 0] == rd.schedule[:, 1])           # OMA only
     assert np.all(rd.power_w.sum(axis=1) <= scen.p_peak_w * (1 + 1e-9))
     rate = np.log2(1.0 + rd.power_w * g["oma"] / scen.noise_w)
     assert np.all(rate.mean(axis=0) >= scen.rmin - 1e-9)

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from irs_casadi import validation
+
 STATUSES = ("solved", "infeasible", "rounding_failed", "solver_failure")
 ROUNDING_RULES = ("argmax",)
 METHODS = ("sca", "dual")
@@ -78,10 +80,7 @@ class SchedulingSettings:
 
     def __post_init__(self) -> None:
         for name in ("zeta", "eta", "tol", "perspective_guard", "ipopt_tol", "gap_tol"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not np.isfinite(v) \
-                    or v <= 0:
-                raise ValueError(f"{name}: must be a finite number > 0, got {v!r}")
+            validation.positive(name, getattr(self, name))
         if not isinstance(self.rate_margin_bps_hz, (int, float)) \
                 or not 0 <= self.rate_margin_bps_hz < 1e-2:
             raise ValueError(f"rate_margin_bps_hz: must lie in [0, 0.01), got "
@@ -91,20 +90,14 @@ class SchedulingSettings:
                                or not pm >= 0):
             raise ValueError(f"prune_margin: must be None or a number >= 0, got "
                              f"{self.prune_margin!r}")
-        if isinstance(self.local_search_evals, bool) or not isinstance(
-                self.local_search_evals, (int, np.integer)) or self.local_search_evals < 0:
-            raise ValueError(f"local_search_evals: must be an integer >= 0, got "
-                             f"{self.local_search_evals!r}")
+        validation.integer("local_search_evals", self.local_search_evals, least=0)
         for name in ("max_sca_iter", "ipopt_max_iter"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{name}: must be an integer >= 1, got {v!r}")
+            validation.integer(name, getattr(self, name))
         if isinstance(self.ipopt_print_level, bool) or self.ipopt_print_level not in range(13):
             raise ValueError(f"ipopt_print_level: must be an integer in 0..12, got "
                              f"{self.ipopt_print_level!r}")
         for name in ("allow_noma", "warm_start"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name}: expected True or False, got {getattr(self, name)!r}")
+            validation.flag(name, getattr(self, name))
         if self.method not in METHODS:
             raise ValueError(f"method: must be one of {METHODS}, got {self.method!r}")
         if self.rounding not in ROUNDING_RULES:

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from irs_casadi import validation
+
 #: SP2 formulations (``formulations.FORMULATION_CLASSES`` implements each one).
 FORMULATIONS = ("affine", "bigm")
 STATUSES = ("solved", "solver_failure", "infeasible")
@@ -118,21 +120,13 @@ class TrajectorySettings:
             raise ValueError(f"formulation: must be one of {FORMULATIONS}, "
                              f"got {self.formulation!r}")
         for name in ("max_sca_iter", "ipopt_max_iter"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{name}: must be an integer >= 1, got {v!r}")
-            set_(self, name, int(v))
+            set_(self, name, validation.integer(name, getattr(self, name)))
         for name in ("tol", "trust_radius_m", "trust_radius_min_m", "trust_radius_max_m",
                      "rate_tol_bps_hz", "rate_penalty_w", "bigm_rho", "bigm_rho_growth",
                      "curvature_probe_m", "trust_expand", "trust_shrink",
                      "speed_smoothing_mps", "comm_weight",
                      "ipopt_tol"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
-                raise ValueError(f"{name}: expected a number, got {v!r}")
-            if not (math.isfinite(float(v)) and float(v) > 0):
-                raise ValueError(f"{name}: must be finite and > 0, got {v!r}")
-            set_(self, name, float(v))
+            set_(self, name, validation.positive(name, getattr(self, name)))
         if not self.trust_radius_min_m <= self.trust_radius_m <= self.trust_radius_max_m:
             raise ValueError(f"trust_radius_m: must lie in [trust_radius_min_m, "
                              f"trust_radius_max_m] = [{self.trust_radius_min_m}, "
@@ -155,26 +149,22 @@ class TrajectorySettings:
         set_(self, "backtrack", bt)
         if self.bigm_rho_start is not None:
             v = self.bigm_rho_start
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
-                    or not (math.isfinite(float(v)) and 0 < float(v) <= self.bigm_rho):
+            if not (validation.is_number(v) and math.isfinite(float(v))
+                    and 0 < float(v) <= self.bigm_rho):
                 raise ValueError(f"bigm_rho_start: expected None or a number in (0, bigm_rho], "
                                  f"got {v!r}")
             set_(self, "bigm_rho_start", float(v))
         if self.fixed_altitude_m is not None:
             v = self.fixed_altitude_m
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
-                    or not math.isfinite(float(v)):
+            if not (validation.is_number(v) and math.isfinite(float(v))):
                 raise ValueError(f"fixed_altitude_m: expected None or a finite number, got {v!r}")
             set_(self, "fixed_altitude_m", float(v))
-        if not isinstance(self.expand, (bool, np.bool_)):
-            raise ValueError(f"expand: expected true or false, got {self.expand!r}")
+        set_(self, "expand", validation.flag("expand", self.expand))
         if self.expand and self.formulation == "bigm":
             raise ValueError("expand: must be false with formulation 'bigm' (CASADI-NOTES)")
         for name in ("flight_majorize", "curvature", "warm_start", "velocity_variables",
                      "optimize_power"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise ValueError(f"{name}: expected true or false, got {getattr(self, name)!r}")
-            set_(self, name, bool(getattr(self, name)))
+            set_(self, name, validation.flag(name, getattr(self, name)))
         if not isinstance(self.linear_solver, str) or not self.linear_solver:
             raise ValueError(f"linear_solver: expected a name, got {self.linear_solver!r}")
         if self.hsllib is not None and not isinstance(self.hsllib, str):
