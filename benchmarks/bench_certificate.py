@@ -34,6 +34,7 @@ import numpy as np
 from irs_casadi import evaluation, noma, outage, outage_test
 from irs_casadi.result import Result
 from irs_casadi.scenario import Scenario
+from irs_casadi.schemes import exact_outage_oma_design
 
 PAIRS = np.array([[0, 1], [1, 2], [2, 0]])
 
@@ -62,27 +63,6 @@ def noma_result(sc: Scenario) -> Result:
     rate[rows, k] = noma.rate_direct_bps_hz(p_k, f_sic, s2)
     rate[rows, kp] = noma.rate_interfered_bps_hz(p_kp, p_k, g, s2)
     return Result.from_arrays("bench", sc, t, sched, power, rate,
-                              evaluation.objective_w(sc, t, power))
-
-
-def oma_design(sc: Scenario, outage_prob: float) -> Result:
-    """Straight line t0 -> tF, slots serving the users in turn (OMA), each user's average
-    rate exactly R_min, and every entry's power set so that its exact outage (at the
-    Theorem-1 phases) is ``outage_prob``: p = sigma^2 (2^r - 1) / f with f the
-    ``outage_prob``-quantile of |h|^2 (``outage.guaranteed_gain`` at eps_oma =
-    outage_prob)."""
-    n = sc.N
-    s = np.linspace(0.0, 1.0, n)[:, None]
-    t = np.asarray(sc.t0_m) + s * (np.asarray(sc.tF_m) - np.asarray(sc.t0_m))
-    users = np.arange(n) % sc.K
-    f = outage.guaranteed_gain(sc.replace(eps_oma=outage_prob), t, sc.users[users], "oma")
-    r = sc.rmin[users] * n / np.bincount(users, minlength=sc.K)[users]
-    p_slot = sc.noise_w * np.expm1(r * np.log(2.0)) / f
-    power = np.zeros((n, sc.K))
-    rate = np.zeros((n, sc.K))
-    power[np.arange(n), users] = p_slot
-    rate[np.arange(n), users] = noma.rate_direct_bps_hz(p_slot, f, sc.noise_w)
-    return Result.from_arrays("oma", sc, t, np.stack([users, users], 1), power, rate,
                               evaluation.objective_w(sc, t, power))
 
 
@@ -140,7 +120,7 @@ def outage_test_benchmark(count: int, n_real: int, simulated: int) -> None:
         t0 = time.perf_counter()
         sims = []
         for sc, seed in outage_designs(count):
-            res = oma_design(sc, factor * sc.eps_oma)
+            res = exact_outage_oma_design(sc, factor * sc.eps_oma)
             cert = evaluation.certify(res, n_real=n_real, seed=seed)
             test = cert.outage_test
             fails += not test.ok

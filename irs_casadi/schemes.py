@@ -12,8 +12,9 @@ variables are fixed and which constraints are added; it never copies the optimiz
 | pcsi | (d) perfect CSI | pure-LoS channels, no outage, analytic gain |
 | st   | (e) straight trajectory | straight line at constant speed D/T', only SP1 |
 
-Also a simple baseline design builder, :func:`round_robin_oma` (a feasible starting
-design for subproblem 2 in tests and benchmarks).
+Also two simple baseline design builders: :func:`round_robin_oma` (a feasible starting
+design for subproblem 2 in tests and benchmarks) and :func:`exact_outage_oma_design` (a
+complete design whose true outage is set exactly, to test the certificate).
 """
 
 from __future__ import annotations
@@ -160,7 +161,7 @@ def run_scheme(base: Scenario, scheme_name: str = "ps", options: RunOptions | No
     t0 = time.perf_counter()
     sched_settings = dataclasses.replace(options.alternating.scheduling,
                                          allow_noma=scheme.allow_noma)
-    joint = options.sp2_power == "joint" and options.formulation == "affine"
+    joint = options.sp2_power == "joint"   # both formulations re-optimize the powers
     traj_settings = dataclasses.replace(options.alternating.trajectory,
                                         formulation=options.formulation,
                                         fixed_altitude_m=scheme.fixed_altitude_m,
@@ -226,8 +227,7 @@ def build_result(scheme: Scheme, scenario: Scenario, options: RunOptions,
         settings={
             "scheme": scheme.name, "scheme_description": scheme.description,
             "formulation": options.formulation if scheme.optimize_trajectory else None,
-            "sp2_power": (("joint" if options.formulation == "affine" else "fixed")
-                          if options.sp2_power == "joint" else "fixed"),
+            "sp2_power": options.sp2_power,
             "gain": ("pcsi" if scheme.perfect_csi else options.gain)
             if scheme.optimize_trajectory else None,
             "sp1_gain": "pcsi" if scheme.perfect_csi else "exact",
@@ -271,3 +271,40 @@ def round_robin_oma(scenario: Scenario, gain_oma: np.ndarray,
     p = np.zeros((n, k))
     p[np.arange(n), users] = RateModel(scenario.noise_w).min_power_w(r, 0.0, f, f)[0]
     return np.stack([users, users], axis=1), p
+
+
+def exact_outage_oma_design(scenario: Scenario, outage_prob: float) -> Result:
+    """OMA round robin on the straight line t0 -> tF whose every entry has outage
+    exactly ``outage_prob``.
+
+    Each user's average rate is exactly R_min, and every entry's power is
+    p = sigma^2 (2^r - 1) / f with f the ``outage_prob``-quantile of |h|^2 at the
+    Theorem-1 phases (``outage.guaranteed_gain`` at eps_oma = ``outage_prob``), so the
+    design is feasible when ``outage_prob <= eps_oma`` and over its outage budget
+    otherwise. Peak power (C4) is not enforced.
+
+    Parameters
+    ----------
+    scenario : the scenario the design claims to solve (its eps is kept).
+    outage_prob : true outage probability of every served entry, in (0, 1).
+
+    Returns
+    -------
+    Result with trajectory (N, 3) m, schedule (N, 2), power_w (N, K) W and
+    rate_bps_hz (N, K) bit/s/Hz, scheme ``"oma"``, no certificate.
+    """
+    from irs_casadi import evaluation, outage
+
+    traj = alternating.straight_trajectory(scenario)
+    n, k = scenario.N, scenario.K
+    users = np.arange(n) % k
+    f = outage.guaranteed_gain(scenario.replace(eps_oma=outage_prob), traj,
+                               scenario.users[users], "oma")
+    table = np.zeros((n, k))
+    table[np.arange(n), users] = f
+    schedule, power = round_robin_oma(scenario, table)
+    rate = np.zeros((n, k))
+    rate[np.arange(n), users] = RateModel(scenario.noise_w).direct_bps_hz(
+        power[np.arange(n), users], f)
+    return Result.from_arrays("oma", scenario, traj, schedule, power, rate,
+                              evaluation.objective_w(scenario, traj, power))

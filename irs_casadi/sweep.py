@@ -19,8 +19,14 @@ Runs execute on a local process pool by default, or on a Dask cluster
 (``executor="dask"`` with ``dask_address="local"`` for a ``LocalCluster`` or a scheduler
 address); Dask is the optional extra ``irs-casadi[dask]``.
 
+Continuation (opt-in: ``[options] continuation = true`` or ``--continuation``): the
+points along the first grid axis run in order, each started from the result of the
+last solved point before it (``RunOptions.init``); its key includes that point's key,
+so it is cached apart from a run from the default start. Specs without it keep their
+keys.
+
 CLI: ``python -m irs_casadi.sweep SPEC.toml [--preset NAME] [--cache DIR] [--workers N]
-[--dask ADDR|local]``.
+[--dask ADDR|local] [--continuation]``.
 """
 
 from __future__ import annotations
@@ -68,12 +74,20 @@ class RunSpec:
     options : formulation, gain, max_iter, rel_tol, time_budget_s, realizations, seed,
         models_dir, allow_model_mismatch, certify (bool).
     tags : free labels carried into the record (e.g. the swept value).
+    chain : continuation (``[options] continuation = true``): the runs with the same
+        chain label run in spec order, each from the last solved one before it; None
+        (the default) runs on its own. Not part of the key.
+    init_key : the key of the solved run whose result starts this one (set by the
+        continuation); part of the key, so a continued run is cached apart from the
+        same run started from the default trajectory.
     """
 
     scenario: Mapping[str, Any] = field(default_factory=dict)
     scheme: str = "ps"
     options: Mapping[str, Any] = field(default_factory=dict)
     tags: Mapping[str, Any] = field(default_factory=dict)
+    chain: str | None = None
+    init_key: str | None = None
 
     def __post_init__(self) -> None:
         unknown = set(self.options) - set(OPTION_DEFAULTS)
@@ -84,21 +98,30 @@ class RunSpec:
         """Options with defaults filled in."""
         return {**OPTION_DEFAULTS, **dict(self.options)}
 
-    def key(self) -> str:
-        """Hash of everything that decides the run's outcome (tags excluded)."""
+    def key(self, fingerprint: str | None = None) -> str:
+        """Hash of everything that decides the run's outcome (tags and chain excluded;
+        the start ``init_key`` included when set). ``fingerprint``: the code fingerprint
+        to use (default ``code_fingerprint()``; a worker gets the sweep's)."""
         from irs_casadi.scenario import Scenario
 
         scen = Scenario().replace(**dict(self.scenario)).to_dict()
-        blob = json.dumps({"scenario": scen, "scheme": self.scheme,
-                           "options": self.resolved_options(), "schema": RESULT_SCHEMA,
-                           "version": __version__, "code": code_fingerprint()},
-                          sort_keys=True, separators=(",", ":"), default=str)
+        inputs = {"scenario": scen, "scheme": self.scheme,
+                  "options": self.resolved_options(), "schema": RESULT_SCHEMA,
+                  "version": __version__, "code": fingerprint or code_fingerprint()}
+        if self.init_key is not None:     # only then: the keys of other runs do not change
+            inputs["init"] = self.init_key
+        blob = json.dumps(inputs, sort_keys=True, separators=(",", ":"), default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form."""
-        return {"scenario": dict(self.scenario), "scheme": self.scheme,
-                "options": dict(self.options), "tags": dict(self.tags)}
+        """JSON-ready form (``chain`` and ``init_key`` only when set)."""
+        out = {"scenario": dict(self.scenario), "scheme": self.scheme,
+               "options": dict(self.options), "tags": dict(self.tags)}
+        if self.chain is not None:
+            out["chain"] = self.chain
+        if self.init_key is not None:
+            out["init_key"] = self.init_key
+        return out
 
 
 def fingerprint_files() -> list[Path]:
@@ -217,7 +240,8 @@ def _execute(spec: RunSpec, opts: dict[str, Any], run_dir: Path, record: RunReco
             formulation=opts["formulation"], gain=opts["gain"], models_dir=opts["models_dir"],
             allow_model_mismatch=opts["allow_model_mismatch"],
             alternating=alternating.AlternatingSettings(stopping=stopping),
-            sp2_power=opts["sp2_power"])
+            sp2_power=opts["sp2_power"],
+            init=None if spec.init_key is None else str(run_dir.parent / spec.init_key))
         result = schemes.run_scheme(scenario, spec.scheme, options)
         record.status = str(result.solver.get("status"))
         record.message = str(result.solver.get("message", ""))
@@ -256,11 +280,47 @@ class _Progress:
         self.bar.close()
 
 
+def run_chain(specs: Sequence[RunSpec], cache_dir: str | Path, init_key: str | None = None,
+              fingerprint: str | None = None) -> list[RunRecord]:
+    """Run specs one after the other (or return their cached records), in order.
+
+    Continuation: a spec with a ``chain`` label starts from the result of the last
+    solved run before it (``init_key``, first the given one; None: its default start),
+    and its key says so. A spec without a chain runs as ``run_spec``.
+    """
+    out: list[RunRecord] = []
+    for spec in specs:
+        spec = replace(spec, init_key=init_key if spec.chain is not None else None)
+        rec = run_spec(spec, cache_dir, spec.key(fingerprint))
+        out.append(rec)
+        if spec.chain is not None and rec.status == "solved":
+            init_key = rec.key
+    return out
+
+
+def _units(specs: Sequence[RunSpec]) -> list[list[int]]:
+    """Indices of the specs that run together: each chain in spec order, else one each."""
+    chains: dict[str, list[int]] = {}
+    units: list[list[int]] = []
+    for i, s in enumerate(specs):
+        if s.chain is None:
+            units.append([i])
+            continue
+        if s.chain not in chains:
+            chains[s.chain] = []
+            units.append(chains[s.chain])
+        chains[s.chain].append(i)
+    return units
+
+
 def run_sweep(specs: Sequence[RunSpec], cache_dir: str | Path, *, executor: str = "process",
               workers: int | None = None, dask_address: str | None = None,
               progress: bool = True,
               on_record: Callable[[RunRecord], None] | None = None) -> list[RunRecord]:
     """Run every spec (cached ones are not recomputed) and return records in spec order.
+
+    Specs with a ``chain`` label (continuation) run in spec order within their chain,
+    each from the last solved one before it; different chains run in parallel.
 
     Parameters
     ----------
@@ -275,64 +335,89 @@ def run_sweep(specs: Sequence[RunSpec], cache_dir: str | Path, *, executor: str 
     validate_specs(specs)
     cache = Path(cache_dir)
     cache.mkdir(parents=True, exist_ok=True)
-    keys = [s.key() for s in specs]
-    out: dict[str, RunRecord] = {}
-    todo: list[RunSpec] = []
-    for s, k in zip(specs, keys, strict=True):
-        rec = load_record(cache, k)
-        if rec is not None:
-            out[k] = rec
-        elif k not in {t.key() for t in todo}:
-            todo.append(s)
+    fp = code_fingerprint()
+    records: list[RunRecord | None] = [None] * len(specs)
+    todo: list[tuple[list[int], str | None]] = []   # (spec indices to run, start key)
+    queued: dict[str, int] = {}                     # key of a queued lone run -> its index
+    same: dict[int, int] = {}                       # a duplicate lone run -> the queued one
+    for unit in _units(specs):
+        init, left = None, list(unit)
+        while left:      # the cached prefix of a chain (a lone run: it, if cached)
+            spec = replace(specs[left[0]], init_key=init)
+            rec = load_record(cache, spec.key(fp))
+            if rec is None:
+                break
+            records[left.pop(0)] = rec
+            if spec.chain is not None and rec.status == "solved":
+                init = rec.key
+        if not left:
+            continue
+        if specs[left[0]].chain is None:
+            k = specs[left[0]].key(fp)
+            if k in queued:
+                same[left[0]] = queued[k]
+                continue
+            queued[k] = left[0]
+        todo.append((left, init))
     bar = _Progress(len(specs), progress)
+    for rec in records:   # cached runs count as done (once per spec)
+        if rec is not None:
+            bar.step(rec)
+
+    def finish(unit: list[int], recs: list[RunRecord]) -> None:
+        for i, rec in zip(unit, recs, strict=True):
+            records[i] = rec
+            bar.step(rec)
+            if on_record:
+                on_record(rec)
+
     try:
-        _run_todo(todo, cache, out, bar, executor, workers, dask_address, on_record, specs)
+        _run_todo([([specs[i] for i in unit], init) for unit, init in todo],
+                  [unit for unit, _ in todo], cache, fp, executor, workers, dask_address,
+                  finish)
     finally:
         bar.close()
+    for i, j in same.items():
+        records[i] = records[j]
     # each record carries the tags of the spec that asked for it (a cached run may have
     # been computed for another study, or for an identical spec with other labels)
-    return [replace(out[k], spec={**out[k].spec, "tags": dict(s.tags)})
-            for s, k in zip(specs, keys, strict=True)]
+    return [replace(r, spec={**r.spec, "tags": dict(s.tags)})
+            for s, r in zip(specs, records, strict=True) if r is not None]
 
 
-def _run_todo(todo: list[RunSpec], cache: Path, out: dict[str, RunRecord], bar: _Progress,
-              executor: str, workers: int | None, dask_address: str | None,
-              on_record: Callable[[RunRecord], None] | None,
-              specs: Sequence[RunSpec]) -> None:
-    for s in specs:   # cached runs count as done (once per spec)
-        if s.key() in out:
-            bar.step(out[s.key()])
-
-    def finish(rec: RunRecord) -> None:
-        out[rec.key] = rec
-        bar.step(rec)
-        if on_record:
-            on_record(rec)
-
-    if todo:
-        if executor == "serial":
-            for s in todo:
-                finish(run_spec(s, cache, s.key()))
-        elif executor == "process":
-            n = workers or min(2, os.cpu_count() or 1)
-            with cf.ProcessPoolExecutor(max_workers=n) as pool:
-                futures = [pool.submit(run_spec, s, str(cache), s.key()) for s in todo]
-                try:
-                    for fut in cf.as_completed(futures):
-                        finish(fut.result())
-                except KeyboardInterrupt:
-                    for fut in futures:
-                        fut.cancel()
-                    pool.shutdown(wait=False, cancel_futures=True)
-                    raise
-        elif executor == "dask":
-            _run_dask(todo, cache, workers, dask_address or "local", finish)
-        else:
-            raise ValueError(f"executor: must be 'process', 'serial' or 'dask', got {executor!r}")
+def _run_todo(work: list[tuple[list[RunSpec], str | None]], units: list[list[int]],
+              cache: Path, fp: str, executor: str, workers: int | None,
+              dask_address: str | None,
+              finish: Callable[[list[int], list[RunRecord]], None]) -> None:
+    """Run each unit of work (``run_chain`` arguments) on the executor; ``finish`` gets
+    the unit's spec indices and records as each completes."""
+    if not work:
+        return
+    if executor == "serial":
+        for unit, (chain, init) in zip(units, work, strict=True):
+            finish(unit, run_chain(chain, cache, init, fp))
+    elif executor == "process":
+        n = workers or min(2, os.cpu_count() or 1)
+        with cf.ProcessPoolExecutor(max_workers=n) as pool:
+            futures = {pool.submit(run_chain, chain, str(cache), init, fp): unit
+                       for unit, (chain, init) in zip(units, work, strict=True)}
+            try:
+                for fut in cf.as_completed(futures):
+                    finish(futures[fut], fut.result())
+            except KeyboardInterrupt:
+                for fut in futures:
+                    fut.cancel()
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+    elif executor == "dask":
+        _run_dask(work, units, cache, fp, workers, dask_address or "local", finish)
+    else:
+        raise ValueError(f"executor: must be 'process', 'serial' or 'dask', got {executor!r}")
 
 
-def _run_dask(todo: list[RunSpec], cache: Path, workers: int | None, address: str,
-              finish: Callable[[RunRecord], None]) -> None:
+def _run_dask(work: list[tuple[list[RunSpec], str | None]], units: list[list[int]],
+              cache: Path, fp: str, workers: int | None, address: str,
+              finish: Callable[[list[int], list[RunRecord]], None]) -> None:
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError as exc:
@@ -345,10 +430,10 @@ def _run_dask(todo: list[RunSpec], cache: Path, workers: int | None, address: st
     else:
         client = Client(address)
     try:
-        futures = client.map(run_spec, todo, [str(cache)] * len(todo),
-                             [s.key() for s in todo], pure=False)
-        for fut in as_completed(futures):
-            finish(fut.result())
+        futures = {client.submit(run_chain, chain, str(cache), init, fp, pure=False): i
+                   for i, (chain, init) in enumerate(work)}
+        for fut in as_completed(list(futures)):
+            finish(units[futures[fut]], fut.result())
     finally:
         client.close()
         if cluster is not None:
@@ -357,16 +442,31 @@ def _run_dask(todo: list[RunSpec], cache: Path, workers: int | None, address: st
 
 # ---------------------------------------------------------------------- spec files
 def grid_specs(base: Mapping[str, Any], grid: Mapping[str, Iterable[Any]],
-               schemes: Sequence[str], options: Mapping[str, Any] | None = None) -> list[RunSpec]:
+               schemes: Sequence[str], options: Mapping[str, Any] | None = None,
+               continuation: bool = False) -> list[RunSpec]:
     """The Cartesian product of a parameter grid and schemes, as RunSpecs tagged with
-    the grid values."""
+    the grid values.
+
+    ``continuation``: the points along the first grid axis (in its order) form a chain
+    per scheme and per value of the other axes; each starts from the result of the
+    last solved point before it (``RunSpec.chain``, ``run_chain``). Schemes with a
+    fixed trajectory (ST) have no start to continue from: their runs stay on their own.
+    """
+    from irs_casadi import schemes as known
+
     names = list(grid)
     specs = []
     for values in itertools.product(*(list(grid[n]) for n in names)):
         tags = dict(zip(names, values, strict=True))
         for sch in schemes:
+            chain = None
+            if continuation and sch in known.SCHEMES \
+                    and known.get_scheme(sch).optimize_trajectory:
+                rest = {n: v for n, v in tags.items() if n != names[0]} if names else {}
+                chain = json.dumps({"scheme": sch, **rest}, sort_keys=True, default=str)
             specs.append(RunSpec(scenario={**dict(base), **tags}, scheme=sch,
-                                 options=dict(options or {}), tags={**tags, "scheme": sch}))
+                                 options=dict(options or {}), tags={**tags, "scheme": sch},
+                                 chain=chain))
     return specs
 
 
@@ -381,20 +481,23 @@ def preset_overrides(name: str) -> dict[str, Any]:
             if getattr(chosen, f) != getattr(default, f)}
 
 
-def specs_from_toml(path: str | Path, preset: str | None = None) -> list[RunSpec]:
+def specs_from_toml(path: str | Path, preset: str | None = None,
+                    continuation: bool | None = None) -> list[RunSpec]:
     """Read a sweep file: ``[base]`` scenario overrides, ``[grid]`` lists (``schemes`` key
     lists the schemes), ``[options]`` run options.
 
     ``[base]`` may start from a named preset (``preset = "paper_calibrated"``), as may the
     ``preset`` argument (the CLI's ``--preset``; the file's own key wins); the other
-    ``[base]`` keys and the grid override it.
+    ``[base]`` keys and the grid override it. ``[options] continuation = true`` (or the
+    ``continuation`` argument, the CLI's ``--continuation``) starts each point from its
+    neighbour's solution along the first grid axis (``grid_specs``).
     """
     from irs_casadi.scenario import read_toml
 
     p = Path(path)
     data = read_toml(p, "sweep file")
     try:
-        return specs_from_dict(data, preset=preset)
+        return specs_from_dict(data, preset=preset, continuation=continuation)
     except ValueError as exc:
         raise ValueError(f"{p}: {exc}") from None
 
@@ -406,15 +509,23 @@ def _table(data: Mapping[str, Any], name: str) -> dict[str, Any]:
     return dict(value)
 
 
-def specs_from_dict(data: Mapping[str, Any], preset: str | None = None) -> list[RunSpec]:
+def specs_from_dict(data: Mapping[str, Any], preset: str | None = None,
+                    continuation: bool | None = None) -> list[RunSpec]:
     """The runs of a parsed sweep file (see ``specs_from_toml``), validated as a whole
-    (``validate_specs``) before anything runs; ValueError naming the key otherwise."""
+    (``validate_specs``) before anything runs; ValueError naming the key otherwise.
+    ``continuation``: None follows the file's ``[options] continuation``, True or False
+    overrides it."""
     unknown = set(data) - {"base", "grid", "options"}
     if unknown:
         raise ValueError(f"{sorted(unknown)[0]}: unknown section of a sweep file")
     grid = _table(data, "grid")
     base = _table(data, "base")
     options = _table(data, "options")
+    cont = options.pop("continuation", False)   # how the runs start, not a run option
+    if not isinstance(cont, bool):
+        raise ValueError(f"options.continuation: expected true or false, got {cont!r}")
+    if continuation is not None:
+        cont = bool(continuation)
     schemes: Any = grid.pop("schemes", ["ps"])
     if isinstance(schemes, str):        # one scheme, not a list of its letters
         schemes = [schemes]
@@ -434,8 +545,8 @@ def specs_from_dict(data: Mapping[str, Any], preset: str | None = None) -> list[
     unknown_opt = sorted(set(options) - set(OPTION_DEFAULTS))
     if unknown_opt:
         raise ValueError(f"options.{unknown_opt[0]}: unknown option "
-                         f"(known: {', '.join(OPTION_DEFAULTS)})")
-    specs = grid_specs(base, grid, schemes, options)
+                         f"(known: {', '.join(OPTION_DEFAULTS)}, continuation)")
+    specs = grid_specs(base, grid, schemes, options, continuation=cont)
     validate_specs(specs)
     return specs
 
@@ -514,9 +625,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--serial", action="store_true")
     p.add_argument("--preset", default=None, metavar="NAME",
                    help="base scenario preset (e.g. paper_calibrated); [base] overrides it")
+    p.add_argument("--continuation", action="store_true", default=None,
+                   help="start each point from the previous solved point's result along "
+                        "the first grid axis (as [options] continuation = true)")
     args = p.parse_args(argv)
     try:
-        specs = specs_from_toml(args.spec, preset=args.preset)
+        specs = specs_from_toml(args.spec, preset=args.preset, continuation=args.continuation)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -1,8 +1,9 @@
 """Import boundaries of the package (issue 8 item 6), read from the source with ``ast``.
 
-- The certificate (``evaluation``, ``verify``) imports no optimizer module and no
-  surrogate, directly or through the modules it imports: it checks a design from its
-  arrays alone, so it must not share code paths that could hide an optimizer bug.
+- The certificate (``evaluation``, ``certificate``, ``verify``) imports no optimizer
+  module and no surrogate, directly or through the modules it imports: it checks a
+  design from its arrays alone, so it must not share code paths that could hide an
+  optimizer bug.
 - ``plotting`` imports no solver (it reads Results, never solves).
 - Only the training module imports torch.
 """
@@ -78,10 +79,11 @@ def test_the_scan_sees_the_package():
     assert "scheduling" in _closure("alternating", MODS)
     assert "torch" in {n.split(".")[0] for n in _imports(MODS["train"])}
     assert {"channel", "noma", "schedule"} <= _closure("evaluation", MODS)
+    assert "certificate" in _closure("verify", MODS)
     assert OPTIMIZER <= set(MODS), sorted(OPTIMIZER - set(MODS))   # no stale name
 
 
-@pytest.mark.parametrize("module", ["evaluation", "verify"])
+@pytest.mark.parametrize("module", ["evaluation", "verify", "certificate"])
 def test_certificate_imports_no_optimizer(module):
     bad = _closure(module, MODS) & OPTIMIZER
     assert not bad, f"{module} imports optimizer modules {sorted(bad)}"

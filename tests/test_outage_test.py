@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from irs_casadi import evaluation, noma, outage, outage_test
-from irs_casadi.result import Result
-from irs_casadi.scenario import Scenario, preset
+from irs_casadi import evaluation, outage_test
+from irs_casadi.scenario import preset
+from irs_casadi.schemes import exact_outage_oma_design
 
 
 def test_tail_p_value_is_exact():
@@ -120,36 +120,21 @@ def test_content_seed_separates_designs_and_reproduces():
         outage_test.content_seed([a], None, -1)
 
 
-def oma_design(sc: Scenario, outage_prob: float) -> Result:
-    """OMA round robin on the straight line with every entry's exact outage set."""
-    n = sc.N
-    t = np.linspace(sc.t0_m, sc.tF_m, n)
-    users = np.arange(n) % sc.K
-    f = outage.guaranteed_gain(sc.replace(eps_oma=outage_prob), t, sc.users[users], "oma")
-    r = sc.rmin[users] * n / np.bincount(users, minlength=sc.K)[users]
-    p = sc.noise_w * np.expm1(r * np.log(2.0)) / f
-    power = np.zeros((n, sc.K))
-    rate = np.zeros((n, sc.K))
-    power[np.arange(n), users] = p
-    rate[np.arange(n), users] = noma.rate_direct_bps_hz(p, f, sc.noise_w)
-    return Result.from_arrays("oma", sc, t, np.stack([users, users], 1), power, rate,
-                              evaluation.objective_w(sc, t, power))
-
-
 def test_certify_passes_at_eps_and_fails_at_one_and_a_half_eps():
     sc = preset("k10", K=2, N=24)
     name = "C6-C8 outage, MC binomial test per user"
-    good = evaluation.certify(oma_design(sc, 0.01), n_real=1000)
+    good = evaluation.certify(exact_outage_oma_design(sc, 0.01), n_real=1000)
     assert np.nanmax(good.analytic_outage) == pytest.approx(0.01, rel=1e-9)
     assert good.ok and good.check(name).passed is True
-    bad = evaluation.certify(oma_design(sc, 0.015), n_real=1000)
+    bad = evaluation.certify(exact_outage_oma_design(sc, 0.015), n_real=1000)
     assert bad.check(name).passed is False and name in bad.failed
     assert bad.outage_test.ok is False
     d = bad.to_dict()["outage_test"]
     assert d["alpha"] == outage_test.DEFAULT_ALPHA and any(u["rejected"] for u in d["users"])
     # reproducible: the draws are seeded by the content
-    again = evaluation.certify(oma_design(sc, 0.01), n_real=1000)
+    again = evaluation.certify(exact_outage_oma_design(sc, 0.01), n_real=1000)
     assert [u.failures for u in again.outage_test.users] == \
         [u.failures for u in good.outage_test.users]
-    other = evaluation.certify(oma_design(sc.replace(rmin_bps_hz=2.0), 0.01), n_real=1000)
+    other = evaluation.certify(exact_outage_oma_design(sc.replace(rmin_bps_hz=2.0), 0.01),
+                               n_real=1000)
     assert other.outage_test.seed_entropy != good.outage_test.seed_entropy

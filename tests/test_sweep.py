@@ -4,6 +4,7 @@ process pool vs Dask, spec validation, errors retried, narrow code fingerprint."
 from __future__ import annotations
 
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -167,6 +168,7 @@ BAD_SPECS = [
     ("[base]\np_peak_dbm = 400\n", "p_peak_dbm"),
     ("[base]\nN = 100\n[options]\nformulation = \"bigm\"\n", "options.formulation"),
     ("[extra]\nx = 1\n", "extra"),
+    ("[options]\ncontinuation = 1\n", "options.continuation"),
 ]
 
 
@@ -214,3 +216,62 @@ def test_progress_is_quiet_when_stderr_is_not_a_terminal(tmp_path, capsys):
     spec = sweep.RunSpec(scenario={**BASE, "T_s": 5.0}, scheme="st", options=OPTS)
     sweep.run_sweep([spec], tmp_path, executor="serial", progress=True)
     assert capsys.readouterr().err == ""
+
+
+# ---------------------------------------------------------------------- continuation
+CONT_SPEC = ('[base]\nN = 16\nusers_m = [[300.0, 150.0, 0.0], [50.0, 400.0, 0.0]]\n'
+             '[grid]\nrmin_bps_hz = [1.0, 1.5, 2.0]\nschemes = ["oma"]\n'
+             '[options]\ngain = "exact"\nmax_iter = 2\nrealizations = 200\n')
+
+
+def test_continuation_leaves_other_keys_alone_and_keys_the_start():
+    plain = sweep.grid_specs(BASE, {"rmin_bps_hz": [1.0, 2.0], "N": [16, 20]}, ["oma", "st"],
+                             OPTS)
+    cont = sweep.grid_specs(BASE, {"rmin_bps_hz": [1.0, 2.0], "N": [16, 20]}, ["oma", "st"],
+                            OPTS, continuation=True)
+    assert all(s.chain is None for s in plain)
+    assert [s.key() for s in plain] == [s.key() for s in cont]     # the chain is no input
+    # one chain per scheme and value of the other axes, ordered along the first axis;
+    # ST flies a fixed trajectory: nothing to continue from
+    chains: dict[str, list[float]] = {}
+    for s in cont:
+        if s.scheme == "st":
+            assert s.chain is None
+        else:
+            chains.setdefault(s.chain, []).append(s.tags["rmin_bps_hz"])
+    assert len(chains) == 2 and all(v == [1.0, 2.0] for v in chains.values())
+    started = replace(cont[0], init_key="0123456789abcdef0123")
+    assert started.key() != cont[0].key()
+    assert started.to_dict()["init_key"] == "0123456789abcdef0123"
+    assert "init_key" not in plain[0].to_dict() and "chain" not in plain[0].to_dict()
+
+
+def test_continuation_starts_each_point_from_the_previous_solution(tmp_path, monkeypatch,
+                                                                   executions):
+    real = schemes.run_scheme
+    inits: list[str | None] = []
+
+    def recording(scenario, scheme, options, *args, **kwargs):
+        inits.append(options.init)
+        return real(scenario, scheme, options, *args, **kwargs)
+
+    monkeypatch.setattr(schemes, "run_scheme", recording)
+    p = tmp_path / "spec.toml"
+    p.write_text(CONT_SPEC)
+    cache = tmp_path / "cache"
+    plain_keys = [s.key() for s in sweep.specs_from_toml(p)]
+    assert sweep.main([str(p), "--cache", str(cache), "--serial", "--continuation"]) == 0
+    recs = sweep.run_sweep(sweep.specs_from_toml(p, continuation=True), cache,
+                           executor="serial", progress=False)      # all cached now
+    assert len(executions) == 3 and [r.key for r in recs] == executions
+    assert [r.status for r in recs] == ["solved"] * 3
+    # point i started from point i-1's saved result, and its key says so
+    assert inits == [None, str(cache / recs[0].key), str(cache / recs[1].key)]
+    assert [r.spec.get("init_key") for r in recs] == [None, recs[0].key, recs[1].key]
+    assert recs[0].key == plain_keys[0]                   # the first point: default start
+    assert recs[1].key != plain_keys[1] and recs[2].key != plain_keys[2]
+    # the same file without continuation: runs from the default start, its own keys
+    again = sweep.run_sweep(sweep.specs_from_toml(p), cache, executor="serial",
+                            progress=False)
+    assert [r.key for r in again] == plain_keys
+    assert executions[3:] == plain_keys[1:] and inits[3:] == [None, None]

@@ -52,7 +52,8 @@ def repair(prob: Problem, choice: np.ndarray, dual: DualSolution,
         gain = (np.where(prob.opt_u1[None, :] == k, cap1, 0.0)
                 + np.where(prob.opt_u2[None, :] == k, cap2, 0.0)) - cur_k[:, None]
         cost = lagr[:, 1:] - lagr[n, choice + 1][:, None]
-        score = np.where(gain > 1e-12, np.maximum(cost, 0.0) / np.maximum(gain, 1e-300), np.inf)
+        score = np.full(gain.shape, np.inf)     # cost per unit of rate gained
+        np.divide(np.maximum(cost, 0.0), gain, out=score, where=gain > 1e-12)
         flat = int(np.argmin(score))
         if not np.isfinite(score.flat[flat]):
             break
