@@ -1,8 +1,9 @@
 """Regression against stored results: readable golden JSON with a tolerance per entry.
 
-A reference stores, for one small run (scenario overrides, scheme, options), the
-values that must not drift: objective parts, the certificate verdict, the flight
-lower-bound margin and a subsampled trajectory, each with its own tolerance
+A reference stores, for one small run (scenario overrides of Table II or of a named
+``preset``, scheme, options), the values that must not drift: objective parts, the
+certificate verdict, the flight lower-bound margin and a subsampled trajectory, each
+with its own tolerance
 (``rtol``/``atol``, ``atol`` may be one value per trajectory column; optional one-sided
 ``min``/``max`` bounds; booleans and strings must match exactly).
 
@@ -48,9 +49,27 @@ CASES: dict[str, dict[str, Any]] = {
     "ps_k2_fixed_power": {"scenario": {"N": 30, "users_m": [[300, 150, 0], [50, 400, 0]]},
                           "scheme": "ps", "options": {"gain": "exact", "max_iter": 5,
                                                       "sp2_power": "fixed"}},
+    # The binding regime (issue 11): the paper_calibrated preset (150 Hz), where comm
+    # power is watts. PS on the surrogate runs the exact-gain polish (comm ~1.4 W); OMA
+    # at R_min = 3.5 has a step whose trajectory has no binary design, recovered with a
+    # rate margin for subproblem 2 (comm ~1.6 W, the UAV leaves the flight floor).
+    "ps_k3_calibrated": {"preset": "paper_calibrated", "scenario": {"N": 30},
+                         "scheme": "ps", "options": {"gain": "surrogate", "max_iter": 5}},
+    "oma_k3_calibrated_rmin3p5": {"preset": "paper_calibrated",
+                                  "scenario": {"N": 30, "rmin_bps_hz": 3.5},
+                                  "scheme": "oma", "options": {"gain": "exact", "max_iter": 5}},
 }
 REALIZATIONS = 300
 TRAJECTORY_STRIDE = 3
+
+
+def case_scenario(case: Mapping[str, Any]) -> Any:
+    """The Scenario of a case: its ``scenario`` overrides on top of its ``preset``
+    (``scenario.preset``, e.g. "paper_calibrated"; Table II when absent)."""
+    from irs_casadi.scenario import Scenario, preset
+
+    base = preset(str(case["preset"])) if case.get("preset") is not None else Scenario()
+    return base.replace(**case["scenario"])
 
 
 def solve_case(case: Mapping[str, Any], ipopt_tol_factor: float = 1.0) -> Any:
@@ -62,7 +81,6 @@ def solve_case(case: Mapping[str, Any], ipopt_tol_factor: float = 1.0) -> Any:
     import dataclasses
 
     from irs_casadi import alternating, evaluation, schemes
-    from irs_casadi.scenario import Scenario
 
     opts = dict(case.get("options", {}))
     stopping = (alternating.RelativeChange(opts.get("rel_tol", 1e-4))
@@ -80,7 +98,7 @@ def solve_case(case: Mapping[str, Any], ipopt_tol_factor: float = 1.0) -> Any:
     options = schemes.RunOptions(
         formulation=opts.get("formulation", "affine"), gain=opts.get("gain", "surrogate"),
         alternating=settings, sp2_power=opts.get("sp2_power", "joint"))
-    result = schemes.run_scheme(Scenario().replace(**case["scenario"]), case["scheme"], options)
+    result = schemes.run_scheme(case_scenario(case), case["scheme"], options)
     if result.solver.get("status") == "solved":
         cert = evaluation.certify(result, n_real=REALIZATIONS, seed=0)
         result.certificate = cert.to_dict()
@@ -201,11 +219,9 @@ def _shifted(case: Mapping[str, Any], shift_m: float) -> dict[str, Any]:
     """The case with every user moved by (shift, -shift, 0) m."""
     import copy
 
-    from irs_casadi.scenario import Scenario
-
     out = copy.deepcopy(dict(case))
     if shift_m:
-        users = np.asarray(out["scenario"].get("users_m", Scenario().users_m), dtype=float)
+        users = np.asarray(case_scenario(out).users_m, dtype=float)
         out["scenario"]["users_m"] = (users + shift_m * np.array([1.0, -1.0, 0.0])).tolist()
     return out
 

@@ -47,7 +47,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from irs_casadi import __version__, interrupt
+from irs_casadi import __version__, interrupt, provenance
 from irs_casadi.storage import atomic_write_json
 
 RECORD = "record.json"
@@ -59,7 +59,7 @@ CACHED_STATUSES = ("solved", "infeasible")
 FINGERPRINT_EXCLUDES = frozenset({
     "__main__.py", "cli.py", "interrupt.py", "plotting.py", "regression.py", "resources.py",
     "solve.py", "storage.py", "sweep.py", "train.py", "verify.py", "style.py",
-    "api.py", "summary.py",
+    "api.py", "summary.py", "provenance.py",
 })
 
 
@@ -170,6 +170,9 @@ class RunRecord:
     iterations: int | None = None
     wall_time_s: float = 0.0
     result_path: str | None = None
+    #: ``provenance.git_commit()`` when the run was computed ({"sha", "dirty"}; None
+    #: outside a git checkout, and in records written before it was recorded)
+    commit: dict[str, Any] | None = None
 
     @property
     def tags(self) -> dict[str, Any]:
@@ -206,7 +209,8 @@ def run_spec(spec: RunSpec, cache_dir: str | Path, key: str | None = None) -> Ru
     run_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     opts = spec.resolved_options()
-    record = RunRecord(key=key, spec=spec.to_dict(), status="error")
+    record = RunRecord(key=key, spec=spec.to_dict(), status="error",
+                       commit=provenance.git_commit())
     with interrupt.catching_sigint():
         _execute(spec, opts, run_dir, record)
         interrupt.check()   # an interrupted run is never recorded

@@ -3,6 +3,9 @@
 Every study is ``python -m studies.<name> [--quick] [--out DIR] [--from DATA]``:
 ``compute`` runs (cached) sweeps and returns a JSON-ready dict; ``draw`` turns that
 dict into PNGs. ``--from DATA`` redraws from a saved ``data.json`` without solving.
+Every computed data.json records its provenance: ``preset`` (the ``--preset`` name, null
+for Table II) and ``commit`` (``provenance.git_commit()``: ``{"sha", "dirty"}`` of the
+checkout when the computation started, null outside a git checkout).
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi import sweep
+from irs_casadi import provenance, sweep
 from irs_casadi.result import Result
 from irs_casadi.scenario import Scenario
 from irs_casadi.storage import atomic_write_json
@@ -80,8 +83,10 @@ def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[s
             data = load_data(args.from_data)
         else:
             preset_overrides(args)     # an unknown preset is bad input before any solve
+            commit = provenance.git_commit()   # the code that computes, read before it runs
             data = compute(args)
             data.setdefault("preset", args.preset)
+            data["commit"] = commit
             out.mkdir(parents=True, exist_ok=True)
             save_data(data, out / "data.json")
         out.mkdir(parents=True, exist_ok=True)
@@ -142,12 +147,14 @@ def result_of(rec: sweep.RunRecord) -> Result | None:
 
 
 def run_summary(rec: sweep.RunRecord) -> dict[str, Any]:
-    """JSON-ready summary of a run: status, objective, certificate, tags."""
+    """JSON-ready summary of a run: status, objective, certificate, tags, and the commit
+    the run was computed at (``RunRecord.commit``: a cached run keeps its own)."""
     out: dict[str, Any] = {"key": rec.key, "status": rec.status, "message": rec.message,
                            "certified": rec.certified, "iterations": rec.iterations,
                            "wall_time_s": rec.wall_time_s, "tags": rec.tags,
                            "scheme": rec.spec.get("scheme"),
-                           "gain": rec.spec.get("options", {}).get("gain")}
+                           "gain": rec.spec.get("options", {}).get("gain"),
+                           "commit": rec.commit}
     if rec.objective:
         out.update({k: rec.objective[k] for k in ("total_w", "comm_w", "fly_w")})
     return out

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from irs_casadi import flight, regression
+from irs_casadi import flight, regression, scenario
 from irs_casadi.scenario import Scenario
 
 REF_DIR = Path(__file__).parent / "reference"
@@ -69,7 +69,7 @@ def test_flight_power_is_physical(name):
     """Independent of the references: fly_w >= the physical lower bound (only round-off
     below it) and fly_w is the mean flight power of the returned positions."""
     res = result_of(name)
-    sc = Scenario().replace(**regression.CASES[name]["scenario"])
+    sc = regression.case_scenario(regression.CASES[name])
     fly = res.objective["fly_w"]
     assert fly >= flight.lower_bound_w(sc) - regression.ROUNDOFF_W
     assert fly == pytest.approx(flight.average_power(sc, res.trajectory_m), rel=1e-9, abs=0)
@@ -91,7 +91,7 @@ def test_straight_case_flies_the_closed_form():
     """ST flies t0 -> tF at the constant speed D / T' (T' = (N-1) tau, equal altitudes):
     its flight power is P_h(D/T') exactly, which is also the physical bound here."""
     res = result_of("st_k3")
-    sc = Scenario().replace(**regression.CASES["st_k3"]["scenario"])
+    sc = regression.case_scenario(regression.CASES["st_k3"])
     t0, tf = np.asarray(sc.t0_m), np.asarray(sc.tF_m)
     assert t0[2] == tf[2]
     speed = np.hypot(*(tf[:2] - t0[:2])) / ((sc.N - 1) * sc.T_s / sc.N)
@@ -105,6 +105,50 @@ def test_straight_case_flies_the_closed_form():
     assert np.allclose(traj[:, 2], t0[2], rtol=0, atol=1e-9)
     seg = np.linalg.norm(np.diff(traj, axis=0), axis=1)
     np.testing.assert_allclose(seg / sc.tau_s, speed, rtol=1e-12)
+
+
+CALIBRATED = ("ps_k3_calibrated", "oma_k3_calibrated_rmin3p5")
+
+
+@pytest.mark.parametrize("name", CALIBRATED)
+def test_calibrated_cases_bind(name):
+    """The calibrated cases run at the paper_calibrated preset's bandwidth, where
+    communication costs watts (at the literal 1 Hz it is milliwatts): a case that lost
+    its preset, or a preset that lost its bandwidth, fails here and in the comparison."""
+    sc = regression.case_scenario(regression.CASES[name])
+    assert regression.CASES[name]["preset"] == "paper_calibrated"
+    assert sc.bandwidth_hz == scenario.CALIBRATED_BANDWIDTH_HZ != Scenario().bandwidth_hz
+    ref = regression.load_reference(REF_DIR / f"{name}.json")
+    assert ref["entries"]["objective.comm_w"]["value"] > 0.5
+    assert result_of(name).objective["comm_w"] > 0.5
+
+
+def test_calibrated_ps_differs_from_its_1hz_twin():
+    """ps_k3_surrogate is ps_k3_calibrated at 1 Hz (same N, scheme, options): its solve
+    (the calibrated bandwidth ignored) must fail the calibrated reference on comm power."""
+    cal, lit = regression.CASES["ps_k3_calibrated"], regression.CASES["ps_k3_surrogate"]
+    assert (cal["scheme"], cal["options"]) == (lit["scheme"], lit["options"])
+    assert regression.case_scenario(lit) == regression.case_scenario(cal).replace(
+        bandwidth_hz=Scenario().bandwidth_hz)
+    ref = regression.load_reference(REF_DIR / "ps_k3_calibrated.json")
+    fails = regression.compare(ref, solved("ps_k3_surrogate"))
+    assert any(f.startswith("objective.comm_w") for f in fails), fails
+
+
+def test_calibrated_cases_exercise_the_binding_machinery():
+    """What each calibrated case runs of the binding-regime optimizer (issue 9): PS on
+    the surrogate ends with the exact-gain polish; OMA at R_min = 3.5 meets a step with
+    no binary design and recovers with a rate margin for subproblem 2 (without the
+    recovery it stops at the initial 163.5 W, far outside the reference)."""
+    ps = result_of("ps_k3_calibrated")
+    assert "exact-gain polish" in ps.solver["stop_reason"]
+    hist = result_of("oma_k3_calibrated_rmin3p5").history
+    rejected = [h for h in hist if "rejection" in h]
+    assert rejected and "rounding_failed" in rejected[0]["rejection"]["cause"]
+    assert rejected[0]["rejection"]["retry_rate_margin_bps_hz"] > 0
+    first = hist.index(rejected[0])
+    assert any(h.get("accepted") and h.get("recovery", {}).get("rate_margin_bps_hz", 0) > 0
+               for h in hist[first + 1:])
 
 
 @pytest.mark.parametrize("key", ["objective.total_w", "objective.fly_w", "objective.comm_w",
