@@ -43,28 +43,31 @@ def model_copy(tmp_path) -> Path:
     return dst
 
 
-@pytest.mark.parametrize("floor", ["abc", -1.0, None, True])
-def test_sidecar_floor_is_named(model_copy, floor):
+def _corrupt_sidecar_and_load(model_copy, key, value, load):
+    """Write ``value`` into the sidecar's ``key``, load, and require a message naming
+    the sidecar file and the key."""
     side = model_copy / "sic.json"
     meta = json.loads(side.read_text())
-    meta["inv_gain_floor"] = floor
+    meta[key] = value
     side.write_text(json.dumps(meta))
     with pytest.raises(ValueError) as err:
-        surrogate.load(side)
-    assert str(side) in str(err.value) and "inv_gain_floor" in str(err.value)
+        load(side)
+    assert str(side) in str(err.value) and key in str(err.value)
+
+
+@pytest.mark.parametrize("floor", ["abc", -1.0, None, True])
+def test_sidecar_floor_is_named(model_copy, floor):
+    _corrupt_sidecar_and_load(model_copy, "inv_gain_floor", floor, surrogate.load)
 
 
 @pytest.mark.parametrize("probe", [{"q_m": "x", "u": [1.0]}, {"q_m": [[1, 2, 3]]},
                                    {"q_m": [[100, 100, 150, 300, 150, 0]], "u": [1.0, 2.0]},
                                    [1, 2]])
 def test_sidecar_probe_is_named(model_copy, probe):
-    side = model_copy / "sic.json"
-    meta = json.loads(side.read_text())
-    meta["probe"] = probe
-    side.write_text(json.dumps(meta))
-    with pytest.raises(ValueError) as err:
-        surrogate.load_for_scenario(Scenario(), "sic", models_dir=model_copy.parent)
-    assert str(side) in str(err.value) and "probe" in str(err.value)
+    _corrupt_sidecar_and_load(
+        model_copy, "probe", probe,
+        lambda side: surrogate.load_for_scenario(Scenario(), "sic",
+                                                 models_dir=model_copy.parent))
 
 
 @pytest.mark.parametrize("kwargs, needle", [
