@@ -47,7 +47,9 @@ class CertificateError(OptimizationError):
 def run_options(*, formulation: str = "affine", gain: str = "surrogate",
                 sp2_power: str = "joint", max_iter: int = 10, rel_tol: float = 1e-4,
                 time_budget_s: float | None = None, models_dir: str | os.PathLike[str] | None
-                = None, allow_model_mismatch: bool = False, save_phases: bool = False) -> Any:
+                = None, allow_model_mismatch: bool = False, save_phases: bool = False,
+                init: str | os.PathLike[str] | None = None, starts: int = 1,
+                dask: str | None = None) -> Any:
     """``schemes.RunOptions`` from the flat options of ``optimize`` (the CLI's and the
     sweep's names).
 
@@ -62,6 +64,13 @@ def run_options(*, formulation: str = "affine", gain: str = "surrogate",
     models_dir : folder of trained surrogates (default: the shipped ones).
     allow_model_mismatch : use a surrogate trained for another scenario hash.
     save_phases : keep the IRS phases (N, M) rad in the Result.
+    init : start trajectory: "paper", "paper@Z" (Z in m), "reverse", "straight", or a
+        saved ``result.json`` (or its folder) to warm-start from; None for the scheme's
+        own (CLI ``--init``).
+    starts : number of starts (1..6) run in parallel, best certified design kept
+        (CLI ``--starts``).
+    dask : run the starts on Dask: a scheduler address or "local" (CLI ``--dask``);
+        None for the process pool.
 
     Raises
     ------
@@ -83,7 +92,9 @@ def run_options(*, formulation: str = "affine", gain: str = "surrogate",
         formulation=formulation, gain=gain, sp2_power=sp2_power,
         models_dir=None if models_dir is None else os.fspath(models_dir),
         allow_model_mismatch=allow_model_mismatch, save_phases=save_phases,
-        alternating=alternating.AlternatingSettings(stopping=stopping))
+        alternating=alternating.AlternatingSettings(stopping=stopping),
+        init=None if init is None else os.fspath(init), starts=starts,
+        executor="process" if dask is None else "dask", dask_address=dask)
 
 
 def optimize(scenario: Scenario | str | None = None, scheme: str = "ps", *,
@@ -91,7 +102,8 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = "ps", *,
              max_iter: int = 10, rel_tol: float = 1e-4, time_budget_s: float | None = None,
              models_dir: str | os.PathLike[str] | None = None,
              allow_model_mismatch: bool = False, save_phases: bool = False,
-             realizations: int = 1000, seed: int = 0,
+             init: str | os.PathLike[str] | None = None, starts: int = 1,
+             dask: str | None = None, realizations: int = 1000, seed: int = 0,
              progress: Callable[[dict[str, Any]], None] | None = None,
              strict: bool = True) -> Result:
     """Solve a scheme on a scenario and certify it: one call from Scenario to Result.
@@ -102,8 +114,8 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = "ps", *,
         None for the paper's default (Table II: K = 3, T = 50 s, N = 500).
     scheme : "ps" (proposed), "oma", "ni", "cfa", "pcsi" or "st" (Sec. V).
     formulation, gain, sp2_power, max_iter, rel_tol, time_budget_s : see ``run_options``.
-    models_dir, allow_model_mismatch, save_phases : see ``run_options`` (these are the
-        options of ``python -m irs_casadi.solve``).
+    models_dir, allow_model_mismatch, save_phases, init, starts, dask : see
+        ``run_options`` (these are the options of ``python -m irs_casadi.solve``).
     realizations : Monte-Carlo realizations per served (slot, user) of the certificate.
     seed : seed of the certificate's Monte-Carlo.
     progress : called with each outer-iteration history entry (dict), e.g. ``print``.
@@ -142,7 +154,7 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = "ps", *,
     options = run_options(formulation=formulation, gain=gain, sp2_power=sp2_power,
                           max_iter=max_iter, rel_tol=rel_tol, time_budget_s=time_budget_s,
                           models_dir=models_dir, allow_model_mismatch=allow_model_mismatch,
-                          save_phases=save_phases)
+                          save_phases=save_phases, init=init, starts=starts, dask=dask)
     with interrupt.catching_sigint():
         try:
             result = schemes.run_scheme(scenario, scheme, options, progress)

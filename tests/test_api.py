@@ -129,6 +129,31 @@ def test_bad_input_raises_before_solving(monkeypatch: pytest.MonkeyPatch) -> Non
         ic.optimize("nope")
 
 
+def test_start_options_reach_the_pipeline(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``init``, ``starts`` and ``dask`` are the CLI's ``--init``/``--starts``/``--dask``:
+    they arrive in ``RunOptions`` and bad values are refused before any solve."""
+    from irs_casadi import schemes
+
+    seen: list[schemes.RunOptions] = []
+
+    def record(_scen: object, _scheme: str, options: schemes.RunOptions, *_a: object,
+               **_k: object) -> None:
+        seen.append(options)
+        raise RuntimeError("stop after recording")
+
+    monkeypatch.setattr(schemes, "run_scheme", record)
+    with pytest.raises(api.SolverFailureError):
+        ic.optimize(ic.Scenario(**SMALL), init="straight", starts=2, dask="local")
+    assert (seen[0].init, seen[0].starts, seen[0].executor, seen[0].dask_address) == \
+        ("straight", 2, "dask", "local")
+    with pytest.raises(api.SolverFailureError):
+        ic.optimize(ic.Scenario(**SMALL))
+    assert (seen[1].init, seen[1].starts, seen[1].executor) == (None, 1, "process")
+    with pytest.raises(ValueError, match=r"^starts"):
+        ic.optimize(ic.Scenario(**SMALL), starts=7)
+    assert len(seen) == 2
+
+
 def test_failures_raise_with_the_result(monkeypatch: pytest.MonkeyPatch,
                                         solved: ic.Result) -> None:
     from irs_casadi import schemes
