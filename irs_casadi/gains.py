@@ -141,8 +141,47 @@ class _TableMixin:
         return out
 
 
+class _AnalyticGains(_TableMixin):
+    """A provider whose gain is a closed form of positions (no network): the part the
+    exact and the perfect-CSI providers share.
+
+    Subclasses define ``_gain_at(t (B, 3) m, user_m (B, 3) m, role) -> (B,)`` W/W.
+    """
+
+    def __init__(self, scenario: Scenario, step_m: float) -> None:
+        if not (np.isfinite(step_m) and step_m > 0):
+            raise ValueError(f"step_m: must be > 0, got {step_m!r}")
+        self.scenario = scenario
+        self.step_m = float(step_m)
+
+    def _gain_at(self, t: np.ndarray, user_m: np.ndarray, role: str) -> np.ndarray:
+        raise NotImplementedError  # pragma: no cover
+
+    def _inputs(self, t_m: ArrayLike, users: ArrayLike,
+                role: str) -> tuple[np.ndarray, np.ndarray]:
+        """Checked positions t (B, 3) m and the users' positions (B, 3) m."""
+        _check_role(role)
+        t = _positions(t_m)
+        idx = _user_indices(self.scenario, users, t.shape[0])
+        return t, self.scenario.users[idx]
+
+    def gain(self, t_m: ArrayLike, users: ArrayLike, role: str) -> np.ndarray:
+        """Gain f (W/W), shape (B,), at positions t_m (B, 3) (m) for users (B,)."""
+        t, um = self._inputs(t_m, users, role)
+        return self._gain_at(t, um, role)
+
+    def inv_gain(self, t_m: ArrayLike, users: ArrayLike, role: str) -> np.ndarray:
+        """u = 1/f, shape (B,)."""
+        return 1.0 / self.gain(t_m, users, role)
+
+    def network(self, role: str) -> ReluNetwork | None:
+        """No network behind a closed-form gain."""
+        _check_role(role)
+        return None
+
+
 # ---------------------------------------------------------------------- exact
-class ExactGains(_TableMixin):
+class ExactGains(_AnalyticGains):
     """Exact outage-guaranteed gains (``outage.guaranteed_gain``).
 
     Parameters
@@ -154,44 +193,26 @@ class ExactGains(_TableMixin):
     name = "exact"
 
     def __init__(self, scenario: Scenario, step_m: float = 1e-2) -> None:
-        if not (np.isfinite(step_m) and step_m > 0):
-            raise ValueError(f"step_m: must be > 0, got {step_m!r}")
-        self.scenario = scenario
-        self.step_m = float(step_m)
+        super().__init__(scenario, step_m)
 
     def _same_as_sic(self, role: str) -> bool:
         return role == "oma" and self.scenario.eps_oma == self.scenario.eps_sic
 
-    def gain(self, t_m: ArrayLike, users: ArrayLike, role: str) -> np.ndarray:
-        """Exact gain f (W/W), shape (B,), at positions t_m (B, 3) (m) for users (B,)."""
-        _check_role(role)
-        t = _positions(t_m)
-        idx = _user_indices(self.scenario, users, t.shape[0])
-        return outage.guaranteed_gain(self.scenario, t, self.scenario.users[idx], role)
-
-    def inv_gain(self, t_m: ArrayLike, users: ArrayLike, role: str) -> np.ndarray:
-        """u = 1/f, shape (B,)."""
-        return 1.0 / self.gain(t_m, users, role)
+    def _gain_at(self, t: np.ndarray, user_m: np.ndarray, role: str) -> np.ndarray:
+        return outage.guaranteed_gain(self.scenario, t, user_m, role)
 
     def inv_gain_affine(self, t_m: ArrayLike, users: ArrayLike,
                         role: str) -> tuple[np.ndarray, np.ndarray]:
         """u = 1/f (B,) and du/dt = -grad f / f^2 (B, 3) (per metre), f's gradient from
         ``outage.guaranteed_gain_and_grad`` with step ``step_m``."""
-        _check_role(role)
-        t = _positions(t_m)
-        idx = _user_indices(self.scenario, users, t.shape[0])
-        f, grad = outage.guaranteed_gain_and_grad(self.scenario, t, self.scenario.users[idx],
-                                                  role, step_m=self.step_m)
+        t, um = self._inputs(t_m, users, role)
+        f, grad = outage.guaranteed_gain_and_grad(self.scenario, t, um, role,
+                                                  step_m=self.step_m)
         return 1.0 / f, -grad / (f * f)[:, None]
-
-    def network(self, role: str) -> ReluNetwork | None:
-        """No network behind exact gains."""
-        _check_role(role)
-        return None
 
 
 # ---------------------------------------------------------------------- perfect CSI
-class PerfectCsiGains(_TableMixin):
+class PerfectCsiGains(_AnalyticGains):
     """Pure-LoS channel power gains (baseline PCSI, ``outage.perfect_csi_gain``).
 
     Roles "sic", "oma", "pcsi": IRS aligned to the user; "nsic" follows
@@ -201,42 +222,23 @@ class PerfectCsiGains(_TableMixin):
     name = "pcsi"
 
     def __init__(self, scenario: Scenario, step_m: float = 1e-3) -> None:
-        if not (np.isfinite(step_m) and step_m > 0):
-            raise ValueError(f"step_m: must be > 0, got {step_m!r}")
-        self.scenario = scenario
-        self.step_m = float(step_m)
+        super().__init__(scenario, step_m)
 
     def _same_as_sic(self, role: str) -> bool:
         return role == "oma"
 
-    def gain(self, t_m: ArrayLike, users: ArrayLike, role: str) -> np.ndarray:
-        """Pure-LoS gain (W/W), shape (B,), at positions t_m (B, 3) (m) for users (B,)."""
-        _check_role(role)
-        t = _positions(t_m)
-        idx = _user_indices(self.scenario, users, t.shape[0])
-        return outage.perfect_csi_gain(self.scenario, t, self.scenario.users[idx], role)
-
-    def inv_gain(self, t_m: ArrayLike, users: ArrayLike, role: str) -> np.ndarray:
-        """u = 1/f, shape (B,)."""
-        return 1.0 / self.gain(t_m, users, role)
+    def _gain_at(self, t: np.ndarray, user_m: np.ndarray, role: str) -> np.ndarray:
+        return outage.perfect_csi_gain(self.scenario, t, user_m, role)
 
     def inv_gain_affine(self, t_m: ArrayLike, users: ArrayLike,
                         role: str) -> tuple[np.ndarray, np.ndarray]:
         """u = 1/f (B,) and du/dt (B, 3) (per metre) by central differences of u."""
-        _check_role(role)
-        t = _positions(t_m)
-        idx = _user_indices(self.scenario, users, t.shape[0])
-        um = self.scenario.users[idx]
-        u = 1.0 / outage.perfect_csi_gain(self.scenario, t, um, role)
+        t, um = self._inputs(t_m, users, role)
+        u = 1.0 / self._gain_at(t, um, role)
         um6 = np.tile(um, (6, 1))
-        grad = _central_difference(
-            lambda p: 1.0 / outage.perfect_csi_gain(self.scenario, p, um6, role), t, self.step_m)
+        grad = _central_difference(lambda p: 1.0 / self._gain_at(p, um6, role), t,
+                                   self.step_m)
         return u, grad
-
-    def network(self, role: str) -> ReluNetwork | None:
-        """No network behind the analytic gain."""
-        _check_role(role)
-        return None
 
 
 # ---------------------------------------------------------------------- surrogate
