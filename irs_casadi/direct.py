@@ -304,16 +304,18 @@ def _set_start(opti: ca.Opti, scenario: Scenario, cm: _CommModel, traj0: np.ndar
     u1, u2 = cm.u1, cm.u2
     noma = u2 >= 0
     p_peak = scenario.p_peak_w
+    rates = RateModel(scenario.noise_w)
     s0, r10, r20 = _start_values(scenario, schedule, rate_bps_hz, u1, u2)
     # an option that is off starts at half its peak-power rate: at s = 0 and r = 0 the
     # gradient of s r vanishes in both, and the option could never switch on
     for o in range(u1.size):
         off = s0[o] <= 0
-        cap1 = np.log2(1.0 + p_peak / _inv_value(scenario, traj0, int(u1[o]),
-                                                 "oma" if not noma[o] else "sic"))
+        cap1 = rates.peak_capacity_bps_hz(scenario.noise_w / _inv_value(
+            scenario, traj0, int(u1[o]), "oma" if not noma[o] else "sic"), p_peak)
         r10[o, off] = 0.5 * cap1[off]
         if noma[o]:
-            cap2 = np.log2(1.0 + p_peak / _inv_value(scenario, traj0, int(u2[o]), "nsic"))
+            cap2 = rates.peak_capacity_bps_hz(
+                scenario.noise_w / _inv_value(scenario, traj0, int(u2[o]), "nsic"), p_peak)
             r10[o, off] = 0.25 * cap1[off]
             r20[o, off] = 0.25 * cap2[off]
     opti.set_initial(cm.S, s0)

@@ -29,9 +29,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import stats
 
-from irs_casadi import channel, flight, noma, outage_test, phase
+from irs_casadi import channel, flight, noma, outage, outage_test, phase
 from irs_casadi.certificate import (
     CERTIFICATE_SCHEMA,
     Certificate,
@@ -296,8 +295,7 @@ def outage_analytic(scenario: Scenario, trajectory_m: ArrayLike, schedule: Array
         mu = channel.effective_mean(scenario, tt, uu, pe)
         s2 = channel.effective_variance(scenario, tt, uu)
         finite = np.isfinite(thr)
-        x = np.where(finite, 2.0 * thr / s2, 0.0)
-        cdf = stats.ncx2.cdf(x, 2.0, 2.0 * np.abs(mu) ** 2 / s2)
+        cdf = outage.outage_probability(np.abs(mu), s2, np.where(finite, thr, 0.0))
         prob = np.where(finite, np.where(thr > 0, cdf, 0.0), 1.0)
     return _to_table(scenario.N, scenario.K, entries, prob)
 

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from irs_casadi import interrupt, timesharing, validation
+from irs_casadi.noma import RateModel
 from irs_casadi.scenario import Scenario
 from irs_casadi.trajectory import TrajectorySettings, solve_trajectory
 
@@ -101,7 +102,8 @@ def slot_rate_bps_hz(scenario: Scenario, gains: dict[str, Any]) -> float:
     act = np.flatnonzero(scenario.rmin > 0)
     if act.size == 0:
         return 0.0
-    peak = np.log2(1.0 + g[:, act] * scenario.p_peak_w / scenario.noise_w).max(axis=1)
+    peak = RateModel(scenario.noise_w).peak_capacity_bps_hz(
+        g[:, act], scenario.p_peak_w).max(axis=1)
     return float(np.median(peak) / scenario.N)
 
 
