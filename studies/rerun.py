@@ -17,7 +17,9 @@ the same fingerprint); ``--cache`` overrides it.
 
 At the end it prints one row per study: exit code, runs in its data.json (solved /
 infeasible / other), whether every data.json and run records the starting commit, and
-the wall time; and writes the same as ``rerun[-quick].json`` in the results folder.
+the wall time; and writes the same as ``rerun[-quick].json`` in the results folder
+(``rerun-<preset>[-quick].json`` with one ``--preset``, so the two regimes can run as two
+processes side by side).
 Exit 0 when every study exited 0, else 1.
 """
 
@@ -164,6 +166,14 @@ def _short(commit: dict[str, Any] | None) -> str:
     return commit["sha"][:12] + (" (dirty)" if commit["dirty"] else "")
 
 
+def summary_path(results: Path, presets: Sequence[str], quick: bool) -> Path:
+    """Where the rerun's table goes: ``rerun[-quick].json`` for both regimes,
+    ``rerun-<preset>[-quick].json`` for one (so the two regimes can run as two
+    processes side by side without overwriting each other's table)."""
+    tag = "" if len(presets) != 1 else f"-{presets[0]}"
+    return results / f"rerun{tag}{'-quick' if quick else ''}.json"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI: check the tree, run the studies, print the table."""
     args = parser().parse_args(argv)
@@ -211,7 +221,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = 130
     print(_table(rows))
     args.results.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(args.results / f"rerun{suffix}.json",
+    atomic_write_json(summary_path(args.results, presets, bool(args.quick)),
                       {"commit": commit, "presets": list(presets), "quick": bool(args.quick),
                        "cache": str(cache), "studies": rows})
     if code:

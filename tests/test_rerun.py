@@ -89,3 +89,13 @@ def test_quick_rerun_of_one_study(monkeypatch, capsys, tmp_path):
     assert "3 study runs, 1 failed" in out
     table = out[out.index("study "):]
     assert "sensitivity-bandwidth-calibrated-quick" in table and "broken-quick" in table
+
+
+def test_summary_file_per_regime(tmp_path):
+    """Two one-regime reruns side by side write two tables, both regimes one."""
+    names = {rerun.summary_path(tmp_path, p, q).name
+             for p in (("paper",), ("paper_calibrated",), ("paper", "paper_calibrated"))
+             for q in (False, True)}
+    assert names == {"rerun-paper.json", "rerun-paper_calibrated.json", "rerun.json",
+                     "rerun-paper-quick.json", "rerun-paper_calibrated-quick.json",
+                     "rerun-quick.json"}
