@@ -28,9 +28,15 @@ from typing import Any
 
 import numpy as np
 
-RESULTS_DIR = Path(__file__).resolve().parent / "results"
-#: regime label -> folder suffix (as ``studies.rerun.REGIMES``)
-REGIMES: dict[str, str] = {"Table II": "", "calibrated": "-calibrated"}
+from irs_casadi import flight
+from irs_casadi.scenario import Scenario
+from irs_casadi.storage import atomic_write
+from studies import rerun
+
+RESULTS_DIR = rerun.RESULTS_DIR
+#: regime label -> folder suffix (``studies.rerun.REGIMES`` under readable names)
+REGIMES: dict[str, str] = {"Table II": rerun.REGIMES["paper"],
+                           "calibrated": rerun.REGIMES["paper_calibrated"]}
 SCHEMES = ("ps", "oma", "ni", "cfa", "pcsi", "st")
 
 
@@ -47,10 +53,9 @@ def load(results: Path, name: str, suffix: str, quick: bool) -> dict[str, Any] |
 
 
 def runs_of(data: dict[str, Any] | None) -> list[dict[str, Any]]:
-    """The run summaries of a study (``runs`` or ``rows``)."""
-    if not data:
-        return []
-    return list(data.get("runs") or data.get("rows") or [])
+    """The run summaries of a study (``studies.rerun.run_summaries``; none when the data
+    are missing)."""
+    return rerun.run_summaries(data) if data else []
 
 
 def solved(run: dict[str, Any] | None) -> bool:
@@ -81,12 +86,11 @@ def trajectory_stats(run: dict[str, Any]) -> dict[str, float] | None:
     arrays = run.get("arrays") or {}
     if "trajectory_m" not in arrays:
         return None
-    q = np.asarray(arrays["trajectory_m"], dtype=float)            # (N, 3) m
-    scen = arrays["scenario"]
-    tau_s = float(scen["T_s"]) / int(scen["N"])
-    seg_m = np.linalg.norm(np.diff(q[:, :2], axis=0), axis=1)      # (N - 1,)
-    return {"v_mean_mps": float(seg_m.sum() / (tau_s * len(seg_m))),
-            "v_max_mps": float(seg_m.max() / tau_s), "path_m": float(seg_m.sum()),
+    scen = Scenario.from_dict(arrays["scenario"])
+    q = np.asarray(arrays["trajectory_m"], dtype=float)                     # (N, 3) m
+    v_mps = np.linalg.norm(flight.segment_velocities_mps(scen, q)[:, :2], axis=1)  # (N - 1,)
+    return {"v_mean_mps": float(v_mps.mean()), "v_max_mps": float(v_mps.max()),
+            "path_m": float(v_mps.sum() * scen.tau_s),
             "z_min_m": float(q[:, 2].min()), "z_med_m": float(np.median(q[:, 2])),
             "z_max_m": float(q[:, 2].max())}
 
@@ -432,7 +436,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.out is None:
         sys.stdout.write(text)
     else:
-        from irs_casadi.storage import atomic_write
         atomic_write(args.out, text)
     return 0
 

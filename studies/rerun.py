@@ -98,14 +98,14 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _count_runs(data: Any) -> list[dict[str, Any]]:
+def run_summaries(data: Any) -> list[dict[str, Any]]:
     """The run summaries inside a study's data (dicts with "key" and "status")."""
     if isinstance(data, dict):
         if "key" in data and "status" in data:
             return [data]
-        return [r for v in data.values() for r in _count_runs(v)]
+        return [r for v in data.values() for r in run_summaries(v)]
     if isinstance(data, list):
-        return [r for v in data for r in _count_runs(v)]
+        return [r for v in data for r in run_summaries(v)]
     return []
 
 
@@ -117,7 +117,7 @@ def summarize(out: Path, commit: dict[str, Any] | None) -> dict[str, Any]:
     except (OSError, json.JSONDecodeError):
         return {"runs": None, "solved": None, "infeasible": None, "other": None,
                 "same_commit": None}
-    runs = _count_runs(data)
+    runs = run_summaries(data)
     n = {s: sum(r["status"] == s for r in runs) for s in ("solved", "infeasible")}
     same = data.get("commit") == commit and all(r.get("commit") == commit for r in runs)
     return {"runs": len(runs), **n, "other": len(runs) - sum(n.values()),
