@@ -31,10 +31,12 @@ import time
 
 import numpy as np
 
-from irs_casadi import evaluation, noma, outage, outage_test
-from irs_casadi.result import Result
-from irs_casadi.scenario import Scenario
-from irs_casadi.schemes import exact_outage_oma_design
+from irs_casadi.certificate import binomial_test as outage_test
+from irs_casadi.certificate import evaluation
+from irs_casadi.results.result import Result
+from irs_casadi.system import noma, outage
+from irs_casadi.system.scenario import Scenario
+from irs_casadi.workflows.schemes import exact_outage_oma_design
 
 PAIRS = np.array([[0, 1], [1, 2], [2, 0]])
 
@@ -71,7 +73,7 @@ def outage_designs(count: int) -> list[tuple[Scenario, int]]:
     K = 1..10 user list) x R_min in {1, 2, 3} bit/s/Hz (27 scenarios; eps = 0.01, M = 100,
     T = 50 s), cycled with the extra certificate seed 0, 1, 2, ... (each design's draws
     also depend on its content)."""
-    from irs_casadi.scenario import preset
+    from irs_casadi.system.scenario import preset
 
     configs = [(n, k, r) for n in (12, 24, 48) for k in (2, 3, 4) for r in (1.0, 2.0, 3.0)]
     out = []

@@ -14,8 +14,8 @@ import time
 import numpy as np
 import scipy
 
-from irs_casadi import outage
-from irs_casadi.scenario import Scenario
+from irs_casadi.system import outage
+from irs_casadi.system.scenario import Scenario
 
 
 def _best_time_s(fn, repeat: int) -> float:

@@ -24,9 +24,9 @@ import time
 
 import numpy as np
 
-from irs_casadi import outage
-from irs_casadi import scheduling as sp1
-from irs_casadi.scenario import Scenario, preset
+from irs_casadi.optimizer import scheduling as sp1
+from irs_casadi.system import outage
+from irs_casadi.system.scenario import Scenario, preset
 
 ROLES = ("sic", "nsic", "oma")
 

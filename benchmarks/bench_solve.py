@@ -22,8 +22,10 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from irs_casadi import alternating, evaluation, schemes
-from irs_casadi.scenario import Scenario
+from irs_casadi.certificate import evaluation
+from irs_casadi.optimizer import alternating
+from irs_casadi.system.scenario import Scenario
+from irs_casadi.workflows import schemes
 
 
 def run(scenario: Scenario, scheme: str = "ps", gain: str = "surrogate",

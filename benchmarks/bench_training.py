@@ -23,9 +23,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from irs_casadi import surrogate as sur
 from irs_casadi import train
-from irs_casadi.scenario import Scenario
+from irs_casadi.surrogate import artefact as sur
+from irs_casadi.system.scenario import Scenario
 
 
 def _one(role_key: str, settings: train.TrainSettings) -> dict[str, float | str]:

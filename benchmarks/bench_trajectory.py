@@ -41,11 +41,13 @@ import time
 import numpy as np
 from scipy.optimize import nnls
 
-from irs_casadi import flight, gains
-from irs_casadi.network import ReluNetwork, stack_inputs
-from irs_casadi.scenario import Scenario
-from irs_casadi.scheduling import round_robin_oma
-from irs_casadi.trajectory import TrajectorySettings, solve_trajectory
+from irs_casadi.optimizer import gains
+from irs_casadi.optimizer.trajectory.sca import solve_trajectory
+from irs_casadi.optimizer.trajectory.settings import TrajectorySettings
+from irs_casadi.surrogate.network import ReluNetwork, stack_inputs
+from irs_casadi.system import flight
+from irs_casadi.system.scenario import Scenario
+from irs_casadi.workflows.schemes import round_robin_oma
 
 USERS2 = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0))
 
@@ -126,7 +128,8 @@ def run(label: str, sc: Scenario, sched, p, prov, init, settings: TrajectorySett
 
 def alternating_table() -> None:
     """Algorithm 3 end to end with ``optimize_power`` off (the paper's subproblem 2) and on."""
-    from irs_casadi import alternating, schemes
+    from irs_casadi.optimizer import alternating
+    from irs_casadi.workflows import schemes
 
     cases = [("1 Hz, R=3", Scenario(N=500)),
              ("1 MHz, R=0.03", Scenario(N=500, bandwidth_hz=1e6, rmin_bps_hz=0.03)),

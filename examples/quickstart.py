@@ -14,7 +14,8 @@ import tempfile
 from pathlib import Path
 
 import irs_casadi as ic
-from irs_casadi import plotting, sweep
+from irs_casadi import sweep
+from irs_casadi.figures import plotting
 
 OUT = Path(os.environ.get("IRS_CASADI_EXAMPLE_OUT", "out/quickstart"))
 OUT.mkdir(parents=True, exist_ok=True)

@@ -30,41 +30,30 @@ The names most users need are available at the top level (imported on first use,
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from irs_casadi.common import lazy_surface
 
 __version__ = "0.1.0"
 
-#: top-level name -> (module, attribute), resolved lazily by ``__getattr__``
-_EXPORTS: dict[str, tuple[str, str]] = {
-    "optimize": ("irs_casadi.api", "optimize"),
-    "OptimizationError": ("irs_casadi.api", "OptimizationError"),
-    "Scenario": ("irs_casadi.scenario", "Scenario"),
-    "preset": ("irs_casadi.scenario", "preset"),
-    "Result": ("irs_casadi.result", "Result"),
-    "load_result": ("irs_casadi.result", "load_result"),
-    "certify": ("irs_casadi.evaluation", "certify"),
+#: The layers, lowest first: a subpackage imports only from its own layer and the ones
+#: before it; the modules directly in ``irs_casadi/`` (the command lines and this
+#: surface) stand above them all. ``tests/test_architecture.py`` holds the code to it.
+LAYERS = ("common", "system", "surrogate", "optimizer", "figures", "results",
+          "certificate", "workflows")
+
+#: top-level name -> the layer whose surface defines it (imported on first use)
+_NAMES = {
+    "optimize": "workflows",
+    "OptimizationError": "workflows",
+    "Scenario": "system",
+    "preset": "system",
+    "Result": "results",
+    "load_result": "results",
+    "certify": "certificate",
 }
 
-__all__ = ["OptimizationError", "Result", "Scenario", "__version__", "certify", "load_result",
-           "optimize", "preset"]
-
-if TYPE_CHECKING:  # for type checkers and IDEs; at run time ``__getattr__`` imports them
-    from irs_casadi.api import OptimizationError, optimize
-    from irs_casadi.evaluation import certify
-    from irs_casadi.result import Result, load_result
-    from irs_casadi.scenario import Scenario, preset
-
-
-def __getattr__(name: str) -> Any:
-    try:
-        module, attr = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'irs_casadi' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module), attr)
-    globals()[name] = value   # later lookups skip __getattr__
-    return value
+__getattr__, _dir, _public = lazy_surface(__name__, _NAMES)
+__all__ = [*_public, "LAYERS", "__version__"]
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+    return sorted({*globals(), *_NAMES})

@@ -66,7 +66,7 @@ TRAJECTORY_STRIDE = 3
 def case_scenario(case: Mapping[str, Any]) -> Any:
     """The Scenario of a case: its ``scenario`` overrides on top of its ``preset``
     (``scenario.preset``, e.g. "paper_calibrated"; Table II when absent)."""
-    from irs_casadi.scenario import Scenario, preset
+    from irs_casadi.system import Scenario, preset
 
     base = preset(str(case["preset"])) if case.get("preset") is not None else Scenario()
     return base.replace(**case["scenario"])
@@ -80,7 +80,9 @@ def solve_case(case: Mapping[str, Any], ipopt_tol_factor: float = 1.0) -> Any:
     """
     import dataclasses
 
-    from irs_casadi import alternating, evaluation, schemes
+    from irs_casadi.certificate import evaluation
+    from irs_casadi.optimizer import alternating
+    from irs_casadi.workflows import schemes
 
     opts = dict(case.get("options", {}))
     stopping = (alternating.RelativeChange(opts.get("rel_tol", 1e-4))
@@ -111,7 +113,7 @@ def observed(result: Any) -> dict[str, Any]:
     ``fly_minus_lower_bound_w`` uses ``flight.lower_bound_w`` of the result's scenario
     (not the bound the solver recorded), so it is >= 0 for every physical trajectory.
     """
-    from irs_casadi import flight
+    from irs_casadi.system import flight
 
     cert = result.certificate or {}
     obj = result.objective

@@ -79,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _scenario(args: argparse.Namespace) -> Any:
-    from irs_casadi import scenario as sc
+    from irs_casadi.system import scenario as sc
 
     if args.config is not None and args.preset is not None:
         raise ValueError("--config and --preset: give one of them")
@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     parser = build_parser()
     args = parser.parse_args(argv)
-    from irs_casadi import interrupt
+    from irs_casadi.common import interrupt
 
     try:
         with interrupt.catching_sigint():
@@ -176,7 +176,8 @@ def check_out_dir(out: Path) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from irs_casadi import alternating, feasibility, resources, schemes
+    from irs_casadi.optimizer import alternating, feasibility
+    from irs_casadi.workflows import resources, schemes
 
     t0 = time.perf_counter()
     out = args.out if args.out is not None else Path("out") / args.scheme
@@ -237,7 +238,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"solver failure: {result.solver.get('message')}", file=sys.stderr)
         return EXIT_FAILURE
 
-    from irs_casadi import evaluation
+    from irs_casadi.certificate import evaluation
 
     cert = evaluation.certify(result, n_real=args.realizations, seed=args.seed)
     result.certificate = cert.to_dict()
@@ -270,7 +271,7 @@ def _write_outputs(result: Any, out: Path, plot: bool) -> None:
     try:
         json_path = result.save(stage)
         if plot:
-            from irs_casadi import plotting
+            from irs_casadi.figures import plotting
 
             plotting.save_trajectory_png(result, stage / "trajectory.png")
         # an old result.json would point at the new npz: remove it before anything moves

@@ -47,20 +47,32 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from irs_casadi import __version__, interrupt, provenance
-from irs_casadi.storage import atomic_write_json
+from irs_casadi import __version__
+from irs_casadi.common import atomic_write_json, interrupt
+from irs_casadi.results import provenance
 
 RECORD = "record.json"
 FAILURE_RECORD = "last-failure.json"
 RESULT_SCHEMA = "irs-casadi/result/v1"
 #: statuses whose records are cached (anything else is retried by the next sweep)
 CACHED_STATUSES = ("solved", "infeasible")
-#: modules that cannot change a run's result (front ends, plotting, I/O helpers)
+#: files and folders (relative to the package) that cannot change a run's result: the
+#: command lines, the figures layer, summaries, provenance and I/O helpers
 FINGERPRINT_EXCLUDES = frozenset({
-    "__main__.py", "cli.py", "interrupt.py", "plotting.py", "regression.py", "resources.py",
-    "solve.py", "storage.py", "sweep.py", "train.py", "verify.py", "style.py",
-    "api.py", "summary.py", "provenance.py",
+    "cli.py", "regression.py", "solve.py", "sweep.py", "train.py", "verify.py",
+    "figures", "common/interrupt.py", "common/storage.py", "results/summary.py",
+    "results/provenance.py", "workflows/api.py", "workflows/resources.py",
+    "workflows/sweeps.py", "workflows/regression.py",
 })
+
+
+def _package_root() -> Path:
+    import irs_casadi
+    return Path(irs_casadi.__file__).resolve().parent
+
+
+def _excluded(rel: Path) -> bool:
+    return rel.as_posix() in FINGERPRINT_EXCLUDES or rel.parts[0] in FINGERPRINT_EXCLUDES
 
 
 @dataclass(frozen=True)
@@ -102,7 +114,7 @@ class RunSpec:
         """Hash of everything that decides the run's outcome (tags and chain excluded;
         the start ``init_key`` included when set). ``fingerprint``: the code fingerprint
         to use (default ``code_fingerprint()``; a worker gets the sweep's)."""
-        from irs_casadi.scenario import Scenario
+        from irs_casadi.system import Scenario
 
         scen = Scenario().replace(**dict(self.scenario)).to_dict()
         inputs = {"scenario": scen, "scheme": self.scheme,
@@ -127,10 +139,10 @@ class RunSpec:
 def fingerprint_files() -> list[Path]:
     """The files ``code_fingerprint`` hashes: every module of the package (subpackages
     too) except ``FINGERPRINT_EXCLUDES``, and the model sidecars."""
-    pkg = Path(__file__).resolve().parent
+    pkg = _package_root()
     files = sorted(f for f in pkg.rglob("*.py")
                    if "__pycache__" not in f.parts
-                   and not (f.parent == pkg and f.name in FINGERPRINT_EXCLUDES))
+                   and not _excluded(f.relative_to(pkg)))
     for models in (pkg.parent / "models", pkg / "models"):
         if models.is_dir():
             files += sorted(models.glob("*/*.json"))
@@ -142,7 +154,7 @@ def code_fingerprint() -> str:
     """Hash of the code that decides results and of the shipped model sidecars: a
     changed optimizer or model never reuses a cached run (``fingerprint_files``)."""
     h = hashlib.sha256()
-    pkg = Path(__file__).resolve().parent
+    pkg = _package_root()
     for f in fingerprint_files():
         rel = f.relative_to(pkg) if f.is_relative_to(pkg) else f.relative_to(pkg.parent)
         h.update(str(rel).encode())
@@ -224,11 +236,13 @@ def run_spec(spec: RunSpec, cache_dir: str | Path, key: str | None = None) -> Ru
 
 
 def _execute(spec: RunSpec, opts: dict[str, Any], run_dir: Path, record: RunRecord) -> None:
-    from irs_casadi import feasibility
+    from irs_casadi.optimizer import feasibility
 
     try:
-        from irs_casadi import alternating, evaluation, schemes
-        from irs_casadi.scenario import Scenario
+        from irs_casadi.certificate import evaluation
+        from irs_casadi.optimizer import alternating
+        from irs_casadi.system import Scenario
+        from irs_casadi.workflows import schemes
 
         scenario = Scenario().replace(**dict(spec.scenario))
         proof = feasibility.flight_geometry_proof(
@@ -456,7 +470,7 @@ def grid_specs(base: Mapping[str, Any], grid: Mapping[str, Iterable[Any]],
     last solved point before it (``RunSpec.chain``, ``run_chain``). Schemes with a
     fixed trajectory (ST) have no start to continue from: their runs stay on their own.
     """
-    from irs_casadi import schemes as known
+    from irs_casadi.workflows import schemes as known
 
     names = list(grid)
     specs = []
@@ -477,7 +491,7 @@ def grid_specs(base: Mapping[str, Any], grid: Mapping[str, Iterable[Any]],
 def preset_overrides(name: str) -> dict[str, Any]:
     """A named preset (``scenario.preset``) as overrides of the default ``Scenario()``:
     the fields where it differs (a RunSpec's scenario is such a set of overrides)."""
-    from irs_casadi.scenario import Scenario, preset
+    from irs_casadi.system import Scenario, preset
 
     default = Scenario()
     chosen = preset(name)
@@ -496,7 +510,7 @@ def specs_from_toml(path: str | Path, preset: str | None = None,
     ``continuation`` argument, the CLI's ``--continuation``) starts each point from its
     neighbour's solution along the first grid axis (``grid_specs``).
     """
-    from irs_casadi.scenario import read_toml
+    from irs_casadi.system import read_toml
 
     p = Path(path)
     data = read_toml(p, "sweep file")
@@ -587,8 +601,8 @@ def validate_specs(specs: Sequence[RunSpec]) -> None:
     Raises ValueError naming the key (``options.<name>``, ``scheme``, a scenario field).
     An impossible flight geometry is not an error: the run is recorded as infeasible.
     """
-    from irs_casadi import resources, schemes
-    from irs_casadi.scenario import Scenario
+    from irs_casadi.system import Scenario
+    from irs_casadi.workflows import resources, schemes
 
     checked: dict[str, Any] = {}
     for spec in specs:

@@ -38,9 +38,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from irs_casadi import surrogate as sur
-from irs_casadi.network import ReluNetwork
-from irs_casadi.scenario import Scenario
+from irs_casadi.surrogate import ReluNetwork
+from irs_casadi.surrogate import artefact as sur
+from irs_casadi.system import Scenario
 
 DTYPES = ("float32", "float64")
 

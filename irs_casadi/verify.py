@@ -28,10 +28,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from irs_casadi import interrupt
-from irs_casadi.evaluation import Certificate, Check, certify
-from irs_casadi.result import Result
-from irs_casadi.scenario import Scenario, preset
+from irs_casadi.certificate import Certificate, Check, certify
+from irs_casadi.common import interrupt
+from irs_casadi.results import Result
+from irs_casadi.system import Scenario, preset
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_FAIL, EXIT_INTERRUPTED = 0, 2, 4, 130
 SCENARIO_CHECK = "scenario = claimed"

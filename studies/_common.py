@@ -21,10 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi import provenance, sweep
-from irs_casadi.result import Result
-from irs_casadi.scenario import Scenario
-from irs_casadi.storage import atomic_write_json
+from irs_casadi import sweep
+from irs_casadi.common.storage import atomic_write_json
+from irs_casadi.results import provenance
+from irs_casadi.results.result import Result
+from irs_casadi.system.scenario import Scenario
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 DEFAULT_CACHE = Path("out") / "sweep-cache"
@@ -90,7 +91,7 @@ def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[s
             out.mkdir(parents=True, exist_ok=True)
             save_data(data, out / "data.json")
         out.mkdir(parents=True, exist_ok=True)
-        from irs_casadi import plotting
+        from irs_casadi.figures import plotting
 
         with plotting.paper_style():   # one style file for every figure
             pngs = draw(data, out)
@@ -127,7 +128,7 @@ def gain_for(overrides: dict[str, Any]) -> str:
     The surrogate is trained per channel setting (IRS size, eps, path loss...); a study
     that varies those runs on exact gains, and says so in its data.
     """
-    from irs_casadi import surrogate
+    from irs_casadi.surrogate import artefact as surrogate
 
     scen = Scenario().replace(**overrides)
     try:
@@ -248,7 +249,7 @@ def figure(ncols: int = 1, nrows: int = 1, size: tuple[float, float] | None = No
     height in any unit) only sets the panels' aspect ratio. Draw inside
     ``plotting.paper_style()`` (``main_for`` does) for the project's fonts and sizes.
     """
-    from irs_casadi import plotting
+    from irs_casadi.figures import plotting
 
     if width is None:
         width = "double" if ncols > 1 else "single"
@@ -276,7 +277,7 @@ def save_figure(fig: Any, path: Path, caption: str | None = None) -> list[Path]:
     """Save a figure as PNG and vector PDF (``plotting.save_figure``), and its caption
     text (what the figure shows, and notes such as runs that failed) as
     ``<stem>.caption.txt``. Returns the paths written (PNG first)."""
-    from irs_casadi import plotting
+    from irs_casadi.figures import plotting
 
     paths = plotting.save_figure(fig, path.with_suffix(".png"))
     if caption:
@@ -367,7 +368,8 @@ def draw_power_vs_x(data: dict[str, Any], out: Path, fname: str, x_label: str,
     infeasible: ST at 4, 5"), as it lists the gain source when the runs mix surrogate
     and exact gains (``power_vs_x_notes``, also stored in data.json as ``notes``).
     """
-    from irs_casadi import plotting, units
+    from irs_casadi.common import units
+    from irs_casadi.figures import plotting
 
     rows = [{**r, "comm_dbm": float(units.w_to_dbm(r["comm_w"]))
              if (r.get("comm_w") or 0) > 0 else None}

@@ -28,8 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi import alternating, gains, scheduling, schemes
-from irs_casadi.scenario import Scenario
+from irs_casadi.optimizer import alternating, gains, scheduling
+from irs_casadi.system.scenario import Scenario
+from irs_casadi.workflows import schemes
 from studies import _common
 
 NAME = "calibration"
@@ -160,7 +161,7 @@ def round_up_2sig(x: float) -> float:
 
 # ---------------------------------------------------------------------- the study
 def _preset_bandwidth_hz() -> float | None:
-    from irs_casadi import scenario as sc
+    from irs_casadi.system import scenario as sc
 
     try:
         return float(sc.preset(PRESET).bandwidth_hz)

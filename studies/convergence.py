@@ -10,8 +10,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from irs_casadi import plotting, sweep
-from irs_casadi.scenario import paper_users_k
+from irs_casadi import sweep
+from irs_casadi.figures import plotting
+from irs_casadi.system.scenario import paper_users_k
 from studies import _common
 
 NAME = "convergence"

@@ -10,7 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi import evaluation, plotting, sweep
+from irs_casadi import sweep
+from irs_casadi.certificate import evaluation
+from irs_casadi.figures import plotting
 from studies import _common
 
 NAME = "outage"

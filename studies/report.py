@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi import flight
-from irs_casadi.scenario import Scenario
-from irs_casadi.storage import atomic_write
+from irs_casadi.common.storage import atomic_write
+from irs_casadi.system import flight
+from irs_casadi.system.scenario import Scenario
 from studies import rerun
 
 RESULTS_DIR = rerun.RESULTS_DIR

@@ -36,8 +36,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from irs_casadi import provenance
-from irs_casadi.storage import atomic_write_json
+from irs_casadi.common.storage import atomic_write_json
+from irs_casadi.results import provenance
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 REPO_ROOT = Path(__file__).resolve().parents[1]

@@ -9,7 +9,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from irs_casadi import plotting, sweep
+from irs_casadi import sweep
+from irs_casadi.figures import plotting
 from studies import _common
 
 NAME = "trajectories"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irs_casadi.scenario import Scenario
+from irs_casadi.system.scenario import Scenario
 
 
 @pytest.fixture

@@ -7,8 +7,9 @@ import itertools
 import numpy as np
 import pytest
 
-from irs_casadi import alternating, flight, gains
-from irs_casadi.scenario import Scenario
+from irs_casadi.optimizer import alternating, gains
+from irs_casadi.system import flight
+from irs_casadi.system.scenario import Scenario
 
 
 def small(**kw) -> Scenario:

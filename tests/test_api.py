@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 
 import irs_casadi as ic
-from irs_casadi import api, evaluation, result, scenario
+from irs_casadi.certificate import evaluation
+from irs_casadi.results import result
+from irs_casadi.system import scenario
+from irs_casadi.workflows import api
 
 SMALL = {"N": 40}
 
@@ -58,7 +61,7 @@ def test_optimize_returns_a_certified_result(solved: ic.Result) -> None:
 
 
 def test_optimize_matches_the_pipeline_it_wraps(solved: ic.Result) -> None:
-    from irs_casadi import schemes
+    from irs_casadi.workflows import schemes
 
     direct = schemes.run_scheme(ic.Scenario(**SMALL), "ps", api.run_options())
     assert direct.objective["total_w"] == pytest.approx(solved.objective["total_w"],
@@ -107,7 +110,7 @@ def test_plot_returns_a_figure_and_saves(solved: ic.Result, tmp_path: Path) -> N
 
 
 def test_bad_input_raises_before_solving(monkeypatch: pytest.MonkeyPatch) -> None:
-    from irs_casadi import schemes
+    from irs_casadi.workflows import schemes
 
     def no_solve(*_a: object, **_k: object) -> None:
         raise AssertionError("must not solve")
@@ -132,7 +135,7 @@ def test_bad_input_raises_before_solving(monkeypatch: pytest.MonkeyPatch) -> Non
 def test_start_options_reach_the_pipeline(monkeypatch: pytest.MonkeyPatch) -> None:
     """``init``, ``starts`` and ``dask`` are the CLI's ``--init``/``--starts``/``--dask``:
     they arrive in ``RunOptions`` and bad values are refused before any solve."""
-    from irs_casadi import schemes
+    from irs_casadi.workflows import schemes
 
     seen: list[schemes.RunOptions] = []
 
@@ -156,7 +159,7 @@ def test_start_options_reach_the_pipeline(monkeypatch: pytest.MonkeyPatch) -> No
 
 def test_failures_raise_with_the_result(monkeypatch: pytest.MonkeyPatch,
                                         solved: ic.Result) -> None:
-    from irs_casadi import schemes
+    from irs_casadi.workflows import schemes
 
     failed = solved.replace(solver={**solved.solver, "status": "solver_failure",
                                     "message": "IPOPT: restoration failed"},

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from irs_casadi import surrogate, train
-from irs_casadi.scenario import Scenario, preset
+from irs_casadi import train
+from irs_casadi.surrogate import artefact as surrogate
+from irs_casadi.system.scenario import Scenario, preset
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -7,8 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from irs_casadi import alternating, gains, multistart, schemes, solve
-from irs_casadi.scenario import Scenario
+from irs_casadi import solve
+from irs_casadi.optimizer import alternating, gains
+from irs_casadi.system.scenario import Scenario
+from irs_casadi.workflows import multistart, schemes
 
 
 def small(**kw) -> Scenario:

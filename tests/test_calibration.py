@@ -20,8 +20,9 @@ from typing import Any
 
 import pytest
 
-from irs_casadi import alternating, gains, scheduling, sweep
-from irs_casadi.scenario import CALIBRATED_BANDWIDTH_HZ, PRESETS, Scenario, preset
+from irs_casadi import sweep
+from irs_casadi.optimizer import alternating, gains, scheduling
+from irs_casadi.system.scenario import CALIBRATED_BANDWIDTH_HZ, PRESETS, Scenario, preset
 from studies import _common, calibration
 
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irs_casadi import channel, phase
-from irs_casadi.scenario import Scenario
+from irs_casadi.system import channel, phase
+from irs_casadi.system.scenario import Scenario
 
 
 def _paper_angles(irs, p):

@@ -32,6 +32,6 @@ def test_docs_build(tmp_path: Path) -> None:
     wanted = set(re.findall(r"automodule:: (irs_casadi[\w.]*)", (SITE / "api.rst").read_text()))
     assert wanted and wanted <= documented, f"not documented: {sorted(wanted - documented)}"
     # the one-call API is there with its NumPy docstring sections
-    assert 'id="irs_casadi.api.optimize"' in api
+    assert 'id="irs_casadi.workflows.api.optimize"' in api
     assert "Parameters" in api and "Raises" in api
     assert (out / "quickstart.html").is_file() and (out / "index.html").is_file()

@@ -6,10 +6,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irs_casadi import evaluation, noma, outage
-from irs_casadi.evaluation import certify, objective_w, outage_analytic, outage_monte_carlo
-from irs_casadi.result import Result
-from irs_casadi.scenario import Scenario
+from irs_casadi.certificate import evaluation
+from irs_casadi.certificate.evaluation import (
+    certify,
+    objective_w,
+    outage_analytic,
+    outage_monte_carlo,
+)
+from irs_casadi.results.result import Result
+from irs_casadi.system import noma, outage
+from irs_casadi.system.scenario import Scenario
 
 TWO_USERS = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0))
 
@@ -247,7 +253,7 @@ def test_invalid_schedule_from_arrays_fails_c1(feasible):
 
 
 def test_phases_out_of_range_fail_c15(feasible):
-    from irs_casadi import phase
+    from irs_casadi.system import phase
 
     sc = feasible.scenario_obj()
     ph = phase.schedule_phases_rad(sc, feasible.trajectory_m, feasible.schedule)
@@ -267,7 +273,7 @@ def test_nonfinite_design_fails_without_raising(feasible):
 def test_mc_matches_analytic_noma_with_partner_phases():
     """The full vector-channel MC agrees with the closed form for both NOMA roles with
     the phases set for the SIC partner (alpha_RG = 2 so the IRS matters)."""
-    from irs_casadi import channel, phase
+    from irs_casadi.system import channel, phase
 
     sc = small(alpha_rg=2.0, rmin_bps_hz=(2.0, 1.0))
     t = straight_line_m(sc)
@@ -291,7 +297,7 @@ def test_mc_matches_analytic_noma_with_partner_phases():
 def test_analytic_uses_the_phases_actually_set():
     """Aligning the IRS to the non-SIC user instead would give a different (smaller)
     outage: the evaluator must use the partner's phases."""
-    from irs_casadi import phase
+    from irs_casadi.system import phase
 
     sc = small(alpha_rg=2.0, rmin_bps_hz=(2.0, 1.0))
     res = noma_design(sc)

@@ -7,8 +7,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from irs_casadi import alternating, flight, flight_constraints
-from irs_casadi.scenario import Scenario, preset
+from irs_casadi.optimizer import alternating, flight_constraints
+from irs_casadi.system import flight
+from irs_casadi.system.scenario import Scenario, preset
 
 
 def test_anchor_values(paper_scenario):

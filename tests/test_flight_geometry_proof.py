@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irs_casadi import alternating, evaluation, feasibility
-from irs_casadi.scenario import Scenario
+from irs_casadi.certificate import evaluation
+from irs_casadi.optimizer import alternating, feasibility
+from irs_casadi.system.scenario import Scenario
 
 D = float(np.hypot(500.0, 500.0))      # default |tF - t0| (m)
 

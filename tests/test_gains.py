@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import sys
 import types
 
 import numpy as np
 import pytest
 
-from irs_casadi import gains, outage
-from irs_casadi.network import random_network, stack_inputs
-from irs_casadi.scenario import Scenario
+from irs_casadi.optimizer import gains
+from irs_casadi.surrogate.network import random_network, stack_inputs
+from irs_casadi.system import outage
+from irs_casadi.system.scenario import Scenario
 
 SC = Scenario(N=20, users_m=((300.0, 150.0, 0.0), (50.0, 400.0, 0.0), (100.0, 450.0, 0.0)))
 
@@ -166,10 +166,8 @@ def test_from_models_loads_each_role_once(monkeypatch: pytest.MonkeyPatch) -> No
         serves = ("sic", "oma") if role == "sic" else (role,)
         return types.SimpleNamespace(network=random_network([6, 4, 1], rng), serves=serves)
 
-    fake = types.ModuleType("irs_casadi.surrogate")
-    fake.load_for_scenario = load_for_scenario
-    monkeypatch.setitem(sys.modules, "irs_casadi.surrogate", fake)
-    monkeypatch.setattr("irs_casadi.surrogate", fake, raising=False)
+    from irs_casadi.surrogate import artefact
+    monkeypatch.setattr(artefact, "load_for_scenario", load_for_scenario)
     prov = gains.SurrogateGains.from_models(SC, models_dir="nowhere")
     assert calls == ["sic", "nsic"]
     assert prov.network("oma") is prov.network("sic")

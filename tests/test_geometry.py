@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from irs_casadi import geometry
+from irs_casadi.system import geometry
 
 
 def test_distance_broadcasts():

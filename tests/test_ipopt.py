@@ -5,7 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import pytest
 
-from irs_casadi import interrupt, ipopt
+from irs_casadi.common import interrupt
+from irs_casadi.optimizer import ipopt
 
 
 def _qp(lo: float, hi: float, max_iter: int = 100) -> tuple[ca.Opti, ca.MX]:

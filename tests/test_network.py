@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from irs_casadi.network import ReluNetwork, random_network, stack_inputs
+from irs_casadi.surrogate.network import ReluNetwork, random_network, stack_inputs
 
 LO6 = np.array([0.0, 0.0, 100.0, 0.0, 0.0, 0.0])
 HI6 = np.array([500.0, 500.0, 300.0, 500.0, 500.0, 0.0])

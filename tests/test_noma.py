@@ -6,7 +6,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from irs_casadi import _math, noma
+from irs_casadi.common import backend as _math
+from irs_casadi.system import noma
 
 NOISE_W = 1e-19
 LN2 = float(np.log(2.0))

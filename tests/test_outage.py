@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from irs_casadi import channel, outage, phase
-from irs_casadi.scenario import Scenario
+from irs_casadi.system import channel, outage, phase
+from irs_casadi.system.scenario import Scenario
 
 N_REAL = 4000
 

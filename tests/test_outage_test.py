@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from irs_casadi import evaluation, outage_test
-from irs_casadi.scenario import preset
-from irs_casadi.schemes import exact_outage_oma_design
+from irs_casadi.certificate import binomial_test as outage_test
+from irs_casadi.certificate import evaluation
+from irs_casadi.system.scenario import preset
+from irs_casadi.workflows.schemes import exact_outage_oma_design
 
 
 def test_tail_p_value_is_exact():

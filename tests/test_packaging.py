@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from irs_casadi import plotting, surrogate
+from irs_casadi.figures import plotting
+from irs_casadi.surrogate import artefact as surrogate
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -35,7 +36,7 @@ def test_pyproject_declares_the_console_script() -> None:
     assert setup["package-dir"]["irs_casadi.models"] == "models"
     data = setup["package-data"]
     assert any((REPO / "models").glob(data["irs_casadi.models"][1]))
-    assert any((REPO / "irs_casadi").glob(data["irs_casadi"][0]))
+    assert any((REPO / "irs_casadi" / "figures").glob(data["irs_casadi.figures"][0]))
 
 
 def _norm(name: str) -> str:

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from irs_casadi import channel, phase
-from irs_casadi.scenario import Scenario
+from irs_casadi.system import channel, phase
+from irs_casadi.system.scenario import Scenario
 
 
 def _paper_phase_shift(s: Scenario, t, user):

@@ -6,9 +6,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from irs_casadi import alternating, direct, gains, outage, restoration, timesharing
-from irs_casadi.scenario import Scenario
-from irs_casadi.scheduling import SchedulingSettings, solve_scheduling
+from irs_casadi.optimizer import alternating, direct, gains, restoration
+from irs_casadi.optimizer.scheduling import timesharing
+from irs_casadi.optimizer.scheduling.settings import SchedulingSettings
+from irs_casadi.optimizer.scheduling.solve import solve_scheduling
+from irs_casadi.system import outage
+from irs_casadi.system.scenario import Scenario
 
 OMA = SchedulingSettings(allow_noma=False)
 

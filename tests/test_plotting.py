@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from irs_casadi import noma, outage, plotting
-from irs_casadi.evaluation import objective_w, outage_monte_carlo
-from irs_casadi.result import Result
-from irs_casadi.scenario import Scenario
+from irs_casadi.certificate.evaluation import objective_w, outage_monte_carlo
+from irs_casadi.figures import plotting
+from irs_casadi.results.result import Result
+from irs_casadi.system import noma, outage
+from irs_casadi.system.scenario import Scenario
 
 
 def make(scheme: str = "st", lift_m: float = 0.0) -> Result:

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from irs_casadi import provenance, sweep
+from irs_casadi import sweep
+from irs_casadi.results import provenance
 from studies import _common
 
 needs_git = pytest.mark.skipif(shutil.which("git") is None, reason="git not installed")

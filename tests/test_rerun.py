@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from irs_casadi import provenance
+from irs_casadi.results import provenance
 from studies import rerun
 
 

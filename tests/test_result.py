@@ -9,9 +9,9 @@ import os
 import numpy as np
 import pytest
 
-from irs_casadi import result as result_mod
-from irs_casadi.result import SCHEMA, Result
-from irs_casadi.scenario import Scenario
+from irs_casadi.results import result as result_mod
+from irs_casadi.results.result import SCHEMA, Result
+from irs_casadi.system.scenario import Scenario
 
 #: The scenario keys the result format promises (docs/result-format.md).
 PROMISED_KEYS = {
@@ -209,7 +209,7 @@ def test_one_atomic_writer_and_one_json_converter(tmp_path):
 
     import numpy as np
 
-    from irs_casadi import storage
+    from irs_casadi.common import storage
 
     assert result_mod.jsonable is storage.jsonable
     doc = storage.jsonable({"a": np.float64(1.5), "b": np.array([1, 2]), "c": math.nan,

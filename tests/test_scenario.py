@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from irs_casadi.scenario import (
+from irs_casadi.system.scenario import (
     PAPER_USERS_K10_XY_M,
     Scenario,
     UavParams,

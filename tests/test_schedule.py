@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irs_casadi.schedule import ROLE_NAMES, Schedule, ServedEntries
+from irs_casadi.system.schedule import ROLE_NAMES, Schedule, ServedEntries
 
 SCH = np.array([[0, 0], [1, 2], [-1, -1], [2, 1]])
 

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from irs_casadi import noma, outage
-from irs_casadi import scheduling as sp1
-from irs_casadi.scenario import Scenario
-from irs_casadi.scheduling import dual as sp1_dual
-from irs_casadi.scheduling import problem as sp1_problem
+from irs_casadi.optimizer import scheduling as sp1
+from irs_casadi.optimizer.scheduling import dual as sp1_dual
+from irs_casadi.optimizer.scheduling import problem as sp1_problem
+from irs_casadi.system import noma, outage
+from irs_casadi.system.scenario import Scenario
 
 ROLES = ("sic", "nsic", "oma")
 
@@ -177,9 +177,9 @@ def test_option_response_is_the_minimum_over_a_fine_grid():
                                np.linspace(0.0, np.log2(1 + b * xp), 801), indexing="ij")
         r1, r2, p, lagr = sp1_dual.option_response(np.array(lam1), np.array(lam2), np.array(a),
                                                np.array(b), xp)
-        p1, p2 = sp1.slot_power_from_rates(r1g, r2g, a, b)
+        p1, p2 = noma.RateModel.slot_power_w(r1g, r2g, a, b)
         lg = np.where(p1 + p2 <= xp, p1 + p2 - lam1 * r1g - lam2 * r2g, np.inf).min()
-        q1, q2 = sp1.slot_power_from_rates(r1, r2, a, b)
+        q1, q2 = noma.RateModel.slot_power_w(r1, r2, a, b)
         # the returned point is feasible and p is its power ...
         assert r1 >= 0 and r2 >= 0
         assert q1 + q2 == pytest.approx(float(p), rel=1e-9, abs=1e-12)

@@ -14,7 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from irs_casadi import alternating, interrupt, schemes, solve
+from irs_casadi import solve
+from irs_casadi.common import interrupt
+from irs_casadi.optimizer import alternating
+from irs_casadi.workflows import schemes
 
 SMALL = ["N=20", "users_m=[[300,150,0],[50,400,0]]"]
 
@@ -118,8 +121,8 @@ def test_impossible_geometry_exits_3_before_any_solve(tmp_path, capsys, no_solve
 
 
 def test_straight_scheme_with_too_short_T_is_never_solved(monkeypatch):
-    from irs_casadi import feasibility
-    from irs_casadi.scenario import Scenario
+    from irs_casadi.optimizer import feasibility
+    from irs_casadi.system.scenario import Scenario
 
     monkeypatch.setattr(alternating, "alternate", lambda *a, **k: pytest.fail("solved"))
     with pytest.raises(feasibility.InfeasibleError, match="start-to-end"):
@@ -167,7 +170,7 @@ def test_npz_is_moved_before_the_json(tmp_path, monkeypatch, capsys):
     assert names[-1] == "result.json" and sorted(names) == ["result.json", "result.npz",
                                                             "trajectory.png"]
     assert all(not json_there for name, json_there in moves if name != "result.json")
-    from irs_casadi.result import Result
+    from irs_casadi.results.result import Result
 
     assert Result.load(out).phases_rad is not None
 
@@ -212,7 +215,7 @@ def test_swallowed_interrupt_inside_a_solve_writes_nothing(tmp_path, monkeypatch
 
 
 def test_sigterm_while_writing_leaves_no_staging_folder(tmp_path, monkeypatch, capsys):
-    from irs_casadi import plotting
+    from irs_casadi.figures import plotting
 
     def term(*args, **kwargs):
         signal.raise_signal(signal.SIGTERM)
@@ -225,7 +228,7 @@ def test_sigterm_while_writing_leaves_no_staging_folder(tmp_path, monkeypatch, c
     assert list(out.iterdir()) == []      # no staging folder, no npz, no result.json
 
 
-from irs_casadi import evaluation as _evaluation  # noqa: E402
+from irs_casadi.certificate import evaluation as _evaluation  # noqa: E402
 
 _REAL_CERTIFY = _evaluation.certify
 
@@ -241,7 +244,7 @@ def _failing_certificate(result, n_real=1000, seed=0):
 
 
 def test_certificate_failure_exits_4(tmp_path, monkeypatch, capsys):
-    from irs_casadi import evaluation
+    from irs_casadi.certificate import evaluation
 
     monkeypatch.setattr(evaluation, "certify", _failing_certificate)
     rc = solve.main([*SMALL, "--gain", "exact", "--out", str(tmp_path / "o"), "--quiet",
@@ -287,7 +290,7 @@ def test_sp2_failure_at_the_first_iteration_writes_the_initial_design(tmp_path, 
     assert rc == 0
     assert "warning: subproblem 2 solver_failure at outer iteration 1" in stdout
     assert "initial design (iteration 0" in stdout
-    from irs_casadi.result import Result
+    from irs_casadi.results.result import Result
 
     res = Result.load(out)
     assert res.certificate["ok"] is True
@@ -315,7 +318,7 @@ def test_a_second_signal_stops_at_once():
     # the first signal is handled gracefully (it may wait for an IPOPT solve to return);
     # a second one takes the default action
     code = ("import os, signal\n"
-            "from irs_casadi import interrupt\n"
+            "from irs_casadi.common import interrupt\n"
             "with interrupt.catching_sigint():\n"
             "    try:\n"
             "        os.kill(os.getpid(), signal.SIGTERM)\n"

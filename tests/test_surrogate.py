@@ -12,10 +12,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from irs_casadi import outage
-from irs_casadi import surrogate as sur
-from irs_casadi.network import random_network
-from irs_casadi.scenario import Scenario
+from irs_casadi.surrogate import artefact as sur
+from irs_casadi.surrogate.network import random_network
+from irs_casadi.system import outage
+from irs_casadi.system.scenario import Scenario
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -264,8 +264,8 @@ def test_loading_works_without_torch() -> None:
         "            raise ImportError('torch blocked')\n"
         "sys.meta_path.insert(0, Block())\n"
         "import numpy as np\n"
-        "from irs_casadi import surrogate\n"
-        "from irs_casadi.scenario import Scenario\n"
+        "from irs_casadi.surrogate import artefact as surrogate\n"
+        "from irs_casadi.system import Scenario\n"
         "s = Scenario()\n"
         "m = surrogate.load_for_scenario(s, 'sic')\n"
         "f = m.predict_gain(np.array([[300.0, 150.0, 100.0]]), s.users[0])\n"

@@ -9,7 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from irs_casadi import interrupt, schemes, sweep
+from irs_casadi import sweep
+from irs_casadi.common import interrupt
+from irs_casadi.workflows import schemes
 
 BASE = {"N": 16, "users_m": [[300.0, 150.0, 0.0], [50.0, 400.0, 0.0]]}
 OPTS = {"gain": "exact", "max_iter": 2, "realizations": 200}
@@ -200,16 +202,18 @@ def test_a_single_scheme_string_is_one_scheme(tmp_path):
 
 
 def test_fingerprint_covers_result_code_only():
-    pkg = Path(sweep.__file__).resolve().parent
+    import irs_casadi
+    pkg = Path(irs_casadi.__file__).resolve().parent
     files = sweep.fingerprint_files()
-    top = {f.name for f in files if f.parent == pkg}
-    assert not {"plotting.py", "sweep.py", "solve.py", "verify.py"} & top
-    assert {"evaluation.py", "scenario.py", "channel.py", "gains.py"} <= top
+    rel = {f.relative_to(pkg).as_posix() for f in files if f.is_relative_to(pkg)}
+    assert not {"figures/plotting.py", "sweep.py", "solve.py", "verify.py"} & rel
+    assert {"certificate/evaluation.py", "system/scenario.py", "system/channel.py",
+            "optimizer/gains.py", "optimizer/scheduling/solve.py"} <= rel
     assert any(f.suffix == ".json" and "models" in f.parts for f in files)
     # subpackages count (a package split must not drop code from the fingerprint)
     for sub in pkg.iterdir():
-        if sub.is_dir() and (sub / "__init__.py").is_file():
-            assert sub / "__init__.py" in sweep.fingerprint_files()
+        if (sub / "__init__.py").is_file() and sub.name not in sweep.FINGERPRINT_EXCLUDES:
+            assert sub / "__init__.py" in files
 
 
 def test_progress_is_quiet_when_stderr_is_not_a_terminal(tmp_path, capsys):

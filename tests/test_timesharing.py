@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from irs_casadi import feasibility, gains, timesharing
-from irs_casadi.scenario import Scenario
+from irs_casadi.optimizer import feasibility, gains
+from irs_casadi.optimizer.scheduling import timesharing
+from irs_casadi.system.scenario import Scenario
 
 DATA = Path(__file__).parent / "data"
 USERS7 = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0), (100.0, 450.0, 0.0), (200.0, 100.0, 0.0),
@@ -136,7 +137,8 @@ def test_settings_validate() -> None:
 def test_subproblem1_returns_a_binary_design_where_the_heuristic_fails() -> None:
     """solve_scheduling on the edge trajectory: the old verdict was "infeasible heuristic
     schedule"; now the relaxation's rounding gives a verified binary design."""
-    from irs_casadi.scheduling import SchedulingSettings, solve_scheduling
+    from irs_casadi.optimizer.scheduling.settings import SchedulingSettings
+    from irs_casadi.optimizer.scheduling.solve import solve_scheduling
 
     scen = Scenario(users_m=USERS7)
     g = gains.ExactGains(scen).gain_table(np.load(DATA / "binding_oma7_edge_trajectory.npy"))
@@ -149,7 +151,8 @@ def test_subproblem1_returns_a_binary_design_where_the_heuristic_fails() -> None
 
 
 def test_subproblem1_proof_on_an_infeasible_trajectory_names_it() -> None:
-    from irs_casadi.scheduling import SchedulingSettings, solve_scheduling
+    from irs_casadi.optimizer.scheduling.settings import SchedulingSettings
+    from irs_casadi.optimizer.scheduling.solve import solve_scheduling
 
     scen = Scenario(bandwidth_hz=1000.0)
     g = gains.ExactGains(scen).gain_table(

@@ -10,9 +10,9 @@ import pytest
 
 pytest.importorskip("torch")
 
-from irs_casadi import surrogate as sur
 from irs_casadi import train
-from irs_casadi.scenario import Scenario
+from irs_casadi.surrogate import artefact as sur
+from irs_casadi.system.scenario import Scenario
 
 REPO = Path(__file__).resolve().parent.parent
 TINY = dict(hidden=(16, 8), samples=3000, epochs=6, batch_size=256, fresh_samples=2000)

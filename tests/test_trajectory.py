@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 from scipy.optimize import nnls
 
-from irs_casadi import flight, gains, noma
-from irs_casadi.network import ReluNetwork, stack_inputs
-from irs_casadi.scenario import Scenario
-from irs_casadi.scheduling import round_robin_oma
-from irs_casadi.trajectory import TrajectorySettings, solve_trajectory
+from irs_casadi.optimizer import gains
+from irs_casadi.optimizer.trajectory.sca import solve_trajectory
+from irs_casadi.optimizer.trajectory.settings import TrajectorySettings
+from irs_casadi.surrogate.network import ReluNetwork, stack_inputs
+from irs_casadi.system import flight, noma
+from irs_casadi.system.scenario import Scenario
+from irs_casadi.workflows.schemes import round_robin_oma
 
 USERS2 = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0))
 

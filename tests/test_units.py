@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from irs_casadi import units
+from irs_casadi.common import units
 
 
 def test_known_values():

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from irs_casadi import noma, outage
-from irs_casadi.evaluation import objective_w
-from irs_casadi.result import Result
-from irs_casadi.scenario import Scenario
+from irs_casadi.certificate.evaluation import objective_w
+from irs_casadi.results.result import Result
+from irs_casadi.system import noma, outage
+from irs_casadi.system.scenario import Scenario
 
 
 def feasible_result() -> Result:
