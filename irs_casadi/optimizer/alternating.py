@@ -75,7 +75,7 @@ from .trajectory import TrajectorySettings, solve_trajectory
 # the stopping rules and the initial trajectories live in their own modules; they stay
 # importable from here
 __all__ = ["AlternatingOutcome", "AlternatingSettings", "AnyOf", "DirectSettings",
-           "InfeasibleError", "MaxIterations", "RelativeChange", "RestorationSettings",
+           "MaxIterations", "RelativeChange", "RestorationSettings",
            "StoppingRule", "TimeBudget", "alternate", "default_stopping",
            "initial_trajectory", "polyline_trajectory", "project_flight_constraints",
            "relative_tol", "straight_trajectory", "visiting_order"]
@@ -171,10 +171,6 @@ class AlternatingOutcome:
     stop_reason: str
     wall_time_s: float
     warnings: list[str] = field(default_factory=list)
-
-
-class InfeasibleError(RuntimeError):
-    """Raised when subproblem 1 proves the scenario infeasible (e.g. R_min unreachable)."""
 
 
 def _objective(scenario: Scenario, traj: np.ndarray, sp1: SchedulingResult) -> dict[str, float]:

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from irs_casadi.common import InfeasibleError
 from irs_casadi.system import Scenario
 
 #: relative slack before a proof is claimed (a trajectory at exactly the limit is feasible)
@@ -49,14 +50,6 @@ class Proof:
 
     def __str__(self) -> str:
         return f"{self.name}: {self.message}"
-
-
-class InfeasibleError(Exception):
-    """Raised when a proof shows the scenario infeasible for every trajectory."""
-
-    def __init__(self, proof: Proof) -> None:
-        super().__init__(str(proof))
-        self.proof = proof
 
 
 def reach_m(scenario: Scenario) -> float:
@@ -246,4 +239,4 @@ def check(scenario: Scenario) -> None:
     """Raise ``InfeasibleError`` naming the first proof that applies."""
     found = proofs(scenario)
     if found:
-        raise InfeasibleError(found[0])
+        raise InfeasibleError(str(found[0]), proof=found[0])
