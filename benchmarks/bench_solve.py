@@ -1,6 +1,14 @@
 """Benchmark of the whole optimizer (Algorithm 3): wall time and outer iterations.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_solve.py [--quick] [--skip-bigm]
+    OMP_NUM_THREADS=1 python benchmarks/bench_solve.py --against REV [--repeats 3]
+        [--cases default,N=2000]
+
+``--against REV`` times whole ``python -m irs_casadi.solve`` processes (imports, solve,
+certificate, writing result.json) of the working tree and of commit REV (checked out in a
+temporary git worktree, so internal renames do not matter), alternately on the same
+machine, and prints the medians and their ratio (working tree / REV) per case, with the
+objective and the outer iterations of each side. Every speed claim is such a ratio.
 
 Rows:
 - the default run (K = 3, T = 50 s, N = 500, surrogate, affine, joint SP2 power);
@@ -17,8 +25,16 @@ Targets (issue 4): default <= 60 s, N = 1000 <= 120 s, close to linear growth,
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import os
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from collections.abc import Iterator
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -57,12 +73,76 @@ def fmt(label: str, r: dict) -> str:
             f"{r['comm_w']:.3g} | {r['fly_w']:.4f} | {r['bound_w']:.4f} | {r['status']}{extra} |")
 
 
+REPO = Path(__file__).resolve().parents[1]
+
+
+@contextlib.contextmanager
+def checkout(rev: str) -> Iterator[Path]:
+    """A temporary git worktree of ``rev`` (removed afterwards)."""
+    with tempfile.TemporaryDirectory(prefix="bench-against-") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-q", str(tree),
+                        rev], check=True)
+        try:
+            yield tree
+        finally:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)],
+                           check=False)
+
+
+def cli_run(tree: Path, overrides: list[str]) -> dict:
+    """One whole ``python -m irs_casadi.solve`` process from ``tree``: wall time, status,
+    objective and outer iterations (read from its result.json)."""
+    with tempfile.TemporaryDirectory(prefix="bench-out-") as out:
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(tree)}
+        cmd = [sys.executable, "-m", "irs_casadi.solve", "--no-plot", "--quiet", "--out", out,
+               *overrides]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        doc = {}
+        if (Path(out) / "result.json").is_file():
+            doc = json.loads((Path(out) / "result.json").read_text())
+    hist = doc.get("history", [])
+    return {"wall_s": wall, "exit": proc.returncode,
+            "total_w": doc.get("objective", {}).get("total_w", float("nan")),
+            "outer": sum(1 for h in hist if h.get("accepted")) - 1 if hist else -1}
+
+
+def against(rev: str, cases: list[str], repeats: int) -> None:
+    """Alternate runs of the working tree and ``rev``; print medians and ratios."""
+    print(f"| case | median here [s] | median {rev} [s] | ratio | total here [W] | "
+          f"total {rev} [W] | outer here / {rev} | exits |")
+    print("|---|---|---|---|---|---|---|---|")
+    with checkout(rev) as old:
+        for case in cases:
+            overrides = [] if case == "default" else case.split()
+            runs: dict[str, list[dict]] = {"here": [], "old": []}
+            for _ in range(repeats):
+                runs["here"].append(cli_run(REPO, overrides))
+                runs["old"].append(cli_run(old, overrides))
+            med = {k: statistics.median(r["wall_s"] for r in v) for k, v in runs.items()}
+            h, o = runs["here"][-1], runs["old"][-1]
+            exits = sorted({r["exit"] for v in runs.values() for r in v})
+            print(f"| {case} | {med['here']:.2f} | {med['old']:.2f} | "
+                  f"{med['here'] / med['old']:.3f} | {h['total_w']:.4f} | {o['total_w']:.4f} | "
+                  f"{h['outer']} / {o['outer']} | {exits} |", flush=True)
+
+
 def main() -> None:
     """Print the benchmark tables."""
     p = argparse.ArgumentParser()
     p.add_argument("--quick", action="store_true", help="skip N = 2000 and N = 1000, T = 100")
     p.add_argument("--skip-bigm", action="store_true")
+    p.add_argument("--against", metavar="REV", help="compare whole CLI runs with commit REV")
+    p.add_argument("--repeats", type=int, default=3, help="runs per side and case (--against)")
+    p.add_argument("--cases", default="default,N=2000",
+                   help="comma-separated cases for --against: 'default' or overrides "
+                        "separated by spaces, e.g. 'N=1000,N=4000'")
     args = p.parse_args()
+    if args.against:
+        against(args.against, [c.strip() for c in args.cases.split(",")], args.repeats)
+        return
     head = ("| case | wall [s] | outer iters | total [W] | comm [W] | fly [W] | fly bound [W] "
             "| status |")
     print(head)
