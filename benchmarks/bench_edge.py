@@ -1,0 +1,146 @@
+"""Benchmark of the edge of feasibility: random user scenarios, how many are decided.
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_edge.py [--cases 48] [--seed 0] [--workers 2]
+        [--rev REV] [--json OUT.json]
+
+Each case is a seeded random scenario as a new user would bring one: K = 2..6 users placed
+uniformly in the 500 m x 500 m service area, T = 40-100 s, noise bandwidth 100-3000 Hz
+(log-uniform), R_min 1.5-4 bit/s/Hz, N = 100 slots, everything else Table II; it is solved
+by the default command line (``python -m irs_casadi.solve --no-plot --quiet ...``) as a
+whole process. The table lists every case's exit status (0 certified, 3 proved infeasible,
+5 undecided: no design and no proof), its wall time and, where the result carries one, its
+feasibility bracket; the tally follows (issue 20 target: undecided <= 2.5 % of the cases).
+
+``--rev REV`` runs the same cases with the code of commit REV (a temporary git worktree),
+so a change is measured on the same cases as the code before it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+SIDE_M = 500.0
+OUTCOMES = {0: "certified", 3: "proved infeasible", 5: "undecided"}
+
+
+def make_cases(n_cases: int, seed: int) -> list[dict]:
+    """The seeded random scenarios, as override dictionaries (SI units)."""
+    rng = np.random.default_rng(seed)
+    cases = []
+    for i in range(n_cases):
+        K = int(rng.integers(2, 7))
+        users = np.column_stack([rng.uniform(0.0, SIDE_M, (K, 2)), np.zeros(K)])
+        cases.append({
+            "case": i,
+            "users_m": [[round(float(x), 1) for x in u] for u in users],
+            "T_s": round(float(rng.uniform(40.0, 100.0)), 1),
+            "bandwidth_hz": round(float(10 ** rng.uniform(2.0, np.log10(3000.0))), 1),
+            "rmin_bps_hz": round(float(rng.uniform(1.5, 4.0)), 2),
+            "N": 100,
+        })
+    return cases
+
+
+def overrides(case: dict) -> list[str]:
+    """The case as ``KEY=VALUE`` overrides of the command line."""
+    return [f"{k}={json.dumps(v)}" for k, v in case.items() if k != "case"]
+
+
+@contextlib.contextmanager
+def code_tree(rev: str | None) -> Iterator[Path]:
+    """The repository itself, or a temporary git worktree of ``rev``."""
+    if rev is None:
+        yield REPO
+        return
+    with tempfile.TemporaryDirectory(prefix="bench-edge-") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-q", str(tree),
+                        rev], check=True)
+        try:
+            yield tree
+        finally:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)],
+                           check=False)
+
+
+def solve(tree: Path, case: dict) -> dict:
+    """One whole CLI run: exit status, wall time, objective, bracket (if any)."""
+    with tempfile.TemporaryDirectory(prefix="bench-edge-out-") as out:
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(tree)}
+        cmd = [sys.executable, "-m", "irs_casadi.solve", "--no-plot", "--quiet", "--out", out,
+               *overrides(case)]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        path = Path(out) / "result.json"
+        doc = json.loads(path.read_text()) if path.is_file() else {}
+    bracket = doc.get("feasibility_bracket") or {}
+    last = (proc.stderr.strip().splitlines() or [""])[-1]
+    return {**case, "exit": proc.returncode, "wall_s": wall,
+            "total_w": doc.get("objective", {}).get("total_w"),
+            "bracket": bracket, "message": last[:200]}
+
+
+def bracket_width(row: dict) -> float | None:
+    """Width of the feasibility bracket as a fraction of R_min (None without one)."""
+    b = row.get("bracket") or {}
+    lo, hi = b.get("certified_scale"), b.get("unreachable_scale")
+    if lo is None or hi is None:
+        return None
+    return float(hi) - float(lo)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--cases", type=int, default=48, help="number of random cases (>= 40)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=2, help="CLI processes at once")
+    p.add_argument("--rev", default=None, help="run the code of this commit instead")
+    p.add_argument("--json", type=Path, default=None, help="write every row here")
+    args = p.parse_args()
+    cases = make_cases(args.cases, args.seed)
+    with code_tree(args.rev) as tree, ThreadPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(lambda c: solve(tree, c), cases))
+    print("| case | K | T [s] | B [Hz] | R_min | exit | outcome | wall [s] | total [W] | "
+          "bracket width / R_min |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        w = bracket_width(r)
+        total = "" if r["total_w"] is None else f"{r['total_w']:.4f}"
+        print(f"| {r['case']} | {len(r['users_m'])} | {r['T_s']} | {r['bandwidth_hz']} | "
+              f"{r['rmin_bps_hz']} | {r['exit']} | {OUTCOMES.get(r['exit'], 'error')} | "
+              f"{r['wall_s']:.1f} | {total} | {'' if w is None else f'{w:.3%}'} |")
+    print()
+    n = len(rows)
+    for code, name in (*OUTCOMES.items(), (None, "error")):
+        k = sum(1 for r in rows if (r["exit"] == code if code is not None
+                                    else r["exit"] not in OUTCOMES))
+        print(f"{name}: {k} of {n} ({k / n:.1%})")
+    undecided = [r for r in rows if r["exit"] == 5]
+    widths = [w for r in undecided if (w := bracket_width(r)) is not None]
+    if widths:
+        print(f"undecided bracket width / R_min: median {statistics.median(widths):.2%}, "
+              f"max {max(widths):.2%}")
+    times = [r["wall_s"] for r in rows]
+    print(f"wall time per case: median {statistics.median(times):.1f} s, max {max(times):.1f} s; "
+          f"code: {args.rev or 'working tree'}")
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
