@@ -9,8 +9,9 @@ import os
 import numpy as np
 import pytest
 
+from irs_casadi.common.vocabulary import RESULT_SCHEMA as SCHEMA
 from irs_casadi.results import result as result_mod
-from irs_casadi.results.result import SCHEMA, Result
+from irs_casadi.results.result import Result
 from irs_casadi.system.scenario import Scenario
 
 #: The scenario keys the result format promises (docs/result-format.md).

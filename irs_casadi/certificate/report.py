@@ -18,7 +18,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from irs_casadi.results import jsonable, versions
+from irs_casadi.common import jsonable
+from irs_casadi.results import versions
 
 if TYPE_CHECKING:
     from .binomial_test import OutageTestResult

@@ -1,5 +1,9 @@
 """Figures from saved results: functions ``(Result(s), ax) -> ax``; never solve here.
 
+Results and outage reports are read duck-typed, by attribute (a Result's ``scheme``,
+arrays, ``history`` and ``scenario_obj()``; an OutageReport's ``per_slot`` and ``eps``):
+this module imports neither the results nor the certificate layer.
+
 Every function draws on the Matplotlib axes it is given and returns them; figures are
 built on the Agg canvas (no pyplot, no global backend switch). Units on the axes are SI
 (m, s, W, bit/s/Hz), or dBm where the field states powers that way (``power_unit``).
@@ -18,7 +22,7 @@ import importlib.resources
 import os
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -26,23 +30,26 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from irs_casadi.certificate import OutageReport, served_mask
-from irs_casadi.common import units
-from irs_casadi.results import Result
+from irs_casadi.common import units, vocabulary
+from irs_casadi.system import Schedule
 
-ResultsLike = Result | Sequence[Result]
+if TYPE_CHECKING:
+    from irs_casadi.results import Result
+
+    ResultsLike = Result | Sequence[Result]
 
 #: IEEE column widths (in): one column and the full text width of a two-column page.
 COLUMN_WIDTH_IN = {"single": 3.5, "double": 7.16}
-#: One look per scheme (colour-blind-safe colours; marker and line style differ too).
-SCHEME_STYLES: dict[str, dict[str, Any]] = {
-    "ps": {"color": "#0173b2", "marker": "o", "linestyle": "-"},
-    "oma": {"color": "#de8f05", "marker": "s", "linestyle": "--"},
-    "ni": {"color": "#029e73", "marker": "^", "linestyle": "-."},
-    "cfa": {"color": "#d55e00", "marker": "D", "linestyle": ":"},
-    "pcsi": {"color": "#cc78bc", "marker": "v", "linestyle": (0, (5, 1, 1, 1, 1, 1))},
-    "st": {"color": "#ca9161", "marker": "x", "linestyle": (0, (7, 2))},
-}
+#: One look per scheme (colour-blind-safe colours; marker and line style differ too),
+#: in the order of ``vocabulary.SCHEMES`` (ps, oma, ni, cfa, pcsi, st).
+SCHEME_STYLES: dict[str, dict[str, Any]] = dict(zip(vocabulary.SCHEMES, (
+    {"color": "#0173b2", "marker": "o", "linestyle": "-"},
+    {"color": "#de8f05", "marker": "s", "linestyle": "--"},
+    {"color": "#029e73", "marker": "^", "linestyle": "-."},
+    {"color": "#d55e00", "marker": "D", "linestyle": ":"},
+    {"color": "#cc78bc", "marker": "v", "linestyle": (0, (5, 1, 1, 1, 1, 1))},
+    {"color": "#ca9161", "marker": "x", "linestyle": (0, (7, 2))},
+), strict=True))
 #: Looks for curves that are not schemes (runs, users, setups), in order.
 CYCLE_STYLES: tuple[dict[str, Any], ...] = tuple(
     {"color": c, "marker": m, "linestyle": ls} for c, m, ls in zip(
@@ -144,8 +151,13 @@ def _markevery(n: int, index: int) -> tuple[int, int] | None:
     return None if step == 1 else ((index * step) // 4 % step, step)
 
 
+def _is_result(obj: Any) -> bool:
+    """True for a Result (read duck-typed: a scheme, a trajectory and a history)."""
+    return all(hasattr(obj, name) for name in ("scheme", "trajectory_m", "history"))
+
+
 def _as_list(results: ResultsLike, labels: Sequence[str] | None) -> list[tuple[Result, str]]:
-    items = [results] if isinstance(results, Result) else list(results)
+    items = [results] if _is_result(results) else list(results)
     if not items:
         raise ValueError("results: need at least one Result")
     if labels is None:
@@ -277,18 +289,18 @@ def save_trajectory_png(results: ResultsLike, path: str | os.PathLike[str],
 
 
 def _histories(histories: Any, labels: Sequence[str] | None) -> list[tuple[list[dict], str]]:
-    if isinstance(histories, Result):
+    if _is_result(histories):
         return [(histories.history, labels[0] if labels else histories.scheme)]
     if isinstance(histories, Mapping):
-        return [(list(h.history if isinstance(h, Result) else h), str(k))
+        return [(list(h.history if _is_result(h) else h), str(k))
                 for k, h in histories.items()]
     items = list(histories)
     if items and isinstance(items[0], Mapping):  # a single history
         items = [items]
     out = []
     for i, h in enumerate(items):
-        hist = h.history if isinstance(h, Result) else list(h)
-        name = labels[i] if labels else (h.scheme if isinstance(h, Result) else f"run {i}")
+        hist = h.history if _is_result(h) else list(h)
+        name = labels[i] if labels else (h.scheme if _is_result(h) else f"run {i}")
         out.append((hist, name))
     return out
 
@@ -353,7 +365,7 @@ def plot_outage_vs_slot(result_outage_tables: Any, ax: Axes, eps: float | None =
         tables = {"": result_outage_tables}
     eps_seen = []
     for name, tab in tables.items():
-        if isinstance(tab, OutageReport):
+        if hasattr(tab, "per_slot") and hasattr(tab, "eps"):   # an OutageReport
             eps_seen.append(float(np.nanmax(tab.eps)) if np.any(~np.isnan(tab.eps)) else None)
             tab = tab.per_slot
         arr = np.asarray(tab, dtype=float)
@@ -388,7 +400,7 @@ def plot_power_rate_vs_slot(result: Result, ax_p: Axes, ax_r: Axes, power_unit: 
     tau = result.scenario_obj().tau_s
     time_s = np.arange(result.N) * tau
     try:
-        mask = served_mask(result.schedule, result.K)
+        mask = Schedule.from_array(result.schedule, result.K).served_mask()
     except ValueError:  # an invalid schedule: draw what was allocated
         mask = (result.power_w != 0) | (result.rate_bps_hz != 0)
     power = result.power_w

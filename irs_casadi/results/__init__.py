@@ -7,7 +7,6 @@ from irs_casadi.common import lazy_surface
 
 _NAMES = {
     "Result": "result",
-    "jsonable": "result",
     "load_result": "result",
     "versions": "result",
 }

@@ -31,12 +31,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from irs_casadi.common import atomic_write, jsonable
-from irs_casadi.system import Scenario
+from irs_casadi.common import atomic_write, jsonable, vocabulary
+from irs_casadi.system import Scenario, flight
 
-SCHEMA = "irs-casadi/result/v1"
-#: Scheme names used by the project (others are accepted: the field is free text).
-KNOWN_SCHEMES = ("ps", "oma", "ni", "cfa", "pcsi", "st")
 #: Array fields, in the order they are written; (name, dtype, shape spec).
 ARRAY_FIELDS = ("trajectory_m", "velocity_mps", "schedule", "power_w", "rate_bps_hz",
                 "phases_rad")
@@ -96,11 +93,12 @@ def _free_dict(name: str, value: Any) -> dict[str, Any]:
 
 @dataclass(eq=False)
 class Result:
-    """One run's outcome (schema ``irs-casadi/result/v1``); SI units, GU indices from 0.
+    """One run's outcome (schema ``vocabulary.RESULT_SCHEMA``); SI units, GU indices from 0.
 
     Attributes
     ----------
-    scheme : str, e.g. "ps", "oma", "ni", "cfa", "pcsi", "st".
+    scheme : str, one of ``vocabulary.SCHEMES`` ("ps", "oma", "ni", "cfa", "pcsi", "st")
+        for the project's runs (free text: other names are accepted).
     scenario : dict, every scenario parameter as ``Scenario.to_dict()`` (a ``Scenario``
         is accepted and converted).
     objective : dict with ``total_w``, ``comm_w``, ``fly_w`` (W), as reported by the run.
@@ -115,7 +113,7 @@ class Result:
     history : list of dicts, one per outer and inner iteration (see result-format.md).
     solver : dict, versions, options, statuses, total wall time (see ``solver_info``).
     settings : dict, free (formulation, gain source, ...).
-    certificate : dict or None, ``Certificate.to_dict()`` of ``evaluation.certify``.
+    certificate : dict or None, ``Certificate.to_dict()`` of ``certificate.certify``.
 
     Fields are validated at construction and again by ``save`` (so a field assigned
     later, e.g. ``result.certificate = cert.to_dict()``, is checked before it is
@@ -187,7 +185,7 @@ class Result:
                     objective: Mapping[str, float], velocity_mps: ArrayLike | None = None,
                     **kwargs: Any) -> Result:
         """Build a Result; ``velocity_mps=None`` takes the segment velocities of the
-        positions (``(t[n+1] - t[n]) / tau``, last row repeated).
+        positions (``flight.segment_velocities_mps``, last row repeated).
 
         Parameters
         ----------
@@ -200,7 +198,9 @@ class Result:
         if velocity_mps is None:
             if t.ndim != 2 or t.shape[0] < 2:
                 raise ValueError(f"trajectory_m: expected shape (N, 3), got {t.shape}")
-            v = np.diff(t, axis=0) / scenario.tau_s
+            # the shape checked first, with the message the constructor would give
+            t = _array("trajectory_m", t, (scenario.N, 3))
+            v = flight.segment_velocities_mps(scenario, t)
             velocity_mps = np.vstack([v, v[-1:]])
         return cls(scheme=scheme, scenario=scenario.to_dict(), objective=dict(objective),
                    trajectory_m=t, velocity_mps=velocity_mps, schedule=schedule,
@@ -257,13 +257,13 @@ class Result:
 
     def summary(self) -> str:
         """Readable lines: scheme, scenario size, objective (W), flight lower bound (W),
-        solver status and stop reason, certificate verdict (``irs_casadi.summary``)."""
+        solver status and stop reason, certificate verdict (``results.summary``)."""
         from .summary import summary_text
 
         return summary_text(self)
 
     def plot(self, path: str | os.PathLike[str] | None = None) -> Any:
-        """Bird's-eye view and altitude of the trajectory (``plotting.trajectory_figure``).
+        """Bird's-eye view and altitude of the trajectory (``figures.plotting.trajectory_figure``).
 
         Returns the Matplotlib Figure; with ``path`` it is also saved there (PNG, PDF...
         by the suffix).
@@ -318,7 +318,7 @@ class Result:
     def to_json_dict(self, npz_arrays: Sequence[str] = (), npz_name: str = "result.npz"
                      ) -> dict[str, Any]:
         """The JSON document; arrays named in ``npz_arrays`` become npz references."""
-        out: dict[str, Any] = {"schema": SCHEMA, "scheme": self.scheme,
+        out: dict[str, Any] = {"schema": vocabulary.RESULT_SCHEMA, "scheme": self.scheme,
                                "scenario": self.scenario,
                                "objective": jsonable(dict(self.objective))}
         for name in ARRAY_FIELDS:
@@ -395,8 +395,9 @@ class Result:
             raise ValueError("result: expected a JSON object at the top level")
         if "schema" not in doc:
             raise ValueError("schema: missing key")
-        if doc["schema"] != SCHEMA:
-            raise ValueError(f"schema: unknown schema {doc['schema']!r} (expected {SCHEMA!r})")
+        if doc["schema"] != vocabulary.RESULT_SCHEMA:
+            raise ValueError(f"schema: unknown schema {doc['schema']!r} "
+                             f"(expected {vocabulary.RESULT_SCHEMA!r})")
         required = ("scheme", "scenario", "objective", *ARRAY_FIELDS[:-1])
         for key in required:
             if key not in doc:

@@ -11,6 +11,8 @@ import html
 import math
 from typing import TYPE_CHECKING, Any
 
+from irs_casadi.common import vocabulary
+
 if TYPE_CHECKING:
     from .result import Result
 
@@ -72,7 +74,7 @@ def _rows(result: Result) -> list[tuple[str, str]]:
     if solver.get("wall_time_s") is not None:
         status += f"; {_num(solver['wall_time_s'], '.1f')} s"
     rows.append(("solver", status))
-    if solver.get("status") not in (None, "solved") and solver.get("message"):
+    if solver.get("status") not in (None, vocabulary.SOLVED) and solver.get("message"):
         rows.append(("solver message", str(solver["message"])))
     for w in solver.get("warnings") or []:
         rows.append(("warning", str(w)))
