@@ -32,7 +32,7 @@ import time
 import numpy as np
 
 from irs_casadi.certificate import binomial_test as outage_test
-from irs_casadi.certificate import evaluation
+from irs_casadi.certificate import evaluation, outage_analytic, outage_monte_carlo
 from irs_casadi.results.result import Result
 from irs_casadi.system import noma, outage
 from irs_casadi.system.scenario import Scenario
@@ -184,11 +184,10 @@ def main(argv: list[str] | None = None) -> int:
             best = min(best, time.perf_counter() - t0)
         arrays = (sc, res.trajectory_m, res.schedule, res.power_w, res.rate_bps_hz)
         t0 = time.perf_counter()
-        evaluation.outage_monte_carlo(*arrays, n_real=args.realizations,
-                                      rng=np.random.default_rng(0))
+        outage_monte_carlo(*arrays, n_real=args.realizations, rng=np.random.default_rng(0))
         t_mc = time.perf_counter() - t0
         t0 = time.perf_counter()
-        evaluation.outage_analytic(*arrays)
+        outage_analytic(*arrays)
         t_an = time.perf_counter() - t0
         rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
         entries = int(np.sum(~np.isnan(cert.analytic_outage)))

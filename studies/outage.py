@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from irs_casadi import sweep
-from irs_casadi.certificate import evaluation
+from irs_casadi.certificate import outage_monte_carlo
 from irs_casadi.figures import plotting
 from studies import _common
 
@@ -29,9 +29,9 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
         entry = _common.run_summary(rec)
         res = _common.result_of(rec)
         if res is not None:
-            rep = evaluation.outage_monte_carlo(res.scenario_obj(), res.trajectory_m,
-                                                res.schedule, res.power_w, res.rate_bps_hz,
-                                                n_real, np.random.default_rng(1))
+            rep = outage_monte_carlo(res.scenario_obj(), res.trajectory_m, res.schedule,
+                                     res.power_w, res.rate_bps_hz, n_real,
+                                     np.random.default_rng(1))
             entry.update({"per_slot": rep.per_slot, "pooled": rep.pooled,
                           "threshold_pooled": rep.threshold_pooled, "n_real": n_real,
                           "eps": float(np.nanmax(rep.eps)), "tau_s": res.scenario_obj().tau_s})

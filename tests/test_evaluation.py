@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irs_casadi.certificate import evaluation
-from irs_casadi.certificate.evaluation import (
+from irs_casadi.certificate import (
     certify,
+    montecarlo,
     objective_w,
     outage_analytic,
     outage_monte_carlo,
@@ -405,9 +405,9 @@ def test_memory_chunking_and_validation(feasible):
 
 
 def test_served_entries_roles():
-    e = evaluation.served_entries(np.array([[0, 0], [1, 2], [-1, -1], [2, 1]]), 3)
+    e = montecarlo.served_entries(np.array([[0, 0], [1, 2], [-1, -1], [2, 1]]), 3)
     got = sorted(zip(e.slot.tolist(), e.user.tolist(), e.partner.tolist(), e.role.tolist(),
                      strict=True))
     assert got == [(0, 0, 0, 0), (1, 1, 2, 1), (1, 2, 1, 2), (3, 1, 2, 2), (3, 2, 1, 1)]
     with pytest.raises(ValueError, match=r"^schedule"):
-        evaluation.served_entries(np.array([[0, -1]]), 3)
+        montecarlo.served_entries(np.array([[0, -1]]), 3)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from irs_casadi.certificate.evaluation import objective_w, outage_monte_carlo
+from irs_casadi.certificate import objective_w, outage_monte_carlo
 from irs_casadi.figures import plotting
 from irs_casadi.results.result import Result
 from irs_casadi.system import noma, outage

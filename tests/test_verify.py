@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from irs_casadi.certificate.evaluation import objective_w
+from irs_casadi.certificate import objective_w
 from irs_casadi.results.result import Result
 from irs_casadi.system import noma, outage
 from irs_casadi.system.scenario import Scenario

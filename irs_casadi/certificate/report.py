@@ -3,11 +3,11 @@
 - :class:`Check`: one line (value, limit, absolute and relative violation, verdict).
 - :class:`Certificate`: every check of a design, the objective recomputed from its
   arrays, the outage reports; ``ok``, ``failed``, ``summary()``, ``to_dict()``.
-- :class:`_Checker`: collects checks against one relative tolerance (used by
+- :class:`Checker`: collects checks against one relative tolerance (used by
   ``evaluation.certify``, which computes what is checked).
 
-Imports no optimizer module (``tests/test_architecture.py``). ``evaluation``
-re-exports these names (``from irs_casadi.evaluation import Certificate`` works).
+Imports no optimizer module (``tests/test_architecture.py``); the certificate's other
+modules import this one, never the reverse.
 """
 
 from __future__ import annotations
@@ -18,14 +18,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from irs_casadi.common import jsonable
+from irs_casadi.common import jsonable, vocabulary
 from irs_casadi.results import versions
 
 if TYPE_CHECKING:
     from .binomial_test import OutageTestResult
-    from .certify import OutageReport
-
-CERTIFICATE_SCHEMA = "irs-casadi/certificate/v1"
+    from .montecarlo import OutageReport
 
 
 @dataclass(frozen=True)
@@ -73,7 +71,7 @@ class Certificate:
     analytic_outage : array (N, K) or None, exact per-slot outage.
     n_real, seed, rel_tol : settings of the run.
     wall_time_s : time certify took (s).
-    outage_test : the Monte-Carlo outage test (``outage_test.run``), None if not run.
+    outage_test : the Monte-Carlo outage test (``binomial_test.run``), None if not run.
     """
 
     checks: tuple[Check, ...]
@@ -123,7 +121,7 @@ class Certificate:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict for ``Result.certificate``."""
         out: dict[str, Any] = {
-            "schema": CERTIFICATE_SCHEMA, "ok": self.ok, "n_real": self.n_real,
+            "schema": vocabulary.CERTIFICATE_SCHEMA, "ok": self.ok, "n_real": self.n_real,
             "seed": self.seed, "rel_tol": self.rel_tol, "wall_time_s": self.wall_time_s,
             "versions": versions(), "objective_recomputed": self.objective_recomputed,
             "checks": [c.to_dict() for c in self.checks], "failed": list(self.failed)}
@@ -149,7 +147,7 @@ def _fmt(v: float | None) -> str:
     return f"{v:.6g}"
 
 
-class _Checker:
+class Checker:
     """Collects checks with a shared relative tolerance."""
 
     def __init__(self, rel_tol: float) -> None:
