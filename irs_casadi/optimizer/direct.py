@@ -51,12 +51,13 @@ _SPEED_SMOOTHING_MPS = 1e-2
 
 
 @dataclass(frozen=True)
-class DirectSettings:
+class DirectSettings(ipopt.IpoptSettings):
     """Settings of the direct NLP (validated).
 
     Attributes
     ----------
-    ipopt_max_iter, ipopt_tol : IPOPT options.
+    ipopt_max_iter, ipopt_tol, linear_solver, hsllib : IPOPT settings
+        (``ipopt.IpoptSettings``; defaults 500 and 1e-6).
     coarse_slots : :func:`coarse_trajectory` solves the NLP at min(N, coarse_slots)
         slots (same T; about 5 x faster at N = 500 than the full grid) and resamples.
     noma_options : also give the NLP the NOMA pairs (K^2 options per slot instead of K);
@@ -64,23 +65,17 @@ class DirectSettings:
         allowed) decides the pairs on its trajectory (measured at 1 kHz: as good, 3 x
         faster).
     trust_radius_m : |t - t_start|_inf bound of the positions (m), None: the flight box.
-    linear_solver, hsllib : IPOPT linear solver.
     ipopt_extra : further IPOPT options as (name, value) pairs.
     """
 
-    ipopt_max_iter: int = 500
-    ipopt_tol: float = 1e-6
     coarse_slots: int = 100
     noma_options: bool = False
     trust_radius_m: float | None = None
-    linear_solver: str = "mumps"
-    hsllib: str | None = None
     ipopt_extra: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
-        for name, least in (("ipopt_max_iter", 1), ("coarse_slots", 3)):
-            validation.integer(name, getattr(self, name), least)
-        validation.positive("ipopt_tol", self.ipopt_tol)
+        super().__post_init__()
+        validation.integer("coarse_slots", self.coarse_slots, 3)
         validation.flag("noma_options", self.noma_options)
         r = self.trust_radius_m
         if r is not None and (isinstance(r, bool) or not isinstance(r, (int, float))
@@ -204,10 +199,7 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
     fv.set_bounds(opti, lo, hi)
     fv.set_initial(opti, scenario, traj0)
     s0 = _set_start(opti, scenario, cm, traj0, schedule, rate_bps_hz)
-    ipopt.use_ipopt(opti, ipopt.ipopt_options(
-        max_iter=settings.ipopt_max_iter, tol=settings.ipopt_tol,
-        linear_solver=settings.linear_solver, hsllib=settings.hsllib,
-        extra=dict(settings.ipopt_extra)))
+    ipopt.use_ipopt(opti, settings.options(extra=dict(settings.ipopt_extra)))
     out = ipopt.solve_opti(opti, limited=True)
     interrupt.check()
     wall = time.perf_counter() - t0

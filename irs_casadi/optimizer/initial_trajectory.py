@@ -86,7 +86,7 @@ def project_flight_constraints(scenario: Scenario, trajectory_m: np.ndarray,
     fv.set_bounds(opti, np.repeat(np.asarray(scenario.tmin)[:rows, None], scenario.N - 2, 1),
                   np.repeat(np.asarray(scenario.tmax)[:rows, None], scenario.N - 2, 1))
     fv.set_initial(opti, scenario, ref_np)
-    ipopt.use_ipopt(opti, ipopt.ipopt_options(max_iter=3000, tol=1e-9))
+    ipopt.use_ipopt(opti, ipopt.PROJECTION_SETTINGS.options())
     out = ipopt.solve_opti(opti)
     if not out.ok:
         raise RuntimeError(f"initial trajectory projection failed: {out.status}")

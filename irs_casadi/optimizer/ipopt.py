@@ -1,6 +1,9 @@
-"""One home for IPOPT: options, return statuses, a solve with the interrupt check, and an
-explicit cache of built Opti models.
+"""One home for IPOPT: settings, options, return statuses, a solve with the interrupt check,
+and an explicit cache of built Opti models.
 
+- ``IpoptSettings`` holds the IPOPT fields every optimizer settings class shares
+  (``SchedulingSettings``, ``TrajectorySettings`` and ``DirectSettings`` extend it);
+  ``PROJECTION_SETTINGS`` are those of the projection onto the flight constraints.
 - ``ipopt_options`` builds the IPOPT option dict (the warm-start set of CASADI-NOTES
   when ``warm``); ``use_ipopt`` attaches IPOPT to an Opti with the CasADi plugin options
   every model here uses.
@@ -23,7 +26,7 @@ from typing import Any
 
 import casadi as ca
 
-from irs_casadi.common import interrupt
+from irs_casadi.common import interrupt, validation
 
 #: IPOPT return statuses counted as solved.
 OK_STATUSES: frozenset[str] = frozenset({"Solve_Succeeded", "Solved_To_Acceptable_Level"})
@@ -70,6 +73,48 @@ def ipopt_options(*, max_iter: int, tol: float, print_level: int = 0,
     if extra:
         opts.update(dict(extra))
     return opts
+
+
+@dataclass(frozen=True)
+class IpoptSettings:
+    """IPOPT settings shared by the optimizer's settings classes (validated).
+
+    A settings class extends it and may change the defaults of ``ipopt_max_iter`` and
+    ``ipopt_tol``; errors start with the field name.
+
+    Attributes
+    ----------
+    ipopt_max_iter : IPOPT ``max_iter`` (integer >= 1).
+    ipopt_tol : IPOPT ``tol`` (> 0).
+    linear_solver : IPOPT linear solver ("mumps"; "ma27"/"ma57" need ``hsllib``).
+    hsllib : path of a user's HSL library, optional.
+    """
+
+    ipopt_max_iter: int = 500
+    ipopt_tol: float = 1e-6
+    linear_solver: str = "mumps"
+    hsllib: str | None = None
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "ipopt_max_iter", validation.integer("ipopt_max_iter", self.ipopt_max_iter))
+        set_(self, "ipopt_tol", validation.positive("ipopt_tol", self.ipopt_tol))
+        if not isinstance(self.linear_solver, str) or not self.linear_solver:
+            raise ValueError(f"linear_solver: expected a solver name, got {self.linear_solver!r}")
+        if self.hsllib is not None and not isinstance(self.hsllib, str):
+            raise ValueError(f"hsllib: expected None or a path, got {self.hsllib!r}")
+
+    def options(self, *, print_level: int = 0, warm: bool = False,
+                extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """The IPOPT option dict of these settings (:func:`ipopt_options`)."""
+        return ipopt_options(max_iter=self.ipopt_max_iter, tol=self.ipopt_tol,
+                             print_level=print_level, linear_solver=self.linear_solver,
+                             hsllib=self.hsllib, warm=warm, extra=extra)
+
+
+#: IPOPT settings of the least-squares projection onto the flight constraints C9-C14
+#: (``initial_trajectory.project_flight_constraints``).
+PROJECTION_SETTINGS = IpoptSettings(ipopt_max_iter=3000, ipopt_tol=1e-9)
 
 
 def use_ipopt(opti: ca.Opti, options: Mapping[str, Any], *, expand: bool = False,

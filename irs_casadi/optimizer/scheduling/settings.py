@@ -8,13 +8,15 @@ import numpy as np
 
 from irs_casadi.common import validation
 
+from ..ipopt import IpoptSettings
+
 STATUSES = ("solved", "infeasible", "rounding_failed", "solver_failure")
 ROUNDING_RULES = ("argmax",)
 METHODS = ("sca", "dual")
 
 
 @dataclass(frozen=True)
-class SchedulingSettings:
+class SchedulingSettings(IpoptSettings):
     """Settings of subproblem 1 (validated; errors start with the field name).
 
     Attributes
@@ -51,9 +53,9 @@ class SchedulingSettings:
         which keeps them smooth at s = 0 (relative rate error delta at s = 1).
     rate_margin_bps_hz : the exact power re-solve asks for R_min + margin, so C5 holds
         at the returned powers despite IPOPT's tolerances.
-    ipopt_max_iter, ipopt_tol, ipopt_print_level : IPOPT options.
-    linear_solver : IPOPT linear solver ("mumps"; "ma27"/"ma57" need ``hsllib``).
-    hsllib : path of a user's HSL library (optional).
+    ipopt_max_iter, ipopt_tol, linear_solver, hsllib : IPOPT settings
+        (``ipopt.IpoptSettings``; defaults 500 and 1e-8).
+    ipopt_print_level : IPOPT ``print_level``.
     warm_start : warm-start IPOPT (primal and lam_g) between SCA iterations.
     """
 
@@ -71,15 +73,13 @@ class SchedulingSettings:
     local_search_evals: int = 2000
     perspective_guard: float = 1e-7
     rate_margin_bps_hz: float = 1e-6
-    ipopt_max_iter: int = 500
     ipopt_tol: float = 1e-8
     ipopt_print_level: int = 0
-    linear_solver: str = "mumps"
-    hsllib: str | None = None
     warm_start: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("zeta", "eta", "tol", "perspective_guard", "ipopt_tol", "gap_tol"):
+        super().__post_init__()
+        for name in ("zeta", "eta", "tol", "perspective_guard", "gap_tol"):
             validation.positive(name, getattr(self, name))
         if not isinstance(self.rate_margin_bps_hz, (int, float)) \
                 or not 0 <= self.rate_margin_bps_hz < 1e-2:
@@ -91,8 +91,7 @@ class SchedulingSettings:
             raise ValueError(f"prune_margin: must be None or a number >= 0, got "
                              f"{self.prune_margin!r}")
         validation.integer("local_search_evals", self.local_search_evals, least=0)
-        for name in ("max_sca_iter", "ipopt_max_iter"):
-            validation.integer(name, getattr(self, name))
+        validation.integer("max_sca_iter", self.max_sca_iter)
         if isinstance(self.ipopt_print_level, bool) or self.ipopt_print_level not in range(13):
             raise ValueError(f"ipopt_print_level: must be an integer in 0..12, got "
                              f"{self.ipopt_print_level!r}")
@@ -108,8 +107,4 @@ class SchedulingSettings:
         if m is not None and (isinstance(m, bool) or not isinstance(m, (int, np.integer))
                               or m < 1):
             raise ValueError(f"max_options_per_slot: must be None or an integer >= 1, got {m!r}")
-        if not isinstance(self.linear_solver, str) or not self.linear_solver:
-            raise ValueError(f"linear_solver: expected a solver name, got {self.linear_solver!r}")
-        if self.hsllib is not None and not isinstance(self.hsllib, str):
-            raise ValueError(f"hsllib: expected a path or None, got {self.hsllib!r}")
 

@@ -23,10 +23,8 @@ MODEL_CACHE = ipopt.ModelCache(maxsize=4)
 
 def options(settings: SchedulingSettings, warm: bool) -> dict[str, Any]:
     """IPOPT options of a subproblem-1 model (``warm``: the warm-start set)."""
-    return ipopt.ipopt_options(
-        max_iter=int(settings.ipopt_max_iter), tol=float(settings.ipopt_tol),
-        print_level=int(settings.ipopt_print_level), linear_solver=settings.linear_solver,
-        hsllib=settings.hsllib, warm=warm,
+    return settings.options(
+        print_level=int(settings.ipopt_print_level), warm=warm,
         # iterates strictly inside the variable bounds: the logs stay defined
         extra={"bound_relax_factor": 0.0})
 

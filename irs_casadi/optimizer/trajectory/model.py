@@ -92,9 +92,7 @@ class SP2Model:
         if st.linear_solver == "mumps":
             extra["mumps_pivot_order"] = 2       # AMF: fastest ordering measured here
         extra.update(dict(st.ipopt_options))
-        opts = ipopt.ipopt_options(max_iter=st.ipopt_max_iter, tol=st.ipopt_tol,
-                                   linear_solver=st.linear_solver, hsllib=st.hsllib,
-                                   warm=warm, extra=extra)
+        opts = st.options(warm=warm, extra=extra)
         ipopt.use_ipopt(self.opti, opts, expand=bool(st.expand),
                         plugin={"error_on_fail": False})
         self.warm = warm

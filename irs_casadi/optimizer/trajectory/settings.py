@@ -11,6 +11,8 @@ import numpy as np
 
 from irs_casadi.common import validation
 
+from ..ipopt import IpoptSettings
+
 #: SP2 formulations (``formulations.FORMULATION_CLASSES`` implements each one).
 FORMULATIONS = ("affine", "bigm")
 STATUSES = ("solved", "solver_failure", "infeasible")
@@ -18,7 +20,7 @@ STATUSES = ("solved", "solver_failure", "infeasible")
 
 # ---------------------------------------------------------------------- settings
 @dataclass(frozen=True)
-class TrajectorySettings:
+class TrajectorySettings(IpoptSettings):
     """Settings of subproblem 2 (Algorithm 2).
 
     Attributes
@@ -74,9 +76,8 @@ class TrajectorySettings:
     comm_weight : weight of the communication power in the joint objective.
     velocity_variables : keep the velocities as variables tied to the positions by C9
         (default; False substitutes v = diff(t)/tau, which IPOPT handled badly).
-    linear_solver : IPOPT linear solver ("mumps"; "ma27"/"ma57" need ``hsllib``).
-    hsllib : path of a user's HSL library, optional.
-    ipopt_max_iter, ipopt_tol : IPOPT max_iter and tol per solve.
+    ipopt_max_iter, ipopt_tol, linear_solver, hsllib : IPOPT settings of each solve
+        (``ipopt.IpoptSettings``; defaults 300 and 1e-6).
     ipopt_options : extra IPOPT options, a mapping or (name, value) pairs (stored as a
         sorted tuple of pairs).
     """
@@ -106,26 +107,22 @@ class TrajectorySettings:
     comm_weight: float = 1.0
     expand: bool = False
     warm_start: bool = False
-    linear_solver: str = "mumps"
-    hsllib: str | None = None
     ipopt_max_iter: int = 300
-    ipopt_tol: float = 1e-6
     ipopt_options: Any = field(default=())
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         set_ = object.__setattr__
         if self.bigm_bounds not in ("box", "trust"):
             raise ValueError(f"bigm_bounds: must be 'box' or 'trust', got {self.bigm_bounds!r}")
         if self.formulation not in FORMULATIONS:
             raise ValueError(f"formulation: must be one of {FORMULATIONS}, "
                              f"got {self.formulation!r}")
-        for name in ("max_sca_iter", "ipopt_max_iter"):
-            set_(self, name, validation.integer(name, getattr(self, name)))
+        set_(self, "max_sca_iter", validation.integer("max_sca_iter", self.max_sca_iter))
         for name in ("tol", "trust_radius_m", "trust_radius_min_m", "trust_radius_max_m",
                      "rate_tol_bps_hz", "rate_penalty_w", "bigm_rho", "bigm_rho_growth",
                      "curvature_probe_m", "trust_expand", "trust_shrink",
-                     "speed_smoothing_mps", "comm_weight",
-                     "ipopt_tol"):
+                     "speed_smoothing_mps", "comm_weight"):
             set_(self, name, validation.positive(name, getattr(self, name)))
         if not self.trust_radius_min_m <= self.trust_radius_m <= self.trust_radius_max_m:
             raise ValueError(f"trust_radius_m: must lie in [trust_radius_min_m, "
@@ -165,10 +162,6 @@ class TrajectorySettings:
         for name in ("flight_majorize", "curvature", "warm_start", "velocity_variables",
                      "optimize_power"):
             set_(self, name, validation.flag(name, getattr(self, name)))
-        if not isinstance(self.linear_solver, str) or not self.linear_solver:
-            raise ValueError(f"linear_solver: expected a name, got {self.linear_solver!r}")
-        if self.hsllib is not None and not isinstance(self.hsllib, str):
-            raise ValueError(f"hsllib: expected None or a path, got {self.hsllib!r}")
         opts = self.ipopt_options
         try:
             items = opts.items() if hasattr(opts, "items") else tuple(opts)
