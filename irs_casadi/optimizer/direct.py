@@ -22,7 +22,7 @@ IPOPT), with per slot n and option o (OMA user k, or NOMA pair [k SIC, k' non-SI
   the flight power P_h(|v_h|) + G v_z of the N - 1 segments (``flight``).
 
 The solution is a relaxed (time-shared) design; its trajectory is handed to subproblem
-1, which rounds it to a binary schedule with exact powers (``timesharing`` when the
+1, which rounds it to a binary schedule with exact powers (``scheduling.timesharing`` when the
 heuristic misses). Started from a feasible design, so IPOPT starts at a feasible point.
 """
 

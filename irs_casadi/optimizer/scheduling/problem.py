@@ -69,9 +69,57 @@ class Problem:
         return (np.where(on, self.gam_a[n, c], 1.0), np.where(on, self.gam_b[n, c], 1.0))
 
 
-def stage_one_gain(g_nsic: np.ndarray, g_sic: np.ndarray) -> np.ndarray:
-    """Secondary gain of a NOMA option: the SIC stage-I min, floored at 1e-9 g_sic."""
-    return np.maximum(RateModel.effective_nsic_gain(g_nsic, g_sic), STAGE_ONE_FLOOR * g_sic)
+def stage_one_gain(g_nsic: np.ndarray, g_sic: np.ndarray,
+                   floor: float = STAGE_ONE_FLOOR) -> np.ndarray:
+    """Secondary gain of a NOMA option: the SIC stage-I min, floored at ``floor`` g_sic."""
+    return np.maximum(RateModel.effective_nsic_gain(g_nsic, g_sic), floor * g_sic)
+
+
+def normalized_gains(gains: dict[str, np.ndarray], noise_w: float, floor: float,
+                     power_w: float = 1.0) -> dict[str, np.ndarray]:
+    """Gains P f / s2 of every role, at least ``floor`` (P = ``power_w``, W).
+
+    Parameters
+    ----------
+    gains : {role: (N, K)} outage-guaranteed gains f (W/W).
+    noise_w : s2 (W).
+    floor : smallest normalized gain (keeps 1/a finite).
+    power_w : the reference power P (1: gains per watt, 1/W).
+    """
+    return {role: np.maximum(g * power_w / noise_w, floor) for role, g in gains.items()}
+
+
+def option_gains(g: dict[str, np.ndarray], opt_u1: np.ndarray, opt_u2: np.ndarray, *,
+                 oma_b_is_a: bool, stage_one_floor: float) -> tuple[np.ndarray, np.ndarray]:
+    """Primary and secondary gains (N, n_opt) of every slot and option.
+
+    Parameters
+    ----------
+    g : {"oma"[, "sic", "nsic"]} -> (N, K) normalized gains (``normalized_gains``);
+        "sic" and "nsic" only when the table has NOMA options.
+    opt_u1, opt_u2 : the options table (``option_users``: OMA options first).
+    oma_b_is_a : the secondary gain of an OMA option is its primary gain (subproblem 1:
+        1/b stays finite) instead of 0 (time sharing: no second user).
+    stage_one_floor : relative floor of the NOMA secondary gain (``stage_one_gain``).
+
+    Returns
+    -------
+    (a, b): a the gain of the SIC-or-OMA user, b the stage-I-limited gain
+    min(f_k'^nsic, f_k^sic) of the non-SIC user (PAPER-NOTES 5).
+    """
+    n_oma = int(np.count_nonzero(opt_u2 < 0))
+    N = g["oma"].shape[0]
+    a = np.empty((N, opt_u1.size))
+    b = np.empty((N, opt_u1.size)) if oma_b_is_a else np.zeros((N, opt_u1.size))
+    a[:, :n_oma] = g["oma"][:, opt_u1[:n_oma]]
+    if oma_b_is_a:
+        b[:, :n_oma] = a[:, :n_oma]
+    if opt_u1.size > n_oma:
+        k1, k2 = opt_u1[n_oma:], opt_u2[n_oma:]
+        a[:, n_oma:] = g["sic"][:, k1]
+        # stage I (PAPER-NOTES 5): the SIC user decodes k2's message with its own gain
+        b[:, n_oma:] = stage_one_gain(g["nsic"][:, k2], g["sic"][:, k1], stage_one_floor)
+    return a, b
 
 
 def check_gains(scenario: Scenario, gains: dict[str, ArrayLike],
@@ -119,24 +167,15 @@ def build_problem(scenario: Scenario, gains: dict[str, np.ndarray],
     N, K = scenario.N, scenario.K
     s2 = scenario.noise_w
     rmin = scenario.rmin
-    active = np.flatnonzero(rmin > 0)
     # floors keep 1/a and 1/b finite; a gain at the floor gives a rate ~0 (the returned
     # rates are recomputed from the raw gains and C5 re-checked, see solve_scheduling)
     floor = GAIN_FLOOR / s2
-    g_oma = np.maximum(gains["oma"] / s2, floor)
-    g_sic = np.maximum(gains["sic"] / s2, floor) if allow_noma else np.full((N, K), floor)
-    g_nsic = np.maximum(gains["nsic"] / s2, floor) if allow_noma else np.full((N, K), floor)
+    roles = ("oma", "sic", "nsic") if allow_noma else ("oma",)
+    g = normalized_gains({role: gains[role] for role in roles}, s2, floor)
+    if not allow_noma:
+        g["sic"], g["nsic"] = np.full((N, K), floor), np.full((N, K), floor)
     opt_u1, opt_u2 = option_users(rmin, allow_noma)
-    n_oma = active.size
-    gam_a = np.empty((N, opt_u1.size))
-    gam_b = np.empty((N, opt_u1.size))
-    gam_a[:, :n_oma] = g_oma[:, opt_u1[:n_oma]]
-    gam_b[:, :n_oma] = gam_a[:, :n_oma]
-    if opt_u1.size > n_oma:
-        k1, k2 = opt_u1[n_oma:], opt_u2[n_oma:]
-        gam_a[:, n_oma:] = g_sic[:, k1]
-        # stage I (PAPER-NOTES 5): the SIC user decodes k2's message with its own gain
-        gam_b[:, n_oma:] = stage_one_gain(g_nsic[:, k2], g_sic[:, k1])
-    return Problem(N, K, s2, scenario.p_peak_w, rmin, g_sic, g_nsic, g_oma,
+    gam_a, gam_b = option_gains(g, opt_u1, opt_u2, oma_b_is_a=True,
+                                stage_one_floor=STAGE_ONE_FLOOR)
+    return Problem(N, K, s2, scenario.p_peak_w, rmin, g["sic"], g["nsic"], g["oma"],
                    opt_u1, opt_u2, gam_a, gam_b)
-

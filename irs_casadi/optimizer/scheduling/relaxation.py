@@ -2,7 +2,7 @@
 
 When the dual heuristic's schedule cannot meet the targets even after ``search.repair``
 (rounding a time-sharing solution loses rate that no power restores when most slots
-run at peak power), the time-sharing relaxation of ``irs_casadi.timesharing`` decides:
+run at peak power), the time-sharing relaxation of ``timesharing`` decides:
 
 - relaxation infeasible (its certified dual bound on the common rate margin is < 0):
   "infeasible", a proof for this trajectory (the message names the weights);
