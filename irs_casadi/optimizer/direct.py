@@ -38,7 +38,7 @@ import numpy as np
 from scipy import stats
 
 from irs_casadi.common import interrupt, validation
-from irs_casadi.system import RateModel, Scenario, channel, flight, geometry
+from irs_casadi.system import RateModel, Scenario, Schedule, channel, flight, geometry
 
 from . import ipopt
 from .flight_constraints import add_flight_constraints
@@ -149,19 +149,25 @@ class DirectResult:
 
 def _start_values(scenario: Scenario, schedule: np.ndarray, rate_bps_hz: np.ndarray,
                   u1: np.ndarray, u2: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Shares and rates (n_opt, N) of a binary design."""
+    """Shares and rates (n_opt, N) of a binary design.
+
+    The options (u1, u2) are ``option_users`` of the active users; with an OMA-only
+    table the NOMA slots of the design start off.
+    """
     N = scenario.N
     s0 = np.zeros((u1.size, N))
     r1 = np.zeros((u1.size, N))
     r2 = np.zeros((u1.size, N))
-    sch = np.asarray(schedule, dtype=int)
-    for o, (a, b) in enumerate(zip(u1, u2, strict=True)):
-        second = a if b < 0 else b
-        on = (sch[:, 0] == a) & (sch[:, 1] == second)
-        s0[o, on] = 1.0
-        r1[o, on] = rate_bps_hz[on, a]
-        if b >= 0:
-            r2[o, on] = rate_bps_hz[on, b]
+    sch = Schedule.from_array(schedule, scenario.K)
+    if not np.any(u2 >= 0):
+        sch = Schedule.from_array(np.where(sch.noma_mask[:, None], -1, sch.pairs), scenario.K)
+    choice = sch.option_index(u1, u2)
+    n = np.flatnonzero(choice >= 0)
+    o = choice[n]
+    s0[o, n] = 1.0
+    r1[o, n] = rate_bps_hz[n, u1[o]]
+    nm = u2[o] >= 0
+    r2[o[nm], n[nm]] = rate_bps_hz[n[nm], u2[o[nm]]]
     return s0, r1, r2
 
 

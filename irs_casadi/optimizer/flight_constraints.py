@@ -79,7 +79,7 @@ class FlightVariables:
         """Initial values of the positions and the velocity variables from (N, 3)."""
         if self.velocity_variables is not None:
             opti.set_initial(self.velocity_variables,
-                             np.diff(trajectory_m, axis=0).T / scenario.tau_s)
+                             flight.segment_velocities_mps(scenario, trajectory_m).T)
         opti.set_initial(self.x, self.interior(trajectory_m))
 
     def trajectory(self, scenario: Scenario, x_value: Any) -> np.ndarray:

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from irs_casadi.system import Scenario
+from irs_casadi.system import Scenario, flight
 
 from . import ipopt
 from .flight_constraints import add_flight_constraints, flight_violation, is_flyable
@@ -118,7 +118,7 @@ def initial_trajectory(scenario: Scenario, altitude_m: float = 100.0,
         straight[:, 2] = fixed_altitude_m
     for lam in np.linspace(1.0, 0.0, 11):
         cand = straight + lam * (poly - straight)
-        speed = np.linalg.norm(np.diff(cand, axis=0), axis=1) / scenario.tau_s
+        speed = np.linalg.norm(flight.segment_velocities_mps(scenario, cand), axis=1)
         if np.max(speed) <= 0.9 * scenario.vmax_mps:
             poly = cand
             break
