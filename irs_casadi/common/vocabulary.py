@@ -10,6 +10,8 @@ SOLVED = "solved"
 INFEASIBLE = "infeasible"
 NO_FEASIBLE_DESIGN = "no_feasible_design"
 SOLVER_FAILURE = "solver_failure"
+#: subproblem 1: the relaxation meets the targets, its binary rounding does not
+ROUNDING_FAILED = "rounding_failed"
 #: a sweep run that raised (bad input found late, a crash): its reason is printed
 ERROR = "error"
 RUN_STATUSES = (SOLVED, INFEASIBLE, NO_FEASIBLE_DESIGN, SOLVER_FAILURE)

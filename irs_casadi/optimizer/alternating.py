@@ -12,7 +12,8 @@ never increases between accepted iterations.
 Stopping rules are composable (``RelativeChange(1e-3) | MaxIterations(10) |
 TimeBudget(60)``, module ``stopping``); the first one that fires stops the loop and
 names itself. The initial trajectories and the projection onto C9-C14 are in
-``initial_trajectory``; both are re-exported here.
+``initial_trajectory``; the recovery from rejected steps and the exact-gain polish in
+``recovery``.
 
 Where communication binds (issue 9; ``AlternatingSettings`` documents each switch):
 
@@ -48,10 +49,12 @@ from typing import Any
 import numpy as np
 
 from irs_casadi.common import interrupt, validation
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario, flight
 
-from . import direct, feasibility, gains, restoration
+from . import direct, feasibility, recovery, restoration
 from .direct import DirectSettings
+from .gains import GainProvider
 from .initial_trajectory import (
     initial_trajectory,
     polyline_trajectory,
@@ -70,7 +73,7 @@ from .stopping import (
     default_stopping,
     relative_tol,
 )
-from .trajectory import TrajectorySettings, solve_trajectory
+from .trajectory import TrajectoryResult, TrajectorySettings, solve_trajectory
 
 # the stopping rules and the initial trajectories live in their own modules; they stay
 # importable from here
@@ -187,7 +190,7 @@ def _no_design(scenario: Scenario, traj: np.ndarray, sp1: SchedulingResult,
                               history, status, message, stop, time.perf_counter() - t_start)
 
 
-def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
+def alternate(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: GainProvider,
               init_trajectory_m: np.ndarray, settings: AlternatingSettings | None = None,
               progress: Callable[[dict[str, Any]], None] | None = None) -> AlternatingOutcome:
     """Run Algorithm 3 from an initial trajectory: phase 1 if needed, then phase 2.
@@ -195,7 +198,7 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
     Parameters
     ----------
     scenario : the (scheme-adjusted) scenario.
-    sp2_provider : gain provider for subproblem 2 (``irs_casadi.gains``).
+    sp2_provider : gain provider for subproblem 2 (``optimizer.gains``).
     sp1_provider : gain provider whose ``gain_table`` feeds subproblem 1 (exact gains).
     init_trajectory_m : array (N, 3), a flyable initial trajectory (m).
     settings : AlternatingSettings.
@@ -205,27 +208,58 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
     t_start = time.perf_counter()
     history: list[dict[str, Any]] = []
     traj = np.asarray(init_trajectory_m, dtype=float)
+    start = _initial_design(scenario, sp2_provider, sp1_provider, traj, settings, history,
+                            progress, t_start)
+    if isinstance(start, AlternatingOutcome):
+        return start
+    traj, sp1 = start
+    obj = _objective(scenario, traj, sp1)
+    state = _Phase2(traj, sp1, obj, [obj["total_w"]], 0, [], t_start)
+    stop_reason = "trajectory fixed by the scheme"
+    if settings.optimize_trajectory:
+        # a step the exact check does not confirm ends the surrogate phase (the exact-gain
+        # polish takes over); on exact gains one retry with a smaller trust region
+        worse = 0 if recovery.polish_applies(sp2_provider, settings, state.obj, "") else 1
+        stop_reason = _phase2(scenario, sp2_provider, sp1_provider, settings, settings.stopping,
+                              state, history, progress, "", max_worse=worse)
+        if recovery.polish_applies(sp2_provider, settings, state.obj, stop_reason):
+            rule = RelativeChange(relative_tol(settings.stopping)) \
+                | MaxIterations(settings.polish_iterations)
+            state.objectives = [state.obj["total_w"]]
+            polish = _phase2(scenario, sp1_provider, sp1_provider, settings, rule, state,
+                             history, progress, "exact", max_worse=1)
+            stop_reason = f"{stop_reason}; exact-gain polish: {polish}"
+    return AlternatingOutcome(state.traj, state.sp1, state.obj, history, vocab.SOLVED, "",
+                              stop_reason, time.perf_counter() - t_start, state.warnings)
 
+
+def _initial_design(scenario: Scenario, sp2_provider: GainProvider,
+                    sp1_provider: GainProvider, traj: np.ndarray,
+                    settings: AlternatingSettings, history: list[dict[str, Any]],
+                    progress: Callable[[dict[str, Any]], None] | None, t_start: float
+                    ) -> tuple[np.ndarray, SchedulingResult] | AlternatingOutcome:
+    """Iteration 0: subproblem 1 on the initial trajectory, then the direct start and
+    phase 1 where needed; the start of phase 2, or the outcome when there is none."""
     sp1 = solve_scheduling(scenario, sp1_provider.gain_table(traj), settings.scheduling)
     interrupt.check()
     entry = _sp1_entry(0, sp1, t_start)
     entry["stage"] = "initial"
-    if sp1.status == "solved":
+    if sp1.status == vocab.SOLVED:
         entry["objective"] = _objective(scenario, traj, sp1)
-    entry["accepted"] = sp1.status == "solved"
+    entry["accepted"] = sp1.status == vocab.SOLVED
     _record(history, entry, progress)
-    if sp1.status == "infeasible" and settings.optimize_trajectory:
+    if sp1.status == vocab.INFEASIBLE and settings.optimize_trajectory:
         # a proof for this trajectory only: first try one for every trajectory (cheap)
         proof = feasibility.rate_bound_proof(scenario)
         if proof is not None:
-            return _no_design(scenario, traj, sp1, history, "infeasible", str(proof),
+            return _no_design(scenario, traj, sp1, history, vocab.INFEASIBLE, str(proof),
                               "infeasible for every trajectory", t_start)
     if settings.optimize_trajectory and settings.direct is not None and (
-            sp1.status != "solved"
+            sp1.status != vocab.SOLVED
             or sp1.comm_power_w >= settings.direct_comm_fraction * scenario.p_peak_w):
         traj, sp1 = _direct_start(scenario, sp1_provider, traj, sp1, settings, history,
                                   progress)
-    if sp1.status not in ("solved", "solver_failure") and settings.optimize_trajectory \
+    if sp1.status not in (vocab.SOLVED, vocab.SOLVER_FAILURE) and settings.optimize_trajectory \
             and settings.phase1 is not None:
         rest = restoration.restore(scenario, sp2_provider, sp1_provider, traj,
                                    settings.scheduling.allow_noma, settings.trajectory,
@@ -233,48 +267,31 @@ def alternate(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
         if not rest.ok:
             proof = feasibility.rate_bound_proof(scenario)
             if proof is not None:
-                return _no_design(scenario, traj, sp1, history, "infeasible", str(proof),
+                return _no_design(scenario, traj, sp1, history, vocab.INFEASIBLE, str(proof),
                                   "phase 1: infeasible for every trajectory", t_start)
-            return _no_design(scenario, rest.trajectory_m, sp1, history, "no_feasible_design",
+            return _no_design(scenario, rest.trajectory_m, sp1, history, vocab.NO_FEASIBLE_DESIGN,
                               f"{rest.message}; no proof of infeasibility for every "
                               f"trajectory applies", "phase 1 found no design", t_start)
         traj = rest.trajectory_m
         sp1 = solve_scheduling(scenario, sp1_provider.gain_table(traj), settings.scheduling)
         interrupt.check()
         entry = _sp1_entry(0, sp1, t_start)
-        entry.update({"stage": "phase 1 result", "accepted": sp1.status == "solved"})
-        if sp1.status == "solved":
+        entry.update({"stage": "phase 1 result", "accepted": sp1.status == vocab.SOLVED})
+        if sp1.status == vocab.SOLVED:
             entry["objective"] = _objective(scenario, traj, sp1)
         _record(history, entry, progress)
-    if sp1.status != "solved":
-        if sp1.status == "infeasible" and not settings.optimize_trajectory:
-            status, msg = "infeasible", f"on the scheme's fixed trajectory: {sp1.message}"
-        elif sp1.status in ("infeasible", "rounding_failed"):
-            status = "no_feasible_design"
-            msg = (f"no feasible design found (subproblem 1 on the trajectory reached; not a "
-                   f"proof for every trajectory): {sp1.message}")
-        else:
-            status, msg = sp1.status, sp1.message
-        return _no_design(scenario, traj, sp1, history, status, msg, "subproblem 1 failed",
-                          t_start)
-    obj = _objective(scenario, traj, sp1)
-    state = _Phase2(traj, sp1, obj, [obj["total_w"]], 0, [], t_start)
-    stop_reason = "trajectory fixed by the scheme"
-    if settings.optimize_trajectory:
-        # a step the exact check does not confirm ends the surrogate phase (the exact-gain
-        # polish takes over); on exact gains one retry with a smaller trust region
-        worse = 0 if _polish_applies(sp2_provider, settings, state, "") else 1
-        stop_reason = _phase2(scenario, sp2_provider, sp1_provider, settings, settings.stopping,
-                              state, history, progress, "", max_worse=worse)
-        if _polish_applies(sp2_provider, settings, state, stop_reason):
-            rule = RelativeChange(relative_tol(settings.stopping)) \
-                | MaxIterations(settings.polish_iterations)
-            state.objectives = [state.obj["total_w"]]
-            polish = _phase2(scenario, sp1_provider, sp1_provider, settings, rule, state,
-                             history, progress, "exact", max_worse=1)
-            stop_reason = f"{stop_reason}; exact-gain polish: {polish}"
-    return AlternatingOutcome(state.traj, state.sp1, state.obj, history, "solved", "",
-                              stop_reason, time.perf_counter() - t_start, state.warnings)
+    if sp1.status == vocab.SOLVED:
+        return traj, sp1
+    if sp1.status == vocab.INFEASIBLE and not settings.optimize_trajectory:
+        status, msg = vocab.INFEASIBLE, f"on the scheme's fixed trajectory: {sp1.message}"
+    elif sp1.status in (vocab.INFEASIBLE, vocab.ROUNDING_FAILED):
+        status = vocab.NO_FEASIBLE_DESIGN
+        msg = (f"no feasible design found (subproblem 1 on the trajectory reached; not a "
+               f"proof for every trajectory): {sp1.message}")
+    else:
+        status, msg = sp1.status, sp1.message
+    return _no_design(scenario, traj, sp1, history, status, msg, "subproblem 1 failed",
+                      t_start)
 
 
 def _phase1_progress(history: list[dict[str, Any]],
@@ -296,7 +313,7 @@ def _record(history: list[dict[str, Any]], entry: dict[str, Any],
         progress(entry)
 
 
-def _direct_start(scenario: Scenario, sp1_provider: Any, traj: np.ndarray,
+def _direct_start(scenario: Scenario, sp1_provider: GainProvider, traj: np.ndarray,
                   sp1: SchedulingResult, settings: AlternatingSettings,
                   history: list[dict[str, Any]],
                   progress: Callable[[dict[str, Any]], None] | None
@@ -313,12 +330,12 @@ def _direct_start(scenario: Scenario, sp1_provider: Any, traj: np.ndarray,
     def coarse_sp1(sc: Scenario, tr: np.ndarray) -> Any:
         g = sp1_provider.gain_table(tr)
         res = solve_scheduling(sc, g, settings.scheduling)
-        if res.status == "solved":
+        if res.status == vocab.SOLVED:
             return res
         # no design yet: start the NLP at the relaxation's rounding of largest margin
         # (its status says whether it meets R_min; the NLP only needs the point)
         rd = timesharing.binary_design(sc, g, settings.scheduling.allow_noma)[1]
-        return dataclasses.replace(res, status="solved", schedule=rd.schedule,
+        return dataclasses.replace(res, status=vocab.SOLVED, schedule=rd.schedule,
                                    rate_bps_hz=rd.rate_bps_hz)
 
     entry: dict[str, Any] = {"iteration": 0, "stage": "direct start", "accepted": False}
@@ -327,12 +344,12 @@ def _direct_start(scenario: Scenario, sp1_provider: Any, traj: np.ndarray,
         out, fine = direct.coarse_trajectory(scenario, traj, coarse_sp1, noma, alt, margin,
                                              settings.direct, project)
     except RuntimeError as exc:           # a projection failed: keep the start
-        entry["direct"] = {"status": "solver_failure", "message": str(exc)}
+        entry["direct"] = {"status": vocab.SOLVER_FAILURE, "message": str(exc)}
         _record(history, entry, progress)
         return traj, sp1
     interrupt.check()
     cand = solve_scheduling(scenario, sp1_provider.gain_table(fine), settings.scheduling,
-                            warm=sp1 if sp1.status == "solved" else None)
+                            warm=sp1 if sp1.status == vocab.SOLVED else None)
     interrupt.check()
     entry.update(_sp1_entry(0, cand, t0))
     entry["direct"] = {"status": out.status, "message": out.message,
@@ -341,9 +358,9 @@ def _direct_start(scenario: Scenario, sp1_provider: Any, traj: np.ndarray,
                        "slots": int(out.trajectory_m.shape[0]), "rate_margin_bps_hz": margin,
                        "wall_time_s": out.wall_time_s}
     better = False
-    if cand.status == "solved":
+    if cand.status == vocab.SOLVED:
         entry["objective"] = _objective(scenario, fine, cand)
-        better = sp1.status != "solved" or (entry["objective"]["total_w"]
+        better = sp1.status != vocab.SOLVED or (entry["objective"]["total_w"]
                                             < _objective(scenario, traj, sp1)["total_w"])
     entry["accepted"] = better
     entry["wall_time_s"] = time.perf_counter() - t0
@@ -364,16 +381,7 @@ class _Phase2:
     t_start: float
 
 
-def _polish_applies(sp2_provider: Any, settings: AlternatingSettings, state: _Phase2,
-                    stop_reason: str) -> bool:
-    if not settings.polish or settings.polish_iterations == 0:
-        return False
-    if not isinstance(sp2_provider, gains.SurrogateGains) or stop_reason.startswith("time"):
-        return False
-    return state.obj["comm_w"] >= settings.polish_comm_share * state.obj["total_w"]
-
-
-def _phase2(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
+def _phase2(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: GainProvider,
             settings: AlternatingSettings, stopping: StoppingRule, state: _Phase2,
             history: list[dict[str, Any]],
             progress: Callable[[dict[str, Any]], None] | None, tag: str,
@@ -381,89 +389,89 @@ def _phase2(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
     """Phase 2 (power minimization) from ``state``, with recovery; returns the stop reason.
 
     A rejected step is recorded in the history with its cause and the recovery taken
-    (rate margin or trust radius of the retry).
+    (rate margin or trust radius of the retry, ``recovery.Recovery``).
     """
-    base_radius = settings.trajectory.trust_radius_m
-    radius, margin, rejections, worse = base_radius, 0.0, 0, 0
-    first_failure: tuple[int, str] | None = None
+    rec = recovery.Recovery(settings.trajectory.trust_radius_m)
     while True:
         reason = stopping.reason(state.objectives, time.perf_counter() - state.t_start)
         if reason is not None:
             return reason
         state.it += 1
-        t_iter = time.perf_counter()
-        traj_settings = dataclasses.replace(settings.trajectory, trust_radius_m=radius)
-        target = restoration.with_rate_margin(scenario, margin) if margin > 0 else scenario
-        sp2 = solve_trajectory(target, state.sp1.schedule, state.sp1.power_w, sp2_provider,
-                               state.traj, traj_settings)
-        interrupt.check()
-        entry: dict[str, Any] = {"iteration": state.it, "sp2": _sp2_summary(sp2)}
-        if tag:
-            entry["sp2_gain"] = tag
-        if margin > 0 or radius != base_radius:
-            entry["recovery"] = {"rate_margin_bps_hz": margin, "trust_radius_m": radius}
-        new_traj = np.asarray(sp2.trajectory_m, dtype=float)
-        cause = ""
-        if sp2.status != "solved":          # never use a failed solve's trajectory
-            cause = f"subproblem 2 {sp2.status}"
-            first_failure = first_failure or (state.it, sp2.message)
-        else:
-            new_sp1 = solve_scheduling(scenario, sp1_provider.gain_table(new_traj),
-                                       settings.scheduling, warm=state.sp1)
-            interrupt.check()
-            entry["sp1"] = _sp1_entry(state.it, new_sp1, t_iter)["sp1"]
-            if new_sp1.status != "solved":
-                cause = f"subproblem 1 {new_sp1.status} on the new trajectory"
-            else:
-                new_obj = _objective(scenario, new_traj, new_sp1)
-                entry["objective"] = new_obj
-                if new_obj["total_w"] > state.obj["total_w"]:
-                    cause = "no decrease in the outer objective"
-        entry["wall_time_s"] = time.perf_counter() - t_iter
-        entry["accepted"] = not cause
+        step = _step(scenario, sp2_provider, sp1_provider, settings, state, rec, tag)
+        entry, cause, sp2 = step.entry, step.cause, step.sp2
         if not cause:
-            history.append(entry)
-            if progress:
-                progress(entry)
-            state.traj, state.sp1, state.obj = new_traj, new_sp1, new_obj
-            state.objectives.append(new_obj["total_w"])
-            radius, rejections, worse = base_radius, 0, 0     # the margin stays: near
-            first_failure = None
-            continue                                            # the edge it keeps binding
+            _record(history, entry, progress)
+            state.traj, state.sp1, state.obj = step.trajectory_m, step.sp1, step.objective_w
+            state.objectives.append(step.objective_w["total_w"])
+            rec.accept()
+            continue
         # ---- rejected: record it, then recover or stop
-        rejections += 1
-        no_design = cause.startswith("subproblem 1") and "solver_failure" not in cause
-        if no_design:    # one slot's rate first, doubled up to K slots' (the cover)
-            g = sp1_provider.gain_table(state.traj)
-            cover = restoration.rounding_cover_bps_hz(scenario, g)
-            margin = min(max(2.0 * margin, restoration.slot_rate_bps_hz(scenario, g)), cover)
-        else:
-            radius *= settings.recovery_shrink
-            worse += cause.startswith("no decrease")
-        entry["rejection"] = {"cause": cause, "retry_rate_margin_bps_hz": margin,
-                              "retry_trust_radius_m": radius}
-        history.append(entry)
-        if progress:
-            progress(entry)
-        stop = ""
-        if worse > max_worse:    # (retries) did not decrease: a local minimum
-            stop = cause + (" (after a retry with a smaller trust region)" if max_worse else "")
-        elif not settings.recovery or rejections > settings.max_rejections:
-            stop = cause if not settings.recovery else f"{cause} ({rejections} rejections in a row)"
-        elif radius < settings.trajectory.trust_radius_min_m:
-            stop = f"{cause}; the trust region collapsed ({radius:.3g} m)"
+        entry["rejection"] = rec.reject(scenario, cause,
+                                        lambda: sp1_provider.gain_table(state.traj),
+                                        settings.recovery_shrink)
+        _record(history, entry, progress)
+        stop = rec.stop_reason(cause, settings, max_worse)
         if stop and cause.startswith("subproblem 2"):
             # keep the best accepted iterate (at worst iteration 0: SP1 on the flyable
             # initial trajectory, a design of its own) and say why the loop stopped; the
             # certificate decides whether it is written (issue 10, large N)
-            which = ("the initial design (iteration 0, subproblem 1 on the initial "
-                     "trajectory)" if len(state.objectives) == 1 else "the best accepted iterate")
-            it0, msg0 = first_failure or (state.it, sp2.message)
-            state.warnings.append(f"subproblem 2 {sp2.status} at outer iteration {it0}: "
-                                  f"{msg0}; {which} is returned ({rejections} rejections "
-                                  f"in a row, each retried with a smaller trust region)")
+            state.warnings.append(rec.failure_warning(state.it, sp2.status, sp2.message,
+                                                      len(state.objectives) == 1))
         if stop:
             return stop
+
+
+@dataclass
+class _Step:
+    """One outer iteration of phase 2 (internal): its history entry, why it is rejected
+    ("" when accepted), the subproblem-2 result and the new iterate (None where not
+    reached)."""
+
+    entry: dict[str, Any]
+    cause: str
+    sp2: TrajectoryResult
+    trajectory_m: np.ndarray
+    sp1: SchedulingResult | None
+    objective_w: dict[str, float] | None
+
+
+def _step(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: GainProvider,
+          settings: AlternatingSettings, state: _Phase2, rec: recovery.Recovery,
+          tag: str) -> _Step:
+    """One outer iteration: subproblem 2, then subproblem 1 on its trajectory."""
+    t_iter = time.perf_counter()
+    traj_settings = dataclasses.replace(settings.trajectory, trust_radius_m=rec.radius_m)
+    margin = rec.margin_bps_hz
+    target = restoration.with_rate_margin(scenario, margin) if margin > 0 else scenario
+    sp2 = solve_trajectory(target, state.sp1.schedule, state.sp1.power_w, sp2_provider,
+                           state.traj, traj_settings)
+    interrupt.check()
+    entry: dict[str, Any] = {"iteration": state.it, "sp2": _sp2_summary(sp2)}
+    if tag:
+        entry["sp2_gain"] = tag
+    retry = rec.retry_entry()
+    if retry is not None:
+        entry["recovery"] = retry
+    new_traj = np.asarray(sp2.trajectory_m, dtype=float)
+    cause, new_sp1, new_obj = "", None, None
+    if sp2.status != vocab.SOLVED:          # never use a failed solve's trajectory
+        cause = f"subproblem 2 {sp2.status}"
+        rec.sp2_failed(state.it, sp2.message)
+    else:
+        new_sp1 = solve_scheduling(scenario, sp1_provider.gain_table(new_traj),
+                                   settings.scheduling, warm=state.sp1)
+        interrupt.check()
+        entry["sp1"] = _sp1_entry(state.it, new_sp1, t_iter)["sp1"]
+        if new_sp1.status != vocab.SOLVED:
+            cause = f"subproblem 1 {new_sp1.status} on the new trajectory"
+        else:
+            new_obj = _objective(scenario, new_traj, new_sp1)
+            entry["objective"] = new_obj
+            if new_obj["total_w"] > state.obj["total_w"]:
+                cause = "no decrease in the outer objective"
+    entry["wall_time_s"] = time.perf_counter() - t_iter
+    entry["accepted"] = not cause
+    return _Step(entry, cause, sp2, new_traj, new_sp1, new_obj)
 
 
 def _sp1_entry(iteration: int, sp1: SchedulingResult, t0: float) -> dict[str, Any]:
@@ -481,7 +489,7 @@ def _sp1_entry(iteration: int, sp1: SchedulingResult, t0: float) -> dict[str, An
     }
 
 
-def _sp2_summary(sp2: Any) -> dict[str, Any]:
+def _sp2_summary(sp2: TrajectoryResult) -> dict[str, Any]:
     return {
         "status": sp2.status, "fly_power_w": getattr(sp2, "fly_power_w", None),
         "sca_iterations": len(getattr(sp2, "history", []) or []),
