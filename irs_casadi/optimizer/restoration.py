@@ -31,7 +31,7 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +40,9 @@ from irs_casadi.system import RateModel, Scenario
 
 from .scheduling import timesharing
 from .trajectory import TrajectorySettings, solve_trajectory
+
+if TYPE_CHECKING:
+    from .gains import GainProvider
 
 
 @dataclass(frozen=True)
@@ -129,7 +132,7 @@ def _entry(it: int, ts: timesharing.TimeSharing, rd: timesharing.Rounded,
             "wall_time_s": time.perf_counter() - t0}
 
 
-def restore(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
+def restore(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: GainProvider,
             init_trajectory_m: np.ndarray, allow_noma: bool = True,
             trajectory_settings: TrajectorySettings | None = None,
             settings: RestorationSettings | None = None,

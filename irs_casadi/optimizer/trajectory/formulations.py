@@ -22,7 +22,7 @@ log), and a ``penalty`` added to the objective. The SCA loop talks to it through
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -32,6 +32,9 @@ from irs_casadi.system import Scenario
 
 from .settings import FORMULATIONS, TrajectorySettings
 from .terms import Terms
+
+if TYPE_CHECKING:
+    from ..gains import GainProvider
 
 _FRACTIONAL_TOL = 1e-6    # an indicator a is fractional when min(a, 1 - a) > this
 
@@ -52,8 +55,9 @@ class GainModel:
     uses_gradients: ClassVar[bool] = False
 
     def __init__(self, opti: ca.Opti, scenario: Scenario, terms: Terms,
-                 groups: dict[str, np.ndarray], provider: Any, settings: TrajectorySettings,
-                 positions: ca.MX, box_m: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+                 groups: dict[str, np.ndarray], provider: GainProvider,
+                 settings: TrajectorySettings, positions: ca.MX,
+                 box_m: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.opti, self.scenario, self.terms, self.groups = opti, scenario, terms, groups
         self.settings = settings
         self.u_til: ca.MX = ca.MX(1, 0)
@@ -93,8 +97,9 @@ class AffineGainModel(GainModel):
     uses_gradients = True
 
     def __init__(self, opti: ca.Opti, scenario: Scenario, terms: Terms,
-                 groups: dict[str, np.ndarray], provider: Any, settings: TrajectorySettings,
-                 positions: ca.MX, box_m: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+                 groups: dict[str, np.ndarray], provider: GainProvider,
+                 settings: TrajectorySettings, positions: ca.MX,
+                 box_m: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         super().__init__(opti, scenario, terms, groups, provider, settings, positions, box_m)
         n_ev = terms.n_ev
         self.g_lin = opti.parameter(3, n_ev)
@@ -121,7 +126,7 @@ class AffineGainModel(GainModel):
         opti.set_value(self.kappa, kap[None, :])
 
 
-def provider_gradients(provider: Any, terms: Terms, groups: dict[str, np.ndarray],
+def provider_gradients(provider: GainProvider, terms: Terms, groups: dict[str, np.ndarray],
                        traj: np.ndarray, u: np.ndarray) -> np.ndarray:
     """du/dt (E, 3) from the provider's affine model at ``traj``; refreshes ``u`` (E,)
     in place with the values that came with it."""
@@ -134,7 +139,8 @@ def provider_gradients(provider: Any, terms: Terms, groups: dict[str, np.ndarray
 
 
 def probe_curvature(scenario: Scenario, terms: Terms, groups: dict[str, np.ndarray],
-                    provider: Any, traj: np.ndarray, u: np.ndarray, h_m: float) -> np.ndarray:
+                    provider: GainProvider, traj: np.ndarray, u: np.ndarray,
+                    h_m: float) -> np.ndarray:
     """Initial curvature estimate (E,) of u per m^2: the second difference
     (u(t + h r) + u(t - h r) - 2 u(t)) / h^2 along the user-to-UAV direction r, floored
     at 0 (for u ~ d^alpha the radial direction is the most curved one)."""
@@ -181,8 +187,9 @@ class BigMGainModel(GainModel):
     name = "bigm"
 
     def __init__(self, opti: ca.Opti, scenario: Scenario, terms: Terms,
-                 groups: dict[str, np.ndarray], provider: Any, settings: TrajectorySettings,
-                 positions: ca.MX, box_m: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+                 groups: dict[str, np.ndarray], provider: GainProvider,
+                 settings: TrajectorySettings, positions: ca.MX,
+                 box_m: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         super().__init__(opti, scenario, terms, groups, provider, settings, positions, box_m)
         self.parts: list[dict[str, Any]] = []
         self.rho_par = opti.parameter()

@@ -9,7 +9,7 @@ with an elastic shortfall, as MX matrix expressions over all slots; solved by IP
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -23,6 +23,9 @@ from .majorizer import FlightPowerModel
 from .rates import RateRows
 from .settings import TrajectorySettings
 from .terms import Eval, Terms, selection
+
+if TYPE_CHECKING:
+    from ..gains import GainProvider
 
 
 class SP2Model:
@@ -38,7 +41,7 @@ class SP2Model:
     """
 
     def __init__(self, scenario: Scenario, terms: Terms, groups: dict[str, np.ndarray],
-                 provider: Any, settings: TrajectorySettings,
+                 provider: GainProvider, settings: TrajectorySettings,
                  bigm_box_m: tuple[np.ndarray, np.ndarray] | None = None,
                  p_unit_w: float = 1.0, joint: bool = False) -> None:
         self.scenario, self.terms, self.settings = scenario, terms, settings

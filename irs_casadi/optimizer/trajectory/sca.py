@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -26,6 +26,9 @@ from .formulations import FORMULATION_CLASSES, probe_curvature, provider_gradien
 from .model import SP2Model
 from .settings import TrajectoryResult, TrajectorySettings
 from .terms import Eval, Terms, build_terms, check_inputs, evaluate, rates_table
+
+if TYPE_CHECKING:
+    from ..gains import GainProvider
 
 
 def _acceptable(cur: Eval, ev: Eval, elastic: bool, rtol: float, cw: float) -> bool:
@@ -57,7 +60,7 @@ class _Problem:
     scenario: Scenario
     terms: Terms
     groups: dict[str, np.ndarray]
-    provider: Any
+    provider: GainProvider
     settings: TrajectorySettings
     joint: bool
     cw: float                  # weight of the communication power in the objective
@@ -232,7 +235,7 @@ class _Loop:
 
 
 def _prepare(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike,
-             provider: Any, init_trajectory_m: ArrayLike,
+             provider: GainProvider, init_trajectory_m: ArrayLike,
              settings: TrajectorySettings) -> tuple[_Problem, np.ndarray, np.ndarray, Eval]:
     """Validate the inputs; returns the problem, the powers (N, K), the trajectory (N, 3)
     and the true values there."""
@@ -268,7 +271,7 @@ def _prepare(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike,
 
 
 def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike,
-                     provider: Any, init_trajectory_m: ArrayLike,
+                     provider: GainProvider, init_trajectory_m: ArrayLike,
                      settings: TrajectorySettings | None = None) -> TrajectoryResult:
     """Subproblem 2: trajectory for a fixed schedule (and fixed or joint powers).
 

@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
 from irs_casadi.system import Scenario, Schedule, flight, noma
+
+if TYPE_CHECKING:
+    from ..gains import GainProvider
 
 
 @dataclass
@@ -67,7 +70,7 @@ class Terms:
                 out[role] = idx
         return out
 
-    def inv_gains(self, provider: Any, groups: dict[str, np.ndarray],
+    def inv_gains(self, provider: GainProvider, groups: dict[str, np.ndarray],
                   trajectory_m: np.ndarray) -> np.ndarray:
         """The provider's u = 1/f (E,) of every evaluation at a trajectory (N, 3)."""
         u = np.empty(self.n_ev)
@@ -175,7 +178,7 @@ class Eval:
 
 
 def evaluate(scenario: Scenario, terms: Terms, groups: dict[str, np.ndarray],
-             provider: Any, traj: np.ndarray, pv: np.ndarray) -> Eval:
+             provider: GainProvider, traj: np.ndarray, pv: np.ndarray) -> Eval:
     """True rates (``noma.RateModel`` at the provider's gains), C5 shortfall, flight and
     communication power at a trajectory (N, 3) and pair powers (P,) (W)."""
     u = terms.inv_gains(provider, groups, traj)
