@@ -38,6 +38,7 @@ import numpy as np
 from scipy import stats
 
 from irs_casadi.common import interrupt, validation
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import RateModel, Scenario, Schedule, channel, flight, geometry
 
 from . import ipopt
@@ -211,10 +212,10 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
     wall = time.perf_counter() - t0
     sol = out.sol if out.ok else out.last     # an iteration limit still gives a point
     if sol is None:
-        return DirectResult("solver_failure", traj0, float("nan"), float("nan"), s0, u1, u2,
+        return DirectResult(vocab.SOLVER_FAILURE, traj0, float("nan"), float("nan"), s0, u1, u2,
                             out.iterations, wall, f"IPOPT: {out.status}")
     traj = fv.trajectory(scenario, sol.value(fv.x))
-    return DirectResult("solved" if out.ok else "solver_failure", traj,
+    return DirectResult(vocab.SOLVED if out.ok else vocab.SOLVER_FAILURE, traj,
                         float(sol.value(fly + comm)), float(sol.value(comm)),
                         np.asarray(sol.value(cm.S)).reshape(u1.size, N), u1, u2,
                         out.iterations, wall, f"IPOPT: {out.status}")
@@ -249,7 +250,8 @@ def _comm_model(opti: ca.Opti, scenario: Scenario, T: Any, u1: np.ndarray, u2: n
     inv: dict[tuple[int, str], Any] = {}
 
     def inv_gain(k: int, role: str) -> Any:
-        key = (k, "sic" if role == "oma" and scenario.eps_oma == scenario.eps_sic else role)
+        same = role == vocab.ROLE_OMA and scenario.eps_oma == scenario.eps_sic
+        key = (k, vocab.ROLE_SIC if same else role)
         if key not in inv:
             inv[key] = s2 / gain_expr(scenario, T, k, key[1])
         return inv[key]
@@ -269,12 +271,12 @@ def _comm_model(opti: ca.Opti, scenario: Scenario, T: Any, u1: np.ndarray, u2: n
     for o in range(n_opt):
         k = int(u1[o])
         if not noma[o]:
-            a_inv = inv_gain(k, "oma")
+            a_inv = inv_gain(k, vocab.ROLE_OMA)
             p = RateModel.slot_total_power(R1[o, :], 0.0, a_inv, 0.0)
         else:
             kp = int(u2[o])
-            a_inv = inv_gain(k, "sic")
-            opti.subject_to(W[j, :] >= inv_gain(kp, "nsic"))
+            a_inv = inv_gain(k, vocab.ROLE_SIC)
+            opti.subject_to(W[j, :] >= inv_gain(kp, vocab.ROLE_NSIC))
             opti.subject_to(W[j, :] >= a_inv)
             opti.subject_to(opti.bounded(0.0, R2[j, :], r_hi))
             p = RateModel.slot_total_power(R1[o, :], R2[j, :], a_inv, W[j, :] - a_inv)
@@ -310,11 +312,11 @@ def _set_start(opti: ca.Opti, scenario: Scenario, cm: _CommModel, traj0: np.ndar
     for o in range(u1.size):
         off = s0[o] <= 0
         cap1 = rates.peak_capacity_bps_hz(scenario.noise_w / _inv_value(
-            scenario, traj0, int(u1[o]), "oma" if not noma[o] else "sic"), p_peak)
+            scenario, traj0, int(u1[o]), vocab.ROLE_OMA if not noma[o] else vocab.ROLE_SIC), p_peak)
         r10[o, off] = 0.5 * cap1[off]
         if noma[o]:
             cap2 = rates.peak_capacity_bps_hz(
-                scenario.noise_w / _inv_value(scenario, traj0, int(u2[o]), "nsic"), p_peak)
+                scenario.noise_w / _inv_value(scenario, traj0, int(u2[o]), vocab.ROLE_NSIC), p_peak)
             r10[o, off] = 0.25 * cap1[off]
             r20[o, off] = 0.25 * cap2[off]
     opti.set_initial(cm.S, s0)
@@ -324,8 +326,8 @@ def _set_start(opti: ca.Opti, scenario: Scenario, cm: _CommModel, traj0: np.ndar
         g0 = {}
         for jj, o in enumerate(np.flatnonzero(noma)):
             k, kp = int(u1[o]), int(u2[o])
-            g0[jj] = np.maximum(_inv_value(scenario, traj0, kp, "nsic"),
-                                _inv_value(scenario, traj0, k, "sic"))
+            g0[jj] = np.maximum(_inv_value(scenario, traj0, kp, vocab.ROLE_NSIC),
+                                _inv_value(scenario, traj0, k, vocab.ROLE_SIC))
         opti.set_initial(cm.W, np.vstack([g0[jj] for jj in range(len(g0))]))
     return s0
 
@@ -377,7 +379,7 @@ def coarse_trajectory(scenario: Scenario, init_trajectory_m: np.ndarray,
     if project is not None and nc != scenario.N:
         start = project(coarse, start)
     res = sp1(coarse, start)
-    if res.status == "solved":
+    if res.status == vocab.SOLVED:
         schedule, rates = res.schedule, res.rate_bps_hz
     else:
         schedule, rates = np.full((nc, 2), -1), np.zeros((nc, scenario.K))

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from irs_casadi.common import InfeasibleError
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario
 
 #: relative slack before a proof is claimed (a trajectory at exactly the limit is feasible)
@@ -143,7 +144,7 @@ def gain_upper_bounds(scenario: Scenario) -> dict[str, np.ndarray]:
     N, K = scenario.N, scenario.K
     beta0 = scenario.beta0
     ar_lo, ar_hi = distance_bounds_m(scenario, scenario.irs)
-    out = {r: np.zeros((N, K)) for r in ("sic", "nsic", "oma")}
+    out = {r: np.zeros((N, K)) for r in (vocab.ROLE_SIC, vocab.ROLE_NSIC, vocab.ROLE_OMA)}
     kmin, kmax = scenario.kappa_min, scenario.kappa_max
     for k in range(K):
         u = scenario.users[k]
@@ -159,9 +160,9 @@ def gain_upper_bounds(scenario: Scenario) -> dict[str, np.ndarray]:
             a_d = np.sqrt(pl_lo)
             a_r = np.sqrt(beta0**2 / cas_lo) if scenario.use_irs else 0.0 * a_d
             M = scenario.M if scenario.use_irs else 0
-            out["sic"][:, k] = out["oma"][:, k] = (a_d + M * a_r) ** 2
+            out[vocab.ROLE_SIC][:, k] = out[vocab.ROLE_OMA][:, k] = (a_d + M * a_r) ** 2
             nsic_amp = a_d if scenario.nsic_mean == "worst" else a_d + a_r
-            out["nsic"][:, k] = nsic_amp**2 if scenario.use_irs else (a_d + M * a_r) ** 2
+            out[vocab.ROLE_NSIC][:, k] = nsic_amp**2 if scenario.use_irs else (a_d + M * a_r) ** 2
             continue
         a_dl = np.sqrt(pl_lo * kmax / (1.0 + kmax))      # kappa / (1 + kappa) increasing
         v_hi = pl_lo / (1.0 + kmin)
@@ -171,8 +172,9 @@ def gain_upper_bounds(scenario: Scenario) -> dict[str, np.ndarray]:
             mf = scenario.M if scenario.irs_variance == "m" else scenario.M**2
             v_hi = v_hi + mf * beta0**2 / ((1.0 + scenario.kappa_rg) * cas_lo)
             v_lo = v_lo + mf * beta0**2 / ((1.0 + scenario.kappa_rg) * cas_hi)
-            means = {"sic": a_dl + scenario.M * a_rl, "oma": a_dl + scenario.M * a_rl,
-                     "nsic": a_dl if scenario.nsic_mean == "worst" else a_dl + a_rl}
+            means = {vocab.ROLE_SIC: a_dl + scenario.M * a_rl,
+                     vocab.ROLE_OMA: a_dl + scenario.M * a_rl,
+                     vocab.ROLE_NSIC: a_dl if scenario.nsic_mean == "worst" else a_dl + a_rl}
         else:
             means = {r: a_dl for r in out}
         for role, m in means.items():

@@ -31,13 +31,14 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.surrogate import ReluNetwork, stack_inputs
 from irs_casadi.system import Scenario, outage
 
 #: Roles of subproblem 1's gain table.
-TABLE_ROLES = ("sic", "nsic", "oma")
+TABLE_ROLES = (vocab.ROLE_SIC, vocab.ROLE_NSIC, vocab.ROLE_OMA)
 #: Roles a provider may be asked for.
-ROLES = ("sic", "nsic", "oma", "pcsi")
+ROLES = (vocab.ROLE_SIC, vocab.ROLE_NSIC, vocab.ROLE_OMA, vocab.ROLE_PCSI)
 
 
 @runtime_checkable
@@ -133,8 +134,8 @@ class _TableMixin:
         uu = np.tile(np.arange(k), n)
         out: dict[str, np.ndarray] = {}
         for role in TABLE_ROLES:
-            if role == "oma" and self._same_as_sic("oma"):
-                out[role] = out["sic"].copy()
+            if role == vocab.ROLE_OMA and self._same_as_sic(vocab.ROLE_OMA):
+                out[role] = out[vocab.ROLE_SIC].copy()
                 continue
             out[role] = self.gain(tt, uu, role).reshape(n, k)
         return out
@@ -195,7 +196,7 @@ class ExactGains(_AnalyticGains):
         super().__init__(scenario, step_m)
 
     def _same_as_sic(self, role: str) -> bool:
-        return role == "oma" and self.scenario.eps_oma == self.scenario.eps_sic
+        return role == vocab.ROLE_OMA and self.scenario.eps_oma == self.scenario.eps_sic
 
     def _gain_at(self, t: np.ndarray, user_m: np.ndarray, role: str) -> np.ndarray:
         return outage.guaranteed_gain(self.scenario, t, user_m, role)
@@ -218,13 +219,13 @@ class PerfectCsiGains(_AnalyticGains):
     ``scenario.nsic_mean``. Gradient by central differences of the analytic gain.
     """
 
-    name = "pcsi"
+    name = vocab.ROLE_PCSI
 
     def __init__(self, scenario: Scenario, step_m: float = 1e-3) -> None:
         super().__init__(scenario, step_m)
 
     def _same_as_sic(self, role: str) -> bool:
-        return role == "oma"
+        return role == vocab.ROLE_OMA
 
     def _gain_at(self, t: np.ndarray, user_m: np.ndarray, role: str) -> np.ndarray:
         return outage.perfect_csi_gain(self.scenario, t, user_m, role)
@@ -310,7 +311,8 @@ class SurrogateGains(_TableMixin):
                              f"(have {sorted(self._nets)})") from None
 
     def _same_as_sic(self, role: str) -> bool:
-        return self._nets.get("oma") is not None and self._nets.get("oma") is self._nets.get("sic")
+        oma = self._nets.get(vocab.ROLE_OMA)
+        return oma is not None and oma is self._nets.get(vocab.ROLE_SIC)
 
     def _inputs(self, t_m: ArrayLike, users: ArrayLike) -> np.ndarray:
         t = _positions(t_m)

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario
 
 from . import gains, restoration
@@ -116,7 +117,7 @@ class Recovery:
 
 def no_design(cause: str) -> bool:
     """True for a rejection because subproblem 1 found no design on the new trajectory."""
-    return cause.startswith("subproblem 1") and "solver_failure" not in cause
+    return cause.startswith("subproblem 1") and vocab.SOLVER_FAILURE not in cause
 
 
 def polish_applies(sp2_provider: gains.GainProvider, settings: AlternatingSettings,

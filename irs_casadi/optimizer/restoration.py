@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from irs_casadi.common import interrupt, validation
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import RateModel, Scenario
 
 from .scheduling import timesharing
@@ -102,7 +103,7 @@ def slot_rate_bps_hz(scenario: Scenario, gains: dict[str, Any]) -> float:
     The peak rate is the median over slots of the best user's log2(1 + P_peak f / s2)
     at the OMA gains (which bound every option's rate of one user).
     """
-    g = np.asarray(gains["oma"], dtype=float)
+    g = np.asarray(gains[vocab.ROLE_OMA], dtype=float)
     act = np.flatnonzero(scenario.rmin > 0)
     if act.size == 0:
         return 0.0

@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import RateModel, Scenario, Schedule
 
 from . import solver
@@ -99,11 +100,11 @@ def allocated_rates_bps_hz(scenario: Scenario, gains: dict[str, ArrayLike],
     oma, nom = s.oma_mask, s.noma_mask
     out = np.zeros((N, K))
     if np.any(oma):
-        f = np.asarray(gains["oma"], dtype=float)
+        f = np.asarray(gains[vocab.ROLE_OMA], dtype=float)
         out[n[oma], k1[oma]] = rm.direct_bps_hz(p[n[oma], k1[oma]], f[n[oma], k1[oma]])
     if np.any(nom):
-        fs = np.asarray(gains["sic"], dtype=float)
-        fn = np.asarray(gains["nsic"], dtype=float)
+        fs = np.asarray(gains[vocab.ROLE_SIC], dtype=float)
+        fn = np.asarray(gains[vocab.ROLE_NSIC], dtype=float)
         a, b = n[nom], k1[nom]
         c = k2[nom]
         g = rm.effective_nsic_gain(fn[a, c], fs[a, b])
@@ -151,7 +152,7 @@ def solve_schedule_power(prob: Problem, sched: Schedule, settings: SchedulingSet
         ub1 = np.where(idle, 0.0, UNIT_RATES.peak_capacity_bps_hz(a, xp))
         ub2 = np.where(nom, UNIT_RATES.peak_capacity_bps_hz(b, xp), 0.0)
     zeros = np.zeros((N, K))
-    empty = PowerSolution("infeasible", "", sch, zeros, zeros.copy(), float("nan"))
+    empty = PowerSolution(vocab.INFEASIBLE, "", sch, zeros, zeros.copy(), float("nan"))
     # exact screening by the fixed-schedule dual (IPOPT cannot be relied on to prove
     # infeasibility: it tends to stall in restoration instead)
     if lam0 is None:
@@ -188,7 +189,7 @@ def solve_schedule_power(prob: Problem, sched: Schedule, settings: SchedulingSet
         empty.ipopt_iter = out.iterations
         return empty
     if not out.ok:
-        return PowerSolution("solver_failure", f"IPOPT: {out.status} (power re-solve)", sch,
+        return PowerSolution(vocab.SOLVER_FAILURE, f"IPOPT: {out.status} (power re-solve)", sch,
                              zeros, zeros.copy(), float("nan"), out.iterations)
     r1 = np.clip(np.asarray(out.sol.value(model.r1)).reshape(N), 0.0, ub1)
     r2 = np.clip(np.asarray(out.sol.value(model.r2)).reshape(N), 0.0, ub2)
@@ -203,9 +204,9 @@ def solve_schedule_power(prob: Problem, sched: Schedule, settings: SchedulingSet
     bad = violation(prob, power, rates)
     comm = float(power.sum(axis=1).mean())
     if bad:
-        return PowerSolution("solver_failure", f"power re-solve ({out.status}): {bad}", sch,
+        return PowerSolution(vocab.SOLVER_FAILURE, f"power re-solve ({out.status}): {bad}", sch,
                              power, rates, comm, out.iterations)
-    return PowerSolution("solved", out.status, sch, power, rates, comm, out.iterations,
+    return PowerSolution(vocab.SOLVED, out.status, sch, power, rates, comm, out.iterations,
                          value * p_unit_w)
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import RateModel, Scenario, Schedule
 
 GAIN_FLOOR = 1e-30          # W/W; far below any physical gain of the scenarios
@@ -108,17 +109,18 @@ def option_gains(g: dict[str, np.ndarray], opt_u1: np.ndarray, opt_u2: np.ndarra
     min(f_k'^nsic, f_k^sic) of the non-SIC user (PAPER-NOTES 5).
     """
     n_oma = int(np.count_nonzero(opt_u2 < 0))
-    N = g["oma"].shape[0]
+    N = g[vocab.ROLE_OMA].shape[0]
     a = np.empty((N, opt_u1.size))
     b = np.empty((N, opt_u1.size)) if oma_b_is_a else np.zeros((N, opt_u1.size))
-    a[:, :n_oma] = g["oma"][:, opt_u1[:n_oma]]
+    a[:, :n_oma] = g[vocab.ROLE_OMA][:, opt_u1[:n_oma]]
     if oma_b_is_a:
         b[:, :n_oma] = a[:, :n_oma]
     if opt_u1.size > n_oma:
         k1, k2 = opt_u1[n_oma:], opt_u2[n_oma:]
-        a[:, n_oma:] = g["sic"][:, k1]
+        a[:, n_oma:] = g[vocab.ROLE_SIC][:, k1]
         # stage I (PAPER-NOTES 5): the SIC user decodes k2's message with its own gain
-        b[:, n_oma:] = stage_one_gain(g["nsic"][:, k2], g["sic"][:, k1], stage_one_floor)
+        b[:, n_oma:] = stage_one_gain(g[vocab.ROLE_NSIC][:, k2], g[vocab.ROLE_SIC][:, k1],
+                                      stage_one_floor)
     return a, b
 
 
@@ -127,7 +129,7 @@ def check_gains(scenario: Scenario, gains: dict[str, ArrayLike],
     """Validated gain tables {role: (N, K)} (``ValueError("gains: ...")`` otherwise)."""
     if not isinstance(gains, dict):
         raise ValueError(f"gains: expected a dict of (N, K) arrays, got {type(gains).__name__}")
-    need = ("sic", "nsic", "oma") if allow_noma else ("oma",)
+    need = (vocab.ROLE_SIC, vocab.ROLE_NSIC, vocab.ROLE_OMA) if allow_noma else (vocab.ROLE_OMA,)
     out = {}
     for role in need:
         if role not in gains:
@@ -170,12 +172,12 @@ def build_problem(scenario: Scenario, gains: dict[str, np.ndarray],
     # floors keep 1/a and 1/b finite; a gain at the floor gives a rate ~0 (the returned
     # rates are recomputed from the raw gains and C5 re-checked, see solve_scheduling)
     floor = GAIN_FLOOR / s2
-    roles = ("oma", "sic", "nsic") if allow_noma else ("oma",)
+    roles = (vocab.ROLE_OMA, vocab.ROLE_SIC, vocab.ROLE_NSIC) if allow_noma else (vocab.ROLE_OMA,)
     g = normalized_gains({role: gains[role] for role in roles}, s2, floor)
     if not allow_noma:
-        g["sic"], g["nsic"] = np.full((N, K), floor), np.full((N, K), floor)
+        g[vocab.ROLE_SIC], g[vocab.ROLE_NSIC] = np.full((N, K), floor), np.full((N, K), floor)
     opt_u1, opt_u2 = option_users(rmin, allow_noma)
     gam_a, gam_b = option_gains(g, opt_u1, opt_u2, oma_b_is_a=True,
                                 stage_one_floor=STAGE_ONE_FLOOR)
-    return Problem(N, K, s2, scenario.p_peak_w, rmin, g["sic"], g["nsic"], g["oma"],
-                   opt_u1, opt_u2, gam_a, gam_b)
+    return Problem(N, K, s2, scenario.p_peak_w, rmin, g[vocab.ROLE_SIC], g[vocab.ROLE_NSIC],
+                   g[vocab.ROLE_OMA], opt_u1, opt_u2, gam_a, gam_b)

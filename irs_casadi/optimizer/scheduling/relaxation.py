@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario, Schedule
 
 from . import timesharing
@@ -28,7 +29,7 @@ from .problem import Problem
 from .settings import SchedulingSettings
 
 #: status of a trajectory whose relaxation is feasible but whose rounding is not
-ROUNDING_FAILED = "rounding_failed"
+ROUNDING_FAILED = vocab.ROUNDING_FAILED
 
 
 def relaxation_design(scenario: Scenario, gains: dict[str, Any], prob: Problem,
@@ -46,8 +47,8 @@ def relaxation_design(scenario: Scenario, gains: dict[str, Any], prob: Problem,
     timings["relaxation_margin_bps_hz"] = float(ts.margin_bps_hz)
     zeros = np.zeros((prob.N, prob.K))
     none = np.full((prob.N, 2), -1)
-    if rd.status == "infeasible":
-        return PowerSolution("infeasible", f"the time-sharing relaxation is infeasible on "
+    if rd.status == vocab.INFEASIBLE:
+        return PowerSolution(vocab.INFEASIBLE, f"the time-sharing relaxation is infeasible on "
                              f"this trajectory (a proof for it): {ts.proof_message()}",
                              none, zeros, zeros.copy(), float("nan"))
     if rd.status != "ok":
@@ -56,9 +57,9 @@ def relaxation_design(scenario: Scenario, gains: dict[str, Any], prob: Problem,
     ps = solve_schedule_power(prob, Schedule.from_array(rd.schedule, prob.K), settings,
                               p_unit_w, lam0=lam0)
     timings["relaxation_power_s"] = time.perf_counter() - t
-    if ps.status != "solved":
+    if ps.status != vocab.SOLVED:
         # powers at most P_peak meet every target (checked), so the convex re-solve
         # should succeed: a failure here is the solver's
-        ps.status = "solver_failure"
+        ps.status = vocab.SOLVER_FAILURE
         ps.message = f"time-sharing rounding ({rd.message}): power re-solve: {ps.message}"
     return ps

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from irs_casadi.common import vocabulary as vocab
+
 from .power import PowerSolution
 
 
@@ -74,6 +76,6 @@ def empty_result(N: int, K: int, status: str, message: str, **extra: Any) -> Sch
     """All slots idle, zero powers (comm power 0 when solved, NaN otherwise)."""
     z = np.zeros((N, K))
     nan = float("nan")
-    comm = 0.0 if status == "solved" else nan
+    comm = 0.0 if status == vocab.SOLVED else nan
     return SchedulingResult(np.full((N, 2), -1, dtype=int), z, z.copy(), comm, comm,
-                            0.0 if status == "solved" else nan, status, message, **extra)
+                            0.0 if status == vocab.SOLVED else nan, status, message, **extra)

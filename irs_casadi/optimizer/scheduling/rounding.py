@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from irs_casadi.common import vocabulary as vocab
+
 from .dual import DualSolution
 from .power import PowerSolution, solve_schedule_power
 from .problem import Problem
@@ -48,10 +50,10 @@ def round_argmax(prob: Problem, run: ScaRun, dual: DualSolution,
         if choice is None:
             continue
         ps = solve_schedule_power(prob, prob.schedule(choice), settings, p_unit, lam0=lam_m)
-        if ps.status == "solved":
+        if ps.status == vocab.SOLVED:
             break
     if ps is None:
         z = np.zeros((prob.N, prob.K))
-        ps = PowerSolution("infeasible", "rounding and repair found no feasible schedule",
+        ps = PowerSolution(vocab.INFEASIBLE, "rounding and repair found no feasible schedule",
                            np.full((prob.N, 2), -1), z, z.copy(), float("nan"))
     return ps

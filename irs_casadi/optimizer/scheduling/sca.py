@@ -20,6 +20,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Schedule
 
 from . import solver
@@ -219,7 +220,7 @@ def run_sca(prob: Problem, init: PowerSolution, dual: DualSolution,
         opti.set_initial(model.y2, y2[nidx])
     use_warm = settings.warm_start and warm_duals is not None and warm_duals[0] == key
     opti.set_initial(opti.lam_g, warm_duals[1] if use_warm else 0.0)
-    run = ScaRun("solved", "", [], s0, col_slot, col_opt, float("nan"))
+    run = ScaRun(vocab.SOLVED, "", [], s0, col_slot, col_opt, float("nan"))
     # Algorithm 1 starts from the initial objective value (binary start: no penalty)
     prev = settings.eta * init.comm_power_w / p_unit
     t_sca = time.perf_counter()
@@ -233,8 +234,8 @@ def run_sca(prob: Problem, init: PowerSolution, dual: DualSolution,
                  "wall_time_s": time.perf_counter() - ti}
         run.history.append(entry)
         if not out.ok:
-            run.status = ("infeasible" if out.status in solver.INFEASIBLE_STATUSES
-                          else "solver_failure")
+            run.status = (vocab.INFEASIBLE if out.status in solver.INFEASIBLE_STATUSES
+                          else vocab.SOLVER_FAILURE)
             run.message = f"IPOPT: {out.status} in SCA iteration {it}"
             break
         sol = out.sol

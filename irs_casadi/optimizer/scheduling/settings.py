@@ -7,10 +7,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from irs_casadi.common import validation
+from irs_casadi.common import vocabulary as vocab
 
 from ..ipopt import IpoptSettings
 
-STATUSES = ("solved", "infeasible", "rounding_failed", "solver_failure")
+STATUSES = (vocab.SOLVED, vocab.INFEASIBLE, vocab.ROUNDING_FAILED, vocab.SOLVER_FAILURE)
 ROUNDING_RULES = ("argmax",)
 METHODS = ("sca", "dual")
 

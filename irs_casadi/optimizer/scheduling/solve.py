@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario, Schedule
 
 from .dual import DualSolution, dual_heuristic
@@ -72,9 +73,9 @@ def solve_power(scenario: Scenario, gains: dict[str, ArrayLike], schedule: Array
         p_unit = prob.p_peak_w
     ps = solve_schedule_power(prob, sched, settings, _clamp_unit(p_unit, prob))
     wall = time.perf_counter() - t0
-    if ps.status != "solved":
+    if ps.status != vocab.SOLVED:
         return empty_result(scenario.N, scenario.K, ps.status, ps.message, wall_time_s=wall)
-    return result_from_power(ps, "solved", "fixed schedule", ps.comm_power_w, wall_time_s=wall,
+    return result_from_power(ps, vocab.SOLVED, "fixed schedule", ps.comm_power_w, wall_time_s=wall,
                              source="fixed")
 
 
@@ -85,7 +86,7 @@ def verified(scenario: Scenario, gains: dict[str, np.ndarray], prob: Problem,
         res.rate_bps_hz = allocated_rates_bps_hz(scenario, gains, res.schedule, res.power_w)
     bad = violation(prob, res.power_w, res.rate_bps_hz)
     if bad:
-        res.status = "solver_failure"
+        res.status = vocab.SOLVER_FAILURE
         res.message = f"{bad} at the returned allocation ({res.message})"
     return res
 
@@ -106,7 +107,7 @@ def improve(prob: Problem, ps: PowerSolution, src: str, dual: DualSolution,
         return ps, src
     cand = solve_schedule_power(prob, prob.schedule(choice), settings, p_unit,
                                 lam0=dual.lam * dual.p_unit_w / p_unit)
-    if cand.status == "solved" and cand.comm_power_w < ps.comm_power_w:
+    if cand.status == vocab.SOLVED and cand.comm_power_w < ps.comm_power_w:
         return cand, f"{src}+local search ({moves} moves)"
     return ps, src
 
@@ -179,20 +180,20 @@ def solve_scheduling(scenario: Scenario, gains: dict[str, ArrayLike],
     N, K = prob.N, prob.K
 
     def done(res: SchedulingResult) -> SchedulingResult:
-        if res.status == "solved":
+        if res.status == vocab.SOLVED:
             res = verified(scenario, g, prob, res)
         res.wall_time_s = time.perf_counter() - t_start
         res.timings_s = timings
         return res
 
     if not np.any(prob.rmin > 0):
-        return done(empty_result(N, K, "solved", "every R_min is 0: all slots idle",
+        return done(empty_result(N, K, vocab.SOLVED, "every R_min is 0: all slots idle",
                                  lower_bound_w=0.0, source="trivial"))
     t = time.perf_counter()
     msg = infeasibility(prob)
     timings["checks_s"] = time.perf_counter() - t
     if msg:
-        return done(empty_result(N, K, "infeasible", msg))
+        return done(empty_result(N, K, vocab.INFEASIBLE, msg))
     # ---- Lagrangian time-sharing heuristic
     t = time.perf_counter()
     dual = dual_heuristic(prob, _warm_prices(warm, K))
@@ -200,16 +201,16 @@ def solve_scheduling(scenario: Scenario, gains: dict[str, ArrayLike],
     if dual.saturated:
         msg = infeasibility(prob, [dual.lam])
         if msg:
-            return done(empty_result(N, K, "infeasible", msg))
+            return done(empty_result(N, K, vocab.INFEASIBLE, msg))
     h = _heuristic(prob, dual, settings, timings)
     common: dict[str, Any] = {"lower_bound_w": h.lower_w, "prices_w": dual.lam * dual.p_unit_w,
                               "heuristic_comm_power_w": h.ps.comm_power_w}
-    if h.ps.status != "solved":
+    if h.ps.status != vocab.SOLVED:
         # the heuristic's schedule misses C5 (peak power binds): the time-sharing
         # relaxation decides; its rounding starts the SCA (relaxation.py)
         ps_t = relaxation_design(scenario, g, prob, settings, h.p_unit,
                                  dual.lam * dual.p_unit_w / h.p_unit, timings)
-        if ps_t.status != "solved":
+        if ps_t.status != vocab.SOLVED:
             return done(empty_result(N, K, ps_t.status, f"heuristic schedule: "
                                      f"{h.ps.message}; {ps_t.message}", **common))
         h.ps = ps_t
@@ -217,7 +218,7 @@ def solve_scheduling(scenario: Scenario, gains: dict[str, ArrayLike],
     if settings.method == "dual":
         ps, src = improve(prob, h.ps, "heuristic", dual, settings, h.p_unit, h.lower_w, timings)
         gap = (ps.comm_power_w - h.lower_w) / ps.comm_power_w
-        return done(result_from_power(ps, "solved", f"{src}; dual gap {gap:.2e}", h.relaxed_w,
+        return done(result_from_power(ps, vocab.SOLVED, f"{src}; dual gap {gap:.2e}", h.relaxed_w,
                                       source=src, **common))
     return done(_sca_stage(prob, h, settings, warm, timings, common))
 
@@ -229,21 +230,21 @@ def _sca_stage(prob: Problem, h: _Heuristic, settings: SchedulingSettings,
     warm_duals = warm.sca_duals if warm is not None else None
     run = run_sca(prob, h.ps, h.dual, settings, h.p_unit, timings, warm_duals)
     common = {**common, "history": run.history, "sca_duals": run.duals}
-    if run.status != "solved":
+    if run.status != vocab.SOLVED:
         return result_from_power(
-            h.ps, "solver_failure",
+            h.ps, vocab.SOLVER_FAILURE,
             f"{run.message}; the arrays hold the dual heuristic's feasible allocation",
             h.relaxed_w, source="heuristic", **common)
     relaxed_w = run.relaxed_comm * h.p_unit
     t = time.perf_counter()
     ps_r = round_argmax(prob, run, h.dual, settings, h.p_unit)
     timings["rounding_s"] = time.perf_counter() - t
-    if ps_r.status == "solver_failure":
+    if ps_r.status == vocab.SOLVER_FAILURE:
         return result_from_power(
-            h.ps, "solver_failure",
+            h.ps, vocab.SOLVER_FAILURE,
             f"rounded schedule: {ps_r.message}; the arrays hold the dual heuristic's "
             f"feasible allocation", relaxed_w, source="heuristic", **common)
-    if ps_r.status == "solved" and ps_r.comm_power_w <= h.ps.comm_power_w:
+    if ps_r.status == vocab.SOLVED and ps_r.comm_power_w <= h.ps.comm_power_w:
         ps, src = ps_r, "sca"
     else:
         ps, src = h.ps, "heuristic"
@@ -251,4 +252,4 @@ def _sca_stage(prob: Problem, h: _Heuristic, settings: SchedulingSettings,
     gap = (ps.comm_power_w - h.lower_w) / ps.comm_power_w
     msg = (f"SCA {len(run.history)} iterations ({run.history[-1]['ipopt_status']}); "
            f"returned: {src} schedule; dual gap {gap:.2e}")
-    return result_from_power(ps, "solved", msg, relaxed_w, source=src, **common)
+    return result_from_power(ps, vocab.SOLVED, msg, relaxed_w, source=src, **common)

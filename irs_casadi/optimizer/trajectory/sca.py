@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario, flight
 
 from ..flight_constraints import flight_violation, is_flyable
@@ -86,7 +87,7 @@ class _Loop:
     a_model: Any = None
     fails: int = 0
     first_kappa: bool = True
-    status: str = "solved"
+    status: str = vocab.SOLVED
     message: str = ""
     bigm_last: dict[str, Any] | None = None       # report of the last big-M solve
     bigm_returned: dict[str, Any] | None = None   # ... of the solve that gave the result
@@ -108,7 +109,7 @@ class _Loop:
                 break
         else:
             stop = "iteration limit"
-        if self.status == "solved":
+        if self.status == vocab.SOLVED:
             self.message = f"{stop} after {len(self.history)} SCA iterations"
 
     def _model(self, box: tuple[np.ndarray, np.ndarray] | None) -> SP2Model:
@@ -172,7 +173,7 @@ class _Loop:
                 # tolerance (an acceptable-level solution): no step remains, the
                 # current iterate stands. A stall of the SCA, not a failure.
                 return f"no flyable step in SCA iteration {it} (IPOPT {out['ipopt_status']})"
-            self.status = "solver_failure"
+            self.status = vocab.SOLVER_FAILURE
             self.message = (f"IPOPT failed in SCA iteration {it}: {out['ipopt_status']} "
                             "(best accepted iterate returned)")
             return "solver failure"
@@ -311,8 +312,8 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
     else:
         loop.message = "N = 2: the trajectory is fixed by its endpoints"
     traj, cur, status, message = loop.traj, loop.cur, loop.status, loop.message
-    if status == "solved" and cur.shortfall > settings.rate_tol_bps_hz:
-        status = "infeasible"
+    if status == vocab.SOLVED and cur.shortfall > settings.rate_tol_bps_hz:
+        status = vocab.INFEASIBLE
         message = (f"C5 shortfall {cur.shortfall:.3g} bit/s/Hz remains at the provider's "
                    f"values ({message})")
     v = flight.segment_velocities_mps(scenario, traj)

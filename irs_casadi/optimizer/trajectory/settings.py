@@ -10,12 +10,13 @@ from typing import Any
 import numpy as np
 
 from irs_casadi.common import validation
+from irs_casadi.common import vocabulary as vocab
 
 from ..ipopt import IpoptSettings
 
 #: SP2 formulations (``formulations.FORMULATION_CLASSES`` implements each one).
-FORMULATIONS = ("affine", "bigm")
-STATUSES = ("solved", "solver_failure", "infeasible")
+FORMULATIONS = vocab.FORMULATIONS
+STATUSES = (vocab.SOLVED, vocab.SOLVER_FAILURE, vocab.INFEASIBLE)
 
 
 # ---------------------------------------------------------------------- settings

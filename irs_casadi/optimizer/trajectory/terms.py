@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario, Schedule, flight, noma
 
 if TYPE_CHECKING:
@@ -64,7 +65,7 @@ class Terms:
     def role_groups(self) -> dict[str, np.ndarray]:
         """Evaluation indices per role (only roles that occur)."""
         out = {}
-        for role in ("sic", "nsic", "oma"):
+        for role in (vocab.ROLE_SIC, vocab.ROLE_NSIC, vocab.ROLE_OMA):
             idx = np.flatnonzero(self.ev_role == role)
             if idx.size:
                 out[role] = idx
@@ -118,7 +119,7 @@ def build_terms(schedule: Schedule, power_w: np.ndarray, include_zero: bool) -> 
         for user in {int(s0[slot]), int(s1[slot])}:
             pairs[(int(slot), user)] = len(pairs)
     d_ev, d_user, d_pair = [], [], []
-    for role, mask in (("oma", oma), ("sic", nomas)):
+    for role, mask in ((vocab.ROLE_OMA, oma), (vocab.ROLE_SIC, nomas)):
         for slot in n_idx[mask]:
             user = s0[slot]
             if include_zero or power_w[slot, user] > 0:
@@ -129,8 +130,8 @@ def build_terms(schedule: Schedule, power_w: np.ndarray, include_zero: bool) -> 
     for slot in n_idx[nomas]:
         k_sic, k_ns = s0[slot], s1[slot]
         if include_zero or power_w[slot, k_ns] > 0:
-            i_n.append(ev_index(slot, k_ns, "nsic"))
-            i_s.append(ev_index(slot, k_sic, "sic"))
+            i_n.append(ev_index(slot, k_ns, vocab.ROLE_NSIC))
+            i_s.append(ev_index(slot, k_sic, vocab.ROLE_SIC))
             i_user.append(k_ns)
             i_pair.append(pairs[(int(slot), int(k_ns))])
             i_spair.append(pairs[(int(slot), int(k_sic))])

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy import optimize, sparse
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario
 
 from ..problem import UNIT_RATES
@@ -68,7 +69,7 @@ def round_binary(scenario: Scenario, ts: TimeSharing,
     N = opt.N
     act = opt.active
     if act.size == 0 or opt.u1.size == 0 or ts.col_slot.size == 0:
-        return _rounded_fail(scenario, ts, "infeasible" if ts.infeasible else "ok",
+        return _rounded_fail(scenario, ts, vocab.INFEASIBLE if ts.infeasible else "ok",
                              ts.proof_message() if ts.infeasible else "nothing to serve", 0)
     used = ts.share > 1e-9
     slot_opt_share = np.zeros((N, opt.u1.size))
@@ -115,7 +116,7 @@ def round_binary(scenario: Scenario, ts: TimeSharing,
     sched, power, rate = _design(scenario, opt, o_n, on, rr1, rr2)
     margin = float(np.min(rate.mean(axis=0)[act] - opt.rmin[act]))
     if ts.infeasible:     # the rounding of largest margin still helps a phase 1
-        return Rounded("infeasible", sched, power, rate, margin, ts.margin_bps_hz, frac.size,
+        return Rounded(vocab.INFEASIBLE, sched, power, rate, margin, ts.margin_bps_hz, frac.size,
                        ts.proof_message())
     if margin >= 0:
         return Rounded("ok", sched, power, rate, margin, ts.margin_bps_hz, frac.size,
