@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from irs_casadi.optimizer import alternating, gains, scheduling
+from irs_casadi.optimizer import initial_trajectory as initial
 from irs_casadi.system.scenario import Scenario
 from irs_casadi.workflows import schemes
 from studies import _common
@@ -70,7 +71,7 @@ class StOracle:
     def __init__(self, base: Scenario) -> None:
         scheme = schemes.get_scheme("st")
         self.scenario = scheme.scenario(base)
-        self.trajectory_m = alternating.straight_trajectory(self.scenario)
+        self.trajectory_m = initial.straight_trajectory(self.scenario)
         self.table = gains.ExactGains(self.scenario).gain_table(self.trajectory_m)
         settings = alternating.AlternatingSettings().scheduling
         self.settings = dataclasses.replace(settings, allow_noma=scheme.allow_noma)

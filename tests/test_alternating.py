@@ -7,7 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from irs_casadi.optimizer import alternating, gains
+from irs_casadi.optimizer import MaxIterations, TimeBudget, alternating, gains
+from irs_casadi.optimizer import initial_trajectory as initial
 from irs_casadi.system import flight
 from irs_casadi.system.scenario import Scenario
 
@@ -24,7 +25,7 @@ def test_stopping_rules_compose_and_name_themselves():
     assert rule.reason([10.0, 9.0], 0.0) is None
     assert "relative change" in rule.reason([10.0, 9.0, 8.9999], 0.0)
     assert "max iterations 3" in rule.reason([10.0, 9.0, 8.0, 7.0], 0.0)
-    budget = alternating.MaxIterations(10) | alternating.TimeBudget(5.0)
+    budget = MaxIterations(10) | TimeBudget(5.0)
     assert budget.reason([1.0, 0.5], 4.9) is None
     assert "time budget" in budget.reason([1.0, 0.5], 5.1)
     with pytest.raises(ValueError, match=r"^tol"):
@@ -67,7 +68,7 @@ USERS_K8 = ((140.0, 270.0, 0.0), (220.0, 450.0, 0.0), (40.0, 360.0, 0.0), (300.0
 ])
 def test_visiting_order_is_shortest_path(users_m, expected):
     s = Scenario(users_m=users_m)
-    order = alternating.visiting_order(s)
+    order = initial.visiting_order(s)
     assert sorted(order) == list(range(s.K))
     tours = _brute_force_orders(s)
     assert tuple(expected) == tours[0][1] and tours[1][0] - tours[0][0] > 10.0
@@ -75,18 +76,18 @@ def test_visiting_order_is_shortest_path(users_m, expected):
     # relabelling the users relabels the order (it depends on positions, not indices)
     perm = np.random.default_rng(len(users_m)).permutation(s.K)
     s2 = Scenario(users_m=tuple(users_m[i] for i in perm))
-    assert [int(perm[k]) for k in alternating.visiting_order(s2)] == expected
+    assert [int(perm[k]) for k in initial.visiting_order(s2)] == expected
 
 
 def test_visiting_order_table_ii():
     s = Scenario()
-    assert alternating.visiting_order(s) == list(_brute_force_orders(s)[0][1])
-    assert alternating.visiting_order(s) == [0, 1, 2]
+    assert initial.visiting_order(s) == list(_brute_force_orders(s)[0][1])
+    assert initial.visiting_order(s) == [0, 1, 2]
 
 
 def test_initial_trajectory_is_flyable_and_passes_users():
     s = small(N=100)
-    t = alternating.initial_trajectory(s)
+    t = initial.initial_trajectory(s)
     v = flight.segment_velocities_mps(s, t)
     assert np.allclose(t[0], s.t0_m) and np.allclose(t[-1], s.tF_m)
     assert np.all(np.linalg.norm(v, axis=1) <= s.vmax_mps * (1 + 1e-6))
@@ -100,7 +101,7 @@ def test_initial_trajectory_is_flyable_and_passes_users():
 
 def test_straight_trajectory_constant_speed():
     s = small()
-    t = alternating.straight_trajectory(s)
+    t = initial.straight_trajectory(s)
     speed = np.linalg.norm(flight.segment_velocities_mps(s, t), axis=1)
     d = np.linalg.norm(np.asarray(s.tF_m) - np.asarray(s.t0_m))
     assert np.allclose(speed, d / flight.flight_time_s(s))
@@ -108,7 +109,7 @@ def test_straight_trajectory_constant_speed():
 
 def test_alternating_objective_monotone_and_above_bound():
     s = small()
-    init = alternating.initial_trajectory(s)
+    init = initial.initial_trajectory(s)
     exact = gains.ExactGains(s)
     out = alternating.alternate(s, exact, exact, init, alternating.AlternatingSettings(
         stopping=alternating.MaxIterations(4)))

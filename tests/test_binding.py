@@ -9,6 +9,7 @@ import pytest
 
 from irs_casadi import solve
 from irs_casadi.optimizer import alternating, gains
+from irs_casadi.optimizer import initial_trajectory as initial
 from irs_casadi.system.scenario import Scenario
 from irs_casadi.workflows import multistart, schemes
 
@@ -20,7 +21,7 @@ def small(**kw) -> Scenario:
 
 
 def _run(scen: Scenario, settings: alternating.AlternatingSettings):
-    init = alternating.initial_trajectory(scen)
+    init = initial.initial_trajectory(scen)
     ex = gains.ExactGains(scen)
     return alternating.alternate(scen, ex, ex, init, settings)
 
@@ -102,7 +103,7 @@ def test_no_design_without_a_proof_is_not_called_infeasible():
     """With the direct start and phase 1 switched off, an infeasible start gives
     "no_feasible_design" (a proof for one trajectory only), never "infeasible"."""
     scen = small(bandwidth_hz=1e4)
-    straight = alternating.straight_trajectory(scen)
+    straight = initial.straight_trajectory(scen)
     ex = gains.ExactGains(scen)
     settings = alternating.AlternatingSettings(direct=None, phase1=None,
                                                stopping=alternating.MaxIterations(2))

@@ -22,13 +22,14 @@ import pytest
 
 from irs_casadi import sweep
 from irs_casadi.optimizer import alternating, gains, scheduling
+from irs_casadi.optimizer import initial_trajectory as initial
 from irs_casadi.system.scenario import CALIBRATED_BANDWIDTH_HZ, PRESETS, Scenario, preset
 from studies import _common, calibration
 
 
 def st_status(scen: Scenario, bandwidth_hz: float, rmin_bps_hz: float) -> tuple[str, str]:
     """(status, message) of subproblem 1 on ST's straight line (exact gains)."""
-    traj = alternating.straight_trajectory(scen)
+    traj = initial.straight_trajectory(scen)
     table = gains.ExactGains(scen).gain_table(traj)
     res = scheduling.solve_scheduling(
         scen.replace(bandwidth_hz=bandwidth_hz, rmin_bps_hz=rmin_bps_hz), table,

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from irs_casadi.certificate import evaluation
-from irs_casadi.optimizer import alternating, feasibility
+from irs_casadi.optimizer import feasibility
+from irs_casadi.optimizer import initial_trajectory as initial
 from irs_casadi.system.scenario import Scenario
 
 D = float(np.hypot(500.0, 500.0))      # default |tF - t0| (m)
@@ -35,7 +36,7 @@ def test_threshold_is_exactly_the_reach(n):
 def test_no_proof_means_the_straight_line_is_flyable(T_s):
     sc = Scenario(N=40, T_s=T_s)
     assert feasibility.flight_geometry_proof(sc) is None
-    t = alternating.straight_trajectory(sc)
+    t = initial.straight_trajectory(sc)
     idle = np.full((sc.N, 2), -1)
     zeros = np.zeros((sc.N, sc.K))
     cert = evaluation.certify({"scenario": sc, "trajectory_m": t, "schedule": idle,
@@ -47,5 +48,5 @@ def test_no_proof_means_the_straight_line_is_flyable(T_s):
 def test_with_a_proof_the_straight_line_breaks_the_speed_limit():
     sc = Scenario(N=40, T_s=24.0)
     assert feasibility.flight_geometry_proof(sc) is not None
-    speed = np.linalg.norm(np.diff(alternating.straight_trajectory(sc), axis=0), axis=1)
+    speed = np.linalg.norm(np.diff(initial.straight_trajectory(sc), axis=0), axis=1)
     assert speed.max() / sc.tau_s > sc.vmax_mps

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from irs_casadi.optimizer import alternating, direct, gains, restoration
+from irs_casadi.optimizer import initial_trajectory as initial
 from irs_casadi.optimizer.scheduling import timesharing
 from irs_casadi.optimizer.scheduling.settings import SchedulingSettings
 from irs_casadi.optimizer.scheduling.solve import solve_scheduling
@@ -24,14 +25,14 @@ def scen_1khz() -> Scenario:
 
 def test_straight_line_at_1khz_is_infeasible_with_a_proof_for_it(scen_1khz):
     ex = gains.ExactGains(scen_1khz)
-    ts = timesharing.relax(scen_1khz, ex.gain_table(alternating.straight_trajectory(scen_1khz)),
+    ts = timesharing.relax(scen_1khz, ex.gain_table(initial.straight_trajectory(scen_1khz)),
                            allow_noma=False)
     assert ts.infeasible and ts.bound_bps_hz < -0.5
 
 
 def test_phase1_from_the_straight_line_at_1khz_reaches_a_binary_design(scen_1khz):
     ex = gains.ExactGains(scen_1khz)
-    start = alternating.straight_trajectory(scen_1khz)
+    start = initial.straight_trajectory(scen_1khz)
     rest = restoration.restore(scen_1khz, ex, ex, start, allow_noma=False)
     assert rest.ok, rest.message
     assert rest.history[0]["binary_margin_bps_hz"] < 0 <= rest.margin_bps_hz
@@ -44,7 +45,7 @@ def test_alternate_from_the_straight_line_runs_phase1_then_phase2(scen_1khz):
     ex = gains.ExactGains(scen_1khz)
     settings = alternating.AlternatingSettings(
         scheduling=OMA, direct=None, stopping=alternating.MaxIterations(1))
-    out = alternating.alternate(scen_1khz, ex, ex, alternating.straight_trajectory(scen_1khz),
+    out = alternating.alternate(scen_1khz, ex, ex, initial.straight_trajectory(scen_1khz),
                                 settings)
     assert out.status == "solved"
     assert any(h.get("stage") == "phase 1" for h in out.history)
@@ -54,7 +55,7 @@ def test_alternate_from_the_straight_line_runs_phase1_then_phase2(scen_1khz):
 
 def test_direct_start_from_the_straight_line_finds_a_design(scen_1khz):
     ex = gains.ExactGains(scen_1khz)
-    start = alternating.straight_trajectory(scen_1khz)
+    start = initial.straight_trajectory(scen_1khz)
 
     def sp1(sc, tr):
         return solve_scheduling(sc, gains.ExactGains(sc).gain_table(tr), OMA)

@@ -17,6 +17,7 @@ import pytest
 from irs_casadi import solve
 from irs_casadi.common import interrupt
 from irs_casadi.optimizer import alternating
+from irs_casadi.optimizer import initial_trajectory as initial
 from irs_casadi.workflows import schemes
 
 SMALL = ["N=20", "users_m=[[300,150,0],[50,400,0]]"]
@@ -298,7 +299,7 @@ def test_sp2_failure_at_the_first_iteration_writes_the_initial_design(tmp_path, 
     accepted = [h["accepted"] for h in res.history]
     assert accepted[0] and accepted[1:] and not any(accepted[1:])
     assert all("rejection" in h for h in res.history[1:])
-    init = alternating.initial_trajectory(res.scenario_obj())
+    init = initial.initial_trajectory(res.scenario_obj())
     assert np.allclose(res.trajectory_m, init)
 
 

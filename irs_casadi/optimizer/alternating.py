@@ -55,33 +55,11 @@ from irs_casadi.system import Scenario, flight
 from . import direct, feasibility, recovery, restoration
 from .direct import DirectSettings
 from .gains import GainProvider
-from .initial_trajectory import (
-    initial_trajectory,
-    polyline_trajectory,
-    project_flight_constraints,
-    straight_trajectory,
-    visiting_order,
-)
+from .initial_trajectory import project_flight_constraints
 from .restoration import RestorationSettings
 from .scheduling import SchedulingResult, SchedulingSettings, solve_scheduling, timesharing
-from .stopping import (
-    AnyOf,
-    MaxIterations,
-    RelativeChange,
-    StoppingRule,
-    TimeBudget,
-    default_stopping,
-    relative_tol,
-)
+from .stopping import MaxIterations, RelativeChange, StoppingRule, default_stopping, relative_tol
 from .trajectory import TrajectoryResult, TrajectorySettings, solve_trajectory
-
-# the stopping rules and the initial trajectories live in their own modules; they stay
-# importable from here
-__all__ = ["AlternatingOutcome", "AlternatingSettings", "AnyOf", "DirectSettings",
-           "MaxIterations", "RelativeChange", "RestorationSettings",
-           "StoppingRule", "TimeBudget", "alternate", "default_stopping",
-           "initial_trajectory", "polyline_trajectory", "project_flight_constraints",
-           "relative_tol", "straight_trajectory", "visiting_order"]
 
 
 # ---------------------------------------------------------------------- Algorithm 3
