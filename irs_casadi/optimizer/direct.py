@@ -22,7 +22,7 @@ IPOPT), with per slot n and option o (OMA user k, or NOMA pair [k SIC, k' non-SI
   the flight power P_h(|v_h|) + G v_z of the N - 1 segments (``flight``).
 
 The solution is a relaxed (time-shared) design; its trajectory is handed to subproblem
-1, which rounds it to a binary schedule with exact powers (``timesharing`` when the
+1, which rounds it to a binary schedule with exact powers (``scheduling.timesharing`` when the
 heuristic misses). Started from a feasible design, so IPOPT starts at a feasible point.
 """
 
@@ -38,7 +38,8 @@ import numpy as np
 from scipy import stats
 
 from irs_casadi.common import interrupt, validation
-from irs_casadi.system import RateModel, Scenario, channel, flight, geometry
+from irs_casadi.common import vocabulary as vocab
+from irs_casadi.system import RateModel, Scenario, Schedule, channel, flight, geometry
 
 from . import ipopt
 from .flight_constraints import add_flight_constraints
@@ -51,12 +52,13 @@ _SPEED_SMOOTHING_MPS = 1e-2
 
 
 @dataclass(frozen=True)
-class DirectSettings:
+class DirectSettings(ipopt.IpoptSettings):
     """Settings of the direct NLP (validated).
 
     Attributes
     ----------
-    ipopt_max_iter, ipopt_tol : IPOPT options.
+    ipopt_max_iter, ipopt_tol, linear_solver, hsllib : IPOPT settings
+        (``ipopt.IpoptSettings``; defaults 500 and 1e-6).
     coarse_slots : :func:`coarse_trajectory` solves the NLP at min(N, coarse_slots)
         slots (same T; about 5 x faster at N = 500 than the full grid) and resamples.
     noma_options : also give the NLP the NOMA pairs (K^2 options per slot instead of K);
@@ -64,23 +66,17 @@ class DirectSettings:
         allowed) decides the pairs on its trajectory (measured at 1 kHz: as good, 3 x
         faster).
     trust_radius_m : |t - t_start|_inf bound of the positions (m), None: the flight box.
-    linear_solver, hsllib : IPOPT linear solver.
     ipopt_extra : further IPOPT options as (name, value) pairs.
     """
 
-    ipopt_max_iter: int = 500
-    ipopt_tol: float = 1e-6
     coarse_slots: int = 100
     noma_options: bool = False
     trust_radius_m: float | None = None
-    linear_solver: str = "mumps"
-    hsllib: str | None = None
     ipopt_extra: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
-        for name, least in (("ipopt_max_iter", 1), ("coarse_slots", 3)):
-            validation.integer(name, getattr(self, name), least)
-        validation.positive("ipopt_tol", self.ipopt_tol)
+        super().__post_init__()
+        validation.integer("coarse_slots", self.coarse_slots, 3)
         validation.flag("noma_options", self.noma_options)
         r = self.trust_radius_m
         if r is not None and (isinstance(r, bool) or not isinstance(r, (int, float))
@@ -154,19 +150,25 @@ class DirectResult:
 
 def _start_values(scenario: Scenario, schedule: np.ndarray, rate_bps_hz: np.ndarray,
                   u1: np.ndarray, u2: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Shares and rates (n_opt, N) of a binary design."""
+    """Shares and rates (n_opt, N) of a binary design.
+
+    The options (u1, u2) are ``option_users`` of the active users; with an OMA-only
+    table the NOMA slots of the design start off.
+    """
     N = scenario.N
     s0 = np.zeros((u1.size, N))
     r1 = np.zeros((u1.size, N))
     r2 = np.zeros((u1.size, N))
-    sch = np.asarray(schedule, dtype=int)
-    for o, (a, b) in enumerate(zip(u1, u2, strict=True)):
-        second = a if b < 0 else b
-        on = (sch[:, 0] == a) & (sch[:, 1] == second)
-        s0[o, on] = 1.0
-        r1[o, on] = rate_bps_hz[on, a]
-        if b >= 0:
-            r2[o, on] = rate_bps_hz[on, b]
+    sch = Schedule.from_array(schedule, scenario.K)
+    if not np.any(u2 >= 0):
+        sch = Schedule.from_array(np.where(sch.noma_mask[:, None], -1, sch.pairs), scenario.K)
+    choice = sch.option_index(u1, u2)
+    n = np.flatnonzero(choice >= 0)
+    o = choice[n]
+    s0[o, n] = 1.0
+    r1[o, n] = rate_bps_hz[n, u1[o]]
+    nm = u2[o] >= 0
+    r2[o[nm], n[nm]] = rate_bps_hz[n[nm], u2[o[nm]]]
     return s0, r1, r2
 
 
@@ -204,19 +206,16 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
     fv.set_bounds(opti, lo, hi)
     fv.set_initial(opti, scenario, traj0)
     s0 = _set_start(opti, scenario, cm, traj0, schedule, rate_bps_hz)
-    ipopt.use_ipopt(opti, ipopt.ipopt_options(
-        max_iter=settings.ipopt_max_iter, tol=settings.ipopt_tol,
-        linear_solver=settings.linear_solver, hsllib=settings.hsllib,
-        extra=dict(settings.ipopt_extra)))
+    ipopt.use_ipopt(opti, settings.options(extra=dict(settings.ipopt_extra)))
     out = ipopt.solve_opti(opti, limited=True)
     interrupt.check()
     wall = time.perf_counter() - t0
     sol = out.sol if out.ok else out.last     # an iteration limit still gives a point
     if sol is None:
-        return DirectResult("solver_failure", traj0, float("nan"), float("nan"), s0, u1, u2,
+        return DirectResult(vocab.SOLVER_FAILURE, traj0, float("nan"), float("nan"), s0, u1, u2,
                             out.iterations, wall, f"IPOPT: {out.status}")
     traj = fv.trajectory(scenario, sol.value(fv.x))
-    return DirectResult("solved" if out.ok else "solver_failure", traj,
+    return DirectResult(vocab.SOLVED if out.ok else vocab.SOLVER_FAILURE, traj,
                         float(sol.value(fly + comm)), float(sol.value(comm)),
                         np.asarray(sol.value(cm.S)).reshape(u1.size, N), u1, u2,
                         out.iterations, wall, f"IPOPT: {out.status}")
@@ -251,7 +250,8 @@ def _comm_model(opti: ca.Opti, scenario: Scenario, T: Any, u1: np.ndarray, u2: n
     inv: dict[tuple[int, str], Any] = {}
 
     def inv_gain(k: int, role: str) -> Any:
-        key = (k, "sic" if role == "oma" and scenario.eps_oma == scenario.eps_sic else role)
+        same = role == vocab.ROLE_OMA and scenario.eps_oma == scenario.eps_sic
+        key = (k, vocab.ROLE_SIC if same else role)
         if key not in inv:
             inv[key] = s2 / gain_expr(scenario, T, k, key[1])
         return inv[key]
@@ -271,12 +271,12 @@ def _comm_model(opti: ca.Opti, scenario: Scenario, T: Any, u1: np.ndarray, u2: n
     for o in range(n_opt):
         k = int(u1[o])
         if not noma[o]:
-            a_inv = inv_gain(k, "oma")
+            a_inv = inv_gain(k, vocab.ROLE_OMA)
             p = RateModel.slot_total_power(R1[o, :], 0.0, a_inv, 0.0)
         else:
             kp = int(u2[o])
-            a_inv = inv_gain(k, "sic")
-            opti.subject_to(W[j, :] >= inv_gain(kp, "nsic"))
+            a_inv = inv_gain(k, vocab.ROLE_SIC)
+            opti.subject_to(W[j, :] >= inv_gain(kp, vocab.ROLE_NSIC))
             opti.subject_to(W[j, :] >= a_inv)
             opti.subject_to(opti.bounded(0.0, R2[j, :], r_hi))
             p = RateModel.slot_total_power(R1[o, :], R2[j, :], a_inv, W[j, :] - a_inv)
@@ -312,11 +312,11 @@ def _set_start(opti: ca.Opti, scenario: Scenario, cm: _CommModel, traj0: np.ndar
     for o in range(u1.size):
         off = s0[o] <= 0
         cap1 = rates.peak_capacity_bps_hz(scenario.noise_w / _inv_value(
-            scenario, traj0, int(u1[o]), "oma" if not noma[o] else "sic"), p_peak)
+            scenario, traj0, int(u1[o]), vocab.ROLE_OMA if not noma[o] else vocab.ROLE_SIC), p_peak)
         r10[o, off] = 0.5 * cap1[off]
         if noma[o]:
             cap2 = rates.peak_capacity_bps_hz(
-                scenario.noise_w / _inv_value(scenario, traj0, int(u2[o]), "nsic"), p_peak)
+                scenario.noise_w / _inv_value(scenario, traj0, int(u2[o]), vocab.ROLE_NSIC), p_peak)
             r10[o, off] = 0.25 * cap1[off]
             r20[o, off] = 0.25 * cap2[off]
     opti.set_initial(cm.S, s0)
@@ -326,8 +326,8 @@ def _set_start(opti: ca.Opti, scenario: Scenario, cm: _CommModel, traj0: np.ndar
         g0 = {}
         for jj, o in enumerate(np.flatnonzero(noma)):
             k, kp = int(u1[o]), int(u2[o])
-            g0[jj] = np.maximum(_inv_value(scenario, traj0, kp, "nsic"),
-                                _inv_value(scenario, traj0, k, "sic"))
+            g0[jj] = np.maximum(_inv_value(scenario, traj0, kp, vocab.ROLE_NSIC),
+                                _inv_value(scenario, traj0, k, vocab.ROLE_SIC))
         opti.set_initial(cm.W, np.vstack([g0[jj] for jj in range(len(g0))]))
     return s0
 
@@ -379,7 +379,7 @@ def coarse_trajectory(scenario: Scenario, init_trajectory_m: np.ndarray,
     if project is not None and nc != scenario.N:
         start = project(coarse, start)
     res = sp1(coarse, start)
-    if res.status == "solved":
+    if res.status == vocab.SOLVED:
         schedule, rates = res.schedule, res.rate_bps_hz
     else:
         schedule, rates = np.full((nc, 2), -1), np.zeros((nc, scenario.K))

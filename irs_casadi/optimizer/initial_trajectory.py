@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from irs_casadi.system import Scenario
+from irs_casadi.system import Scenario, flight
 
 from . import ipopt
 from .flight_constraints import add_flight_constraints, flight_violation, is_flyable
@@ -86,7 +86,7 @@ def project_flight_constraints(scenario: Scenario, trajectory_m: np.ndarray,
     fv.set_bounds(opti, np.repeat(np.asarray(scenario.tmin)[:rows, None], scenario.N - 2, 1),
                   np.repeat(np.asarray(scenario.tmax)[:rows, None], scenario.N - 2, 1))
     fv.set_initial(opti, scenario, ref_np)
-    ipopt.use_ipopt(opti, ipopt.ipopt_options(max_iter=3000, tol=1e-9))
+    ipopt.use_ipopt(opti, ipopt.PROJECTION_SETTINGS.options())
     out = ipopt.solve_opti(opti)
     if not out.ok:
         raise RuntimeError(f"initial trajectory projection failed: {out.status}")
@@ -118,7 +118,7 @@ def initial_trajectory(scenario: Scenario, altitude_m: float = 100.0,
         straight[:, 2] = fixed_altitude_m
     for lam in np.linspace(1.0, 0.0, 11):
         cand = straight + lam * (poly - straight)
-        speed = np.linalg.norm(np.diff(cand, axis=0), axis=1) / scenario.tau_s
+        speed = np.linalg.norm(flight.segment_velocities_mps(scenario, cand), axis=1)
         if np.max(speed) <= 0.9 * scenario.vmax_mps:
             poly = cand
             break

@@ -31,15 +31,19 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from irs_casadi.common import interrupt, validation
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import RateModel, Scenario
 
 from .scheduling import timesharing
 from .trajectory import TrajectorySettings, solve_trajectory
+
+if TYPE_CHECKING:
+    from .gains import GainProvider
 
 
 @dataclass(frozen=True)
@@ -99,7 +103,7 @@ def slot_rate_bps_hz(scenario: Scenario, gains: dict[str, Any]) -> float:
     The peak rate is the median over slots of the best user's log2(1 + P_peak f / s2)
     at the OMA gains (which bound every option's rate of one user).
     """
-    g = np.asarray(gains["oma"], dtype=float)
+    g = np.asarray(gains[vocab.ROLE_OMA], dtype=float)
     act = np.flatnonzero(scenario.rmin > 0)
     if act.size == 0:
         return 0.0
@@ -129,7 +133,7 @@ def _entry(it: int, ts: timesharing.TimeSharing, rd: timesharing.Rounded,
             "wall_time_s": time.perf_counter() - t0}
 
 
-def restore(scenario: Scenario, sp2_provider: Any, sp1_provider: Any,
+def restore(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: GainProvider,
             init_trajectory_m: np.ndarray, allow_noma: bool = True,
             trajectory_settings: TrajectorySettings | None = None,
             settings: RestorationSettings | None = None,

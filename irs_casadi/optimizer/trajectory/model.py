@@ -9,7 +9,7 @@ with an elastic shortfall, as MX matrix expressions over all slots; solved by IP
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -23,6 +23,9 @@ from .majorizer import FlightPowerModel
 from .rates import RateRows
 from .settings import TrajectorySettings
 from .terms import Eval, Terms, selection
+
+if TYPE_CHECKING:
+    from ..gains import GainProvider
 
 
 class SP2Model:
@@ -38,7 +41,7 @@ class SP2Model:
     """
 
     def __init__(self, scenario: Scenario, terms: Terms, groups: dict[str, np.ndarray],
-                 provider: Any, settings: TrajectorySettings,
+                 provider: GainProvider, settings: TrajectorySettings,
                  bigm_box_m: tuple[np.ndarray, np.ndarray] | None = None,
                  p_unit_w: float = 1.0, joint: bool = False) -> None:
         self.scenario, self.terms, self.settings = scenario, terms, settings
@@ -92,9 +95,7 @@ class SP2Model:
         if st.linear_solver == "mumps":
             extra["mumps_pivot_order"] = 2       # AMF: fastest ordering measured here
         extra.update(dict(st.ipopt_options))
-        opts = ipopt.ipopt_options(max_iter=st.ipopt_max_iter, tol=st.ipopt_tol,
-                                   linear_solver=st.linear_solver, hsllib=st.hsllib,
-                                   warm=warm, extra=extra)
+        opts = st.options(warm=warm, extra=extra)
         ipopt.use_ipopt(self.opti, opts, expand=bool(st.expand),
                         plugin={"error_on_fail": False})
         self.warm = warm

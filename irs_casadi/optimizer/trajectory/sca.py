@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario, flight
 
 from ..flight_constraints import flight_violation, is_flyable
@@ -26,6 +27,9 @@ from .formulations import FORMULATION_CLASSES, probe_curvature, provider_gradien
 from .model import SP2Model
 from .settings import TrajectoryResult, TrajectorySettings
 from .terms import Eval, Terms, build_terms, check_inputs, evaluate, rates_table
+
+if TYPE_CHECKING:
+    from ..gains import GainProvider
 
 
 def _acceptable(cur: Eval, ev: Eval, elastic: bool, rtol: float, cw: float) -> bool:
@@ -57,7 +61,7 @@ class _Problem:
     scenario: Scenario
     terms: Terms
     groups: dict[str, np.ndarray]
-    provider: Any
+    provider: GainProvider
     settings: TrajectorySettings
     joint: bool
     cw: float                  # weight of the communication power in the objective
@@ -83,7 +87,7 @@ class _Loop:
     a_model: Any = None
     fails: int = 0
     first_kappa: bool = True
-    status: str = "solved"
+    status: str = vocab.SOLVED
     message: str = ""
     bigm_last: dict[str, Any] | None = None       # report of the last big-M solve
     bigm_returned: dict[str, Any] | None = None   # ... of the solve that gave the result
@@ -105,7 +109,7 @@ class _Loop:
                 break
         else:
             stop = "iteration limit"
-        if self.status == "solved":
+        if self.status == vocab.SOLVED:
             self.message = f"{stop} after {len(self.history)} SCA iterations"
 
     def _model(self, box: tuple[np.ndarray, np.ndarray] | None) -> SP2Model:
@@ -169,7 +173,7 @@ class _Loop:
                 # tolerance (an acceptable-level solution): no step remains, the
                 # current iterate stands. A stall of the SCA, not a failure.
                 return f"no flyable step in SCA iteration {it} (IPOPT {out['ipopt_status']})"
-            self.status = "solver_failure"
+            self.status = vocab.SOLVER_FAILURE
             self.message = (f"IPOPT failed in SCA iteration {it}: {out['ipopt_status']} "
                             "(best accepted iterate returned)")
             return "solver failure"
@@ -232,7 +236,7 @@ class _Loop:
 
 
 def _prepare(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike,
-             provider: Any, init_trajectory_m: ArrayLike,
+             provider: GainProvider, init_trajectory_m: ArrayLike,
              settings: TrajectorySettings) -> tuple[_Problem, np.ndarray, np.ndarray, Eval]:
     """Validate the inputs; returns the problem, the powers (N, K), the trajectory (N, 3)
     and the true values there."""
@@ -268,7 +272,7 @@ def _prepare(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike,
 
 
 def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike,
-                     provider: Any, init_trajectory_m: ArrayLike,
+                     provider: GainProvider, init_trajectory_m: ArrayLike,
                      settings: TrajectorySettings | None = None) -> TrajectoryResult:
     """Subproblem 2: trajectory for a fixed schedule (and fixed or joint powers).
 
@@ -308,8 +312,8 @@ def solve_trajectory(scenario: Scenario, schedule: ArrayLike, power_w: ArrayLike
     else:
         loop.message = "N = 2: the trajectory is fixed by its endpoints"
     traj, cur, status, message = loop.traj, loop.cur, loop.status, loop.message
-    if status == "solved" and cur.shortfall > settings.rate_tol_bps_hz:
-        status = "infeasible"
+    if status == vocab.SOLVED and cur.shortfall > settings.rate_tol_bps_hz:
+        status = vocab.INFEASIBLE
         message = (f"C5 shortfall {cur.shortfall:.3g} bit/s/Hz remains at the provider's "
                    f"values ({message})")
     v = flight.segment_velocities_mps(scenario, traj)

@@ -12,13 +12,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario, Schedule, flight, noma
+
+if TYPE_CHECKING:
+    from ..gains import GainProvider
 
 
 @dataclass
@@ -61,13 +65,13 @@ class Terms:
     def role_groups(self) -> dict[str, np.ndarray]:
         """Evaluation indices per role (only roles that occur)."""
         out = {}
-        for role in ("sic", "nsic", "oma"):
+        for role in (vocab.ROLE_SIC, vocab.ROLE_NSIC, vocab.ROLE_OMA):
             idx = np.flatnonzero(self.ev_role == role)
             if idx.size:
                 out[role] = idx
         return out
 
-    def inv_gains(self, provider: Any, groups: dict[str, np.ndarray],
+    def inv_gains(self, provider: GainProvider, groups: dict[str, np.ndarray],
                   trajectory_m: np.ndarray) -> np.ndarray:
         """The provider's u = 1/f (E,) of every evaluation at a trajectory (N, 3)."""
         u = np.empty(self.n_ev)
@@ -115,7 +119,7 @@ def build_terms(schedule: Schedule, power_w: np.ndarray, include_zero: bool) -> 
         for user in {int(s0[slot]), int(s1[slot])}:
             pairs[(int(slot), user)] = len(pairs)
     d_ev, d_user, d_pair = [], [], []
-    for role, mask in (("oma", oma), ("sic", nomas)):
+    for role, mask in ((vocab.ROLE_OMA, oma), (vocab.ROLE_SIC, nomas)):
         for slot in n_idx[mask]:
             user = s0[slot]
             if include_zero or power_w[slot, user] > 0:
@@ -126,8 +130,8 @@ def build_terms(schedule: Schedule, power_w: np.ndarray, include_zero: bool) -> 
     for slot in n_idx[nomas]:
         k_sic, k_ns = s0[slot], s1[slot]
         if include_zero or power_w[slot, k_ns] > 0:
-            i_n.append(ev_index(slot, k_ns, "nsic"))
-            i_s.append(ev_index(slot, k_sic, "sic"))
+            i_n.append(ev_index(slot, k_ns, vocab.ROLE_NSIC))
+            i_s.append(ev_index(slot, k_sic, vocab.ROLE_SIC))
             i_user.append(k_ns)
             i_pair.append(pairs[(int(slot), int(k_ns))])
             i_spair.append(pairs[(int(slot), int(k_sic))])
@@ -175,7 +179,7 @@ class Eval:
 
 
 def evaluate(scenario: Scenario, terms: Terms, groups: dict[str, np.ndarray],
-             provider: Any, traj: np.ndarray, pv: np.ndarray) -> Eval:
+             provider: GainProvider, traj: np.ndarray, pv: np.ndarray) -> Eval:
     """True rates (``noma.RateModel`` at the provider's gains), C5 shortfall, flight and
     communication power at a trajectory (N, 3) and pair powers (P,) (W)."""
     u = terms.inv_gains(provider, groups, traj)
