@@ -25,15 +25,30 @@ SCHEDULE_ROLES = (ROLE_OMA, ROLE_SIC, ROLE_NSIC)
 ROLES = (*SCHEDULE_ROLES, ROLE_PCSI)
 
 # schemes of Sec. V
-SCHEMES = ("ps", "oma", "ni", "cfa", "pcsi", "st")
+SCHEME_PS = "ps"
+SCHEME_OMA = "oma"
+SCHEME_NI = "ni"
+SCHEME_CFA = "cfa"
+SCHEME_PCSI = "pcsi"
+SCHEME_ST = "st"
+SCHEMES = (SCHEME_PS, SCHEME_OMA, SCHEME_NI, SCHEME_CFA, SCHEME_PCSI, SCHEME_ST)
 
 # subproblem 2
-FORMULATIONS = ("affine", "bigm")
-GAIN_SOURCES = ("surrogate", "exact")
-SP2_POWER_MODES = ("joint", "fixed")
+FORMULATION_AFFINE = "affine"
+FORMULATION_BIGM = "bigm"
+FORMULATIONS = (FORMULATION_AFFINE, FORMULATION_BIGM)
+GAIN_SURROGATE = "surrogate"
+GAIN_EXACT = "exact"
+GAIN_SOURCES = (GAIN_SURROGATE, GAIN_EXACT)
+SP2_POWER_JOINT = "joint"
+SP2_POWER_FIXED = "fixed"
+SP2_POWER_MODES = (SP2_POWER_JOINT, SP2_POWER_FIXED)
 
 # where independent runs (starts, sweep points) execute
-EXECUTORS = ("process", "serial", "dask")
+EXECUTOR_PROCESS = "process"
+EXECUTOR_SERIAL = "serial"
+EXECUTOR_DASK = "dask"
+EXECUTORS = (EXECUTOR_PROCESS, EXECUTOR_SERIAL, EXECUTOR_DASK)
 
 # schema names of the files the project writes
 RESULT_SCHEMA = "irs-casadi/result/v1"

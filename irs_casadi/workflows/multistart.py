@@ -10,30 +10,37 @@ A start is named by a string:
 - a path to a saved result (``result.json`` or its folder): its trajectory, projected
   onto the flight constraints of this scenario (a warm start from a saved result).
 
-:func:`run_starts` runs one scheme from several starts on the local process pool (or
-on Dask) and returns the best solved result; every start's outcome is recorded in
+:func:`run_starts` runs one scheme from several starts (``executor.run_calls``: the local
+process pool, or Dask) and returns the best solved result; every start's outcome is recorded in
 ``result.solver["starts"]``.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
+import dataclasses
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from irs_casadi.common import vocabulary
 from irs_casadi.optimizer import initial_trajectory as initial
 from irs_casadi.system import Scenario
 
-EXECUTORS = ("process", "serial", "dask")
+from .executor import check_executor, run_calls
+
+#: runs one start: ``runner(scenario, scheme_name, options) -> Result``
+Runner = Callable[[Scenario, str, Any], Any]
+#: the named starts (besides ``paper@Z`` and a saved result)
+PAPER, REVERSE, STRAIGHT = "paper", "reverse", "straight"
 
 
 def default_starts(k: int, first: str | None = None) -> list[str]:
     """The first k of [first or "paper", "straight", "paper@200", "reverse", "paper@150",
     "paper@300"] (distinct)."""
-    order = [first or "paper", "paper", "straight", "paper@200", "reverse", "paper@150",
+    order = [first or PAPER, PAPER, STRAIGHT, "paper@200", REVERSE, "paper@150",
              "paper@300"]
     out: list[str] = []
     for s in order:
@@ -46,7 +53,7 @@ def default_starts(k: int, first: str | None = None) -> list[str]:
 
 def check_start(name: str) -> None:
     """ValueError naming the problem if ``name`` is not a start (checked before solving)."""
-    if name in ("paper", "reverse", "straight"):
+    if name in (PAPER, REVERSE, STRAIGHT):
         return
     if name.startswith("paper@"):
         try:
@@ -64,17 +71,17 @@ def start_trajectory(scenario: Scenario, name: str,
                      fixed_altitude_m: float | None = None) -> np.ndarray:
     """The flyable (N, 3) start trajectory (m) named ``name`` (module docstring)."""
     check_start(name)
-    if name == "straight":
+    if name == STRAIGHT:
         traj = initial.straight_trajectory(scenario)
         if fixed_altitude_m is not None:
             traj[:, 2] = fixed_altitude_m
         return traj
-    if name == "paper":
+    if name == PAPER:
         return initial.initial_trajectory(scenario, fixed_altitude_m=fixed_altitude_m)
     if name.startswith("paper@"):
         return initial.initial_trajectory(scenario, float(name.split("@", 1)[1]),
                                               fixed_altitude_m=fixed_altitude_m)
-    if name == "reverse":
+    if name == REVERSE:
         rev = scenario.replace(t0_m=scenario.tF_m, tF_m=scenario.t0_m)
         traj = initial.initial_trajectory(rev, fixed_altitude_m=fixed_altitude_m)[::-1]
         return initial.project_flight_constraints(scenario, np.ascontiguousarray(traj),
@@ -90,15 +97,15 @@ def start_trajectory(scenario: Scenario, name: str,
     return initial.project_flight_constraints(scenario, traj, fixed_altitude_m)
 
 
-def _run_one(base: dict[str, Any], scheme_name: str, options: Any, start: str) -> Any:
-    from . import schemes
-
-    opts = schemes.replace_options(options, init=start, starts=1)
-    return schemes.run_scheme(Scenario.from_dict(base), scheme_name, opts)
+def _run_one(runner: Runner, base: dict[str, Any], scheme_name: str, options: Any,
+             start: str) -> Any:
+    opts = dataclasses.replace(options, init=start, starts=1)
+    return runner(Scenario.from_dict(base), scheme_name, opts)
 
 
 def run_starts(base: Scenario, scheme_name: str, options: Any, starts: list[str],
-               executor: str = "process", dask_address: str | None = None) -> Any:
+               runner: Runner, executor: str = vocabulary.EXECUTOR_PROCESS,
+               dask_address: str | None = None) -> Any:
     """Run a scheme from each start; the best solved Result, with every start's outcome.
 
     Parameters
@@ -106,6 +113,8 @@ def run_starts(base: Scenario, scheme_name: str, options: Any, starts: list[str]
     base : the scenario (before the scheme's changes).
     options : ``schemes.RunOptions`` (its ``init`` and ``starts`` are replaced per start).
     starts : start names (:func:`check_start`).
+    runner : runs one start, ``runner(scenario, scheme_name, options) -> Result``
+        (``schemes.run_scheme``; a module-level function, pickled by name).
     executor : "process" (local pool, one process per start up to the CPU count),
         "serial" or "dask" (``dask_address``: "local" or a scheduler address).
 
@@ -114,44 +123,19 @@ def run_starts(base: Scenario, scheme_name: str, options: Any, starts: list[str]
     The Result with the lowest total power among the solved ones (else the first), its
     ``solver["starts"]`` listing start, status, total power and wall time of each.
     """
-    if executor not in EXECUTORS:
-        raise ValueError(f"executor: must be one of {EXECUTORS}, got {executor!r}")
+    check_executor(executor)
     for s in starts:
         check_start(s)
     data = base.to_dict()
-    results: list[Any]
-    if executor == "serial" or len(starts) == 1:
-        results = [_run_one(data, scheme_name, options, s) for s in starts]
-    elif executor == "process":
-        workers = max(1, min(len(starts), os.cpu_count() or 1))
-        with cf.ProcessPoolExecutor(max_workers=workers) as pool:
-            futs = [pool.submit(_run_one, data, scheme_name, options, s) for s in starts]
-            results = [f.result() for f in futs]
-    else:
-        try:
-            from dask.distributed import Client, LocalCluster
-        except ImportError as exc:
-            raise ValueError("dask: not installed; pip install 'irs-casadi[dask]'") from exc
-        cluster = None
-        if (dask_address or "local") == "local":
-            cluster = LocalCluster(n_workers=min(len(starts), 2), threads_per_worker=1,
-                                   processes=True, dashboard_address=None)
-            client = Client(cluster)
-        else:
-            client = Client(dask_address)
-        try:
-            futs = client.map(_run_one, [data] * len(starts), [scheme_name] * len(starts),
-                              [options] * len(starts), starts, pure=False)
-            results = client.gather(futs)
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+    kind = vocabulary.EXECUTOR_SERIAL if len(starts) == 1 else executor
+    results = run_calls(_run_one, [(runner, data, scheme_name, options, s) for s in starts],
+                        kind, workers=max(1, min(len(starts), os.cpu_count() or 1)),
+                        dask_workers=min(len(starts), 2), dask_address=dask_address)
     table = [{"start": s, "status": r.solver.get("status"),
               "total_w": float(r.objective.get("total_w", float("nan"))),
               "wall_time_s": float(r.solver.get("wall_time_s", float("nan")))}
              for s, r in zip(starts, results, strict=True)]
-    solved = [i for i, r in enumerate(results) if r.solver.get("status") == "solved"]
+    solved = [i for i, r in enumerate(results) if r.solver.get("status") == vocabulary.SOLVED]
     best = min(solved, key=lambda i: results[i].objective["total_w"]) if solved else 0
     out = results[best]
     out.solver["starts"] = table

@@ -29,11 +29,13 @@ from typing import Any
 import numpy as np
 
 from irs_casadi import __version__
+from irs_casadi.common import vocabulary
 from irs_casadi.optimizer import alternating, feasibility, gains
 from irs_casadi.results import Result
 from irs_casadi.system import RateModel, Scenario, flight
 
 from . import multistart
+from .executor import check_executor
 
 CFA_ALTITUDE_M = 100.0
 
@@ -65,19 +67,16 @@ class Scheme:
         return base.replace(**changes) if changes else base
 
 
-SCHEMES: dict[str, Scheme] = {
-    "ps": Scheme("ps", "proposed scheme: NOMA, IRS, 3D trajectory"),
-    "oma": Scheme("oma", "OMA only: one user per slot", allow_noma=False),
-    "ni": Scheme("ni", "no IRS", use_irs=False),
-    "cfa": Scheme("cfa", "constant flight altitude 100 m", fixed_altitude_m=CFA_ALTITUDE_M),
-    "pcsi": Scheme("pcsi", "perfect CSI, pure LoS, no outage", perfect_csi=True),
-    "st": Scheme("st", "straight trajectory at constant speed", optimize_trajectory=False,
-                 straight=True),
-}
-
-GAIN_SOURCES = ("surrogate", "exact")
-FORMULATIONS = ("affine", "bigm")
-SP2_POWER = ("joint", "fixed")
+SCHEMES: dict[str, Scheme] = {s.name: s for s in (
+    Scheme(vocabulary.SCHEME_PS, "proposed scheme: NOMA, IRS, 3D trajectory"),
+    Scheme(vocabulary.SCHEME_OMA, "OMA only: one user per slot", allow_noma=False),
+    Scheme(vocabulary.SCHEME_NI, "no IRS", use_irs=False),
+    Scheme(vocabulary.SCHEME_CFA, "constant flight altitude 100 m",
+           fixed_altitude_m=CFA_ALTITUDE_M),
+    Scheme(vocabulary.SCHEME_PCSI, "perfect CSI, pure LoS, no outage", perfect_csi=True),
+    Scheme(vocabulary.SCHEME_ST, "straight trajectory at constant speed",
+           optimize_trajectory=False, straight=True),
+)}
 #: the big-M formulation builds ~300 indicators per scheduled (slot, user): beyond this
 #: N it does not fit the machine (docs/performance.md).
 BIGM_MAX_N = 60
@@ -95,57 +94,52 @@ def get_scheme(name: str) -> Scheme:
 class RunOptions:
     """What a run of a scheme needs besides the scenario."""
 
-    formulation: str = "affine"
-    gain: str = "surrogate"
+    formulation: str = vocabulary.FORMULATION_AFFINE
+    gain: str = vocabulary.GAIN_SURROGATE
     models_dir: str | None = None
     allow_model_mismatch: bool = False
     alternating: alternating.AlternatingSettings = dataclasses.field(
         default_factory=alternating.AlternatingSettings)
     save_phases: bool = False
-    sp2_power: str = "joint"
+    sp2_power: str = vocabulary.SP2_POWER_JOINT
     #: start trajectory (``multistart.start_trajectory``): None (the scheme's own: the
     #: paper's, or the straight line for ST), "paper", "paper@Z", "reverse", "straight",
     #: or a saved result to warm-start from
     init: str | None = None
     #: number of starts (``multistart.default_starts``), run by ``executor``
     starts: int = 1
-    executor: str = "process"
+    executor: str = vocabulary.EXECUTOR_PROCESS
     dask_address: str | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.starts, bool) or not isinstance(self.starts, int) \
                 or not 1 <= self.starts <= 6:
             raise ValueError(f"starts: must be an integer in 1..6, got {self.starts!r}")
-        if self.executor not in multistart.EXECUTORS:
-            raise ValueError(f"executor: must be one of {multistart.EXECUTORS}, "
-                             f"got {self.executor!r}")
+        check_executor(self.executor)
         if self.init is not None:
             multistart.check_start(self.init)
-        if self.sp2_power not in SP2_POWER:
-            raise ValueError(f"sp2_power: must be one of {SP2_POWER}, got {self.sp2_power!r}")
-        if self.formulation not in FORMULATIONS:
-            raise ValueError(f"formulation: must be one of {FORMULATIONS}, "
+        if self.sp2_power not in vocabulary.SP2_POWER_MODES:
+            raise ValueError(f"sp2_power: must be one of {vocabulary.SP2_POWER_MODES}, "
+                             f"got {self.sp2_power!r}")
+        if self.formulation not in vocabulary.FORMULATIONS:
+            raise ValueError(f"formulation: must be one of {vocabulary.FORMULATIONS}, "
                              f"got {self.formulation!r}")
-        if self.gain not in GAIN_SOURCES:
-            raise ValueError(f"gain: must be one of {GAIN_SOURCES}, got {self.gain!r}")
-
-
-def replace_options(options: RunOptions, **changes: Any) -> RunOptions:
-    """A validated copy of ``options`` with ``changes``."""
-    return dataclasses.replace(options, **changes)
+        if self.gain not in vocabulary.GAIN_SOURCES:
+            raise ValueError(f"gain: must be one of {vocabulary.GAIN_SOURCES}, got {self.gain!r}")
 
 
 def sp2_provider(scheme: Scheme, scenario: Scenario, options: RunOptions) -> Any:
     """The gain provider that drives subproblem 2 for a scheme."""
     if scheme.perfect_csi:
         return gains.PerfectCsiGains(scenario)
-    if options.gain == "exact":
+    if options.gain == vocabulary.GAIN_EXACT:
         return gains.ExactGains(scenario)
     return gains.SurrogateGains.from_models(scenario, models_dir=options.models_dir,
                                             allow_mismatch=options.allow_model_mismatch)
 
 
-def run_scheme(base: Scenario, scheme_name: str = "ps", options: RunOptions | None = None,
+def run_scheme(base: Scenario, scheme_name: str = vocabulary.SCHEME_PS,
+               options: RunOptions | None = None,
                progress: Callable[[dict[str, Any]], None] | None = None) -> Result:
     """Solve one scheme on a scenario and return its Result (not yet certified).
 
@@ -157,18 +151,19 @@ def run_scheme(base: Scenario, scheme_name: str = "ps", options: RunOptions | No
     scheme = get_scheme(scheme_name)
     scenario = scheme.scenario(base)
     feasibility.check(scenario)   # impossible flight geometry: InfeasibleError, no solve
-    if options.formulation == "bigm" and scenario.N > BIGM_MAX_N:
+    if options.formulation == vocabulary.FORMULATION_BIGM and scenario.N > BIGM_MAX_N:
         raise ValueError(f"formulation: bigm builds ~300 indicators per scheduled slot and "
                          f"is limited to N <= {BIGM_MAX_N} (got N = {scenario.N})")
     t0 = time.perf_counter()
     sched_settings = dataclasses.replace(options.alternating.scheduling,
                                          allow_noma=scheme.allow_noma)
-    joint = options.sp2_power == "joint"   # both formulations re-optimize the powers
+    # both formulations re-optimize the powers
+    joint = options.sp2_power == vocabulary.SP2_POWER_JOINT
     traj_settings = dataclasses.replace(options.alternating.trajectory,
                                         formulation=options.formulation,
                                         fixed_altitude_m=scheme.fixed_altitude_m,
                                         optimize_power=joint)
-    if options.formulation == "bigm":
+    if options.formulation == vocabulary.FORMULATION_BIGM:
         traj_settings = dataclasses.replace(traj_settings, bigm_bounds="trust")
     alt_settings = dataclasses.replace(options.alternating, scheduling=sched_settings,
                                        trajectory=traj_settings,
@@ -179,7 +174,7 @@ def run_scheme(base: Scenario, scheme_name: str = "ps", options: RunOptions | No
     if options.starts > 1 and scheme.optimize_trajectory:
         return multistart.run_starts(base, scheme_name, options,
                                      multistart.default_starts(options.starts, options.init),
-                                     options.executor, options.dask_address)
+                                     run_scheme, options.executor, options.dask_address)
     if options.init is not None and scheme.optimize_trajectory:
         init = multistart.start_trajectory(scenario, options.init, scheme.fixed_altitude_m)
     elif scheme.straight:
@@ -230,9 +225,9 @@ def build_result(scheme: Scheme, scenario: Scenario, options: RunOptions,
             "scheme": scheme.name, "scheme_description": scheme.description,
             "formulation": options.formulation if scheme.optimize_trajectory else None,
             "sp2_power": options.sp2_power,
-            "gain": ("pcsi" if scheme.perfect_csi else options.gain)
+            "gain": (vocabulary.ROLE_PCSI if scheme.perfect_csi else options.gain)
             if scheme.optimize_trajectory else None,
-            "sp1_gain": "pcsi" if scheme.perfect_csi else "exact",
+            "sp1_gain": vocabulary.ROLE_PCSI if scheme.perfect_csi else vocabulary.GAIN_EXACT,
             "alternating": _settings_dict(options.alternating),
         },
     )
@@ -302,12 +297,12 @@ def exact_outage_oma_design(scenario: Scenario, outage_prob: float) -> Result:
     n, k = scenario.N, scenario.K
     users = np.arange(n) % k
     f = outage.guaranteed_gain(scenario.replace(eps_oma=outage_prob), traj,
-                               scenario.users[users], "oma")
+                               scenario.users[users], vocabulary.ROLE_OMA)
     table = np.zeros((n, k))
     table[np.arange(n), users] = f
     schedule, power = round_robin_oma(scenario, table)
     rate = np.zeros((n, k))
     rate[np.arange(n), users] = RateModel(scenario.noise_w).direct_bps_hz(
         power[np.arange(n), users], f)
-    return Result.from_arrays("oma", scenario, traj, schedule, power, rate,
+    return Result.from_arrays(vocabulary.SCHEME_OMA, scenario, traj, schedule, power, rate,
                               evaluation.objective_w(scenario, traj, power))
