@@ -1,20 +1,20 @@
 """irs-casadi: IRS-assisted UAV-NOMA resource allocation and 3D trajectory design.
 
-The package layout follows the paper's section headings:
+The package is layered (``LAYERS``, lowest first), following the paper's sections:
 
-- ``scenario``                  Tables I and II (system parameters)
-- ``geometry``, ``channel``     Sec. II-A/B (distances, angles, Rician channels)
-- ``noma``                      Sec. II-C (NOMA rates and decoding thresholds)
-- ``flight``                    Sec. II-D (rotary-wing flight power)
-- ``phase``                     Sec. IV-A, Theorem 1 (IRS phase policy)
-- ``outage``                    Sec. IV-A (outage-guaranteed effective gains)
-- ``surrogate``                 Sec. IV-A (ReLU network approximation)
-- ``scheduling``                Sec. IV-B, Algorithm 1 (subproblem 1)
-- ``trajectory``                Sec. IV-C, Algorithm 2 (subproblem 2)
-- ``alternating``               Sec. IV-D, Algorithm 3
-- ``schemes``                   Sec. V (proposed scheme and baselines)
-- ``evaluation``                certificate and Monte-Carlo outage evaluator
-- ``api``                       ``optimize``: from a Scenario to a certified Result
+- ``common``       units, backend, validation, errors, vocabulary, Ctrl-C, storage
+- ``system``       Sec. II and Tables I/II: scenario, geometry, channel, NOMA, flight,
+                   IRS phases (Theorem 1), outage-guaranteed gains
+- ``surrogate``    Sec. IV-A: the ReLU network approximation of the gains
+- ``optimizer``    Sec. IV-B..D: subproblems 1 and 2 (Algorithms 1, 2), Algorithm 3
+- ``figures``      plotting
+- ``results``      the saved ``Result``, summaries, provenance
+- ``certificate``  the independent certificate and Monte-Carlo outage evaluator
+- ``workflows``    Sec. V schemes, run options, ``optimize``, multistart, sweeps,
+                   regression
+
+The modules directly in ``irs_casadi/`` are the command lines (``solve``, ``verify``,
+``train``, ``sweep``, ``regression``, ``cli``).
 
 The names most users need are available at the top level (imported on first use, so
 ``import irs_casadi`` stays instant and never imports the optimizer, let alone torch):
@@ -23,9 +23,12 @@ The names most users need are available at the top level (imported on first use,
 >>> r = ic.optimize(ic.Scenario(N=100))   # doctest: +SKIP
 >>> print(r.summary())                     # doctest: +SKIP
 
-``optimize``, ``OptimizationError`` (``irs_casadi.api``), ``Scenario``, ``preset``
-(``irs_casadi.scenario``), ``Result``, ``load_result`` (``irs_casadi.result``) and
-``certify`` (``irs_casadi.evaluation``).
+``optimize`` (``irs_casadi.workflows``), ``Scenario``, ``preset``
+(``irs_casadi.system``), ``Result``, ``load_result`` (``irs_casadi.results``),
+``certify`` (``irs_casadi.certificate``), the errors ``optimize`` raises
+(``OptimizationError`` and its subclasses ``InfeasibleError``, ``NoFeasibleDesignError``,
+``SolverFailureError``, ``CertificateError``) and the command lines' ``ExitStatus``
+(``irs_casadi.common``).
 """
 
 from __future__ import annotations
@@ -43,7 +46,12 @@ LAYERS = ("common", "system", "surrogate", "optimizer", "figures", "results",
 #: top-level name -> the layer whose surface defines it (imported on first use)
 _NAMES = {
     "optimize": "workflows",
-    "OptimizationError": "workflows",
+    "OptimizationError": "common",
+    "InfeasibleError": "common",
+    "NoFeasibleDesignError": "common",
+    "SolverFailureError": "common",
+    "CertificateError": "common",
+    "ExitStatus": "common",
     "Scenario": "system",
     "preset": "system",
     "Result": "results",

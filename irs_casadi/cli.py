@@ -20,9 +20,9 @@ import sys
 from collections.abc import Sequence
 
 from irs_casadi import __version__
+from irs_casadi.common import ExitStatus
 
 PROG = "irs-casadi"
-EXIT_BAD_INPUT = 2
 
 #: subcommand -> (module whose ``main(argv) -> int`` runs it, one-line description)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -60,18 +60,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args:
         print(usage(), file=sys.stderr)
         print(f"{PROG}: error: a subcommand is required", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitStatus.BAD_INPUT
     head, rest = args[0], args[1:]
     if head in ("-h", "--help"):
         print(usage())
-        return 0
+        return ExitStatus.OK
     if head == "--version":
         print(f"{PROG} {__version__}")
-        return 0
+        return ExitStatus.OK
     if head not in COMMANDS:
         print(f"{PROG}: error: unknown subcommand {head!r} (choose from "
               f"{', '.join(COMMANDS)})", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitStatus.BAD_INPUT
     try:
         module = importlib.import_module(COMMANDS[head][0])
     except ModuleNotFoundError as exc:   # e.g. train without torch
@@ -79,17 +79,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"{PROG} {head}: error: needs torch, which the base install does not "
               "include: pip install 'irs-casadi[train]'", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitStatus.BAD_INPUT
     try:
         status = module.main(rest)
     except SystemExit as exc:   # argparse's --help and usage errors
         status = exc.code
     if status is None:
-        return 0
+        return ExitStatus.OK
     if isinstance(status, int):
         return status
     print(status, file=sys.stderr)   # SystemExit("message")
-    return 1
+    return ExitStatus.RUN_FAILED
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ The output folder receives ``result.npz`` (if any), ``trajectory.png`` and, last
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import shutil
 import sys
@@ -22,14 +21,19 @@ import time
 from pathlib import Path
 from typing import Any
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_FAILURE, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
-#: no feasible design found, and no proof that none exists (issue 9): not "infeasible"
-EXIT_NO_DESIGN = 5
+from irs_casadi.common import ExitStatus, InfeasibleError, vocabulary
+
+#: the flag of each run option (``workflows.options``): a bad value names the flag
+FLAGS = {"formulation": "--formulation", "gain": "--gain", "sp2_power": "--sp2-power",
+         "max_iter": "--max-iter", "rel_tol": "--rel-tol", "time_budget_s": "--time-budget",
+         "models_dir": "--models", "save_phases": "--phases", "init": "--init",
+         "starts": "--starts", "dask": "--dask", "realizations": "--realizations",
+         "seed": "--seed"}
 
 
 class _ArgParser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+        self.exit(ExitStatus.BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -129,23 +133,27 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args)
     except KeyboardInterrupt:
         print("interrupted: nothing written", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return ExitStatus.INTERRUPTED
 
 
-def _check_options(args: argparse.Namespace) -> None:
-    """Numeric options: ValueError naming the option."""
-    if args.max_iter < 1:
-        raise ValueError(f"--max-iter: must be >= 1, got {args.max_iter}")
-    if args.realizations < 1:
-        raise ValueError(f"--realizations: must be >= 1, got {args.realizations}")
-    if args.seed < 0:
-        raise ValueError(f"--seed: must be >= 0, got {args.seed}")
-    if not (math.isfinite(args.rel_tol) and args.rel_tol > 0):
-        raise ValueError(f"--rel-tol: must be a finite number > 0, got {args.rel_tol:g}")
-    if args.time_budget is not None and not (math.isfinite(args.time_budget)
-                                             and args.time_budget > 0):
-        raise ValueError(f"--time-budget: must be a finite number of seconds > 0, "
-                         f"got {args.time_budget:g}")
+def _run_options(args: argparse.Namespace) -> Any:
+    """``schemes.RunOptions`` of the flags (``workflows.options``); ValueError naming the
+    flag of a bad value."""
+    from irs_casadi.workflows import options
+
+    try:
+        options.check_option("realizations", args.realizations)
+        options.check_option("seed", args.seed)
+        return options.run_options(
+            formulation=args.formulation, gain=args.gain, sp2_power=args.sp2_power,
+            max_iter=args.max_iter, rel_tol=args.rel_tol, time_budget_s=args.time_budget,
+            models_dir=args.models, allow_model_mismatch=args.allow_model_mismatch,
+            save_phases=args.phases, init=args.init, starts=args.starts, dask=args.dask)
+    except ValueError as exc:
+        name, sep, rest = str(exc).partition(":")
+        if sep and name in FLAGS:
+            raise ValueError(f"{FLAGS[name]}:{rest}") from None
+        raise
 
 
 def check_out_dir(out: Path) -> None:
@@ -176,35 +184,24 @@ def check_out_dir(out: Path) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from irs_casadi.optimizer import alternating, feasibility
+    from irs_casadi.optimizer import feasibility
     from irs_casadi.workflows import resources, schemes
 
     t0 = time.perf_counter()
     out = args.out if args.out is not None else Path("out") / args.scheme
     try:
         scenario = _scenario(args)
-        _check_options(args)
-        stopping: alternating.StoppingRule = (alternating.RelativeChange(args.rel_tol)
-                                              | alternating.MaxIterations(args.max_iter))
-        if args.time_budget is not None:
-            stopping = stopping | alternating.TimeBudget(args.time_budget)
-        options = schemes.RunOptions(
-            formulation=args.formulation, gain=args.gain, models_dir=args.models,
-            allow_model_mismatch=args.allow_model_mismatch,
-            alternating=alternating.AlternatingSettings(stopping=stopping),
-            save_phases=args.phases, sp2_power=args.sp2_power, init=args.init,
-            starts=args.starts, executor="dask" if args.dask else "process",
-            dask_address=args.dask)
+        options = _run_options(args)
         scheme = schemes.get_scheme(args.scheme)
         resources.check_size(scheme.scenario(scenario))
         check_out_dir(out)
     except ValueError as exc:
         print(f"error: {_one_line(exc)}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitStatus.BAD_INPUT
     proof = feasibility.flight_geometry_proof(scheme.scenario(scenario))
     if proof is not None:
         print(f"infeasible: {proof}", file=sys.stderr)
-        return EXIT_INFEASIBLE
+        return ExitStatus.INFEASIBLE
 
     if not args.quiet:
         print(f"scheme {args.scheme}, formulation {args.formulation}, gain {args.gain}, "
@@ -217,27 +214,39 @@ def _run(args: argparse.Namespace) -> int:
 
     try:
         result = schemes.run_scheme(scenario, args.scheme, options, progress)
-    except feasibility.InfeasibleError as exc:
+    except InfeasibleError as exc:
         print(f"infeasible: {exc}", file=sys.stderr)
-        return EXIT_INFEASIBLE
+        return ExitStatus.INFEASIBLE
     except ValueError as exc:  # e.g. no surrogate for this scenario
         print(f"error: {_one_line(exc)}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitStatus.BAD_INPUT
     except RuntimeError as exc:  # e.g. the initial-trajectory projection failed
         print(f"solver failure: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
+        return ExitStatus.FAILURE
+    status = _unsolved_status(result)
+    if status is not None:
+        return status
+    return _certify_and_write(args, result, out, t0)
 
+
+def _unsolved_status(result: Any) -> ExitStatus | None:
+    """The exit status of a run that is not solved (its message printed), else None."""
     status = result.solver.get("status")
-    if status == "infeasible":
+    if status == vocabulary.INFEASIBLE:
         print(f"infeasible: {result.solver.get('message')}", file=sys.stderr)
-        return EXIT_INFEASIBLE
-    if status == "no_feasible_design":
+        return ExitStatus.INFEASIBLE
+    if status == vocabulary.NO_FEASIBLE_DESIGN:
         print(f"no feasible design found: {result.solver.get('message')}", file=sys.stderr)
-        return EXIT_NO_DESIGN
-    if status != "solved":
+        return ExitStatus.NO_DESIGN
+    if status != vocabulary.SOLVED:
         print(f"solver failure: {result.solver.get('message')}", file=sys.stderr)
-        return EXIT_FAILURE
+        return ExitStatus.FAILURE
+    return None
 
+
+def _certify_and_write(args: argparse.Namespace, result: Any, out: Path,
+                       t0: float) -> ExitStatus:
+    """Certify a solved run, write it to ``out`` and print its summary."""
     from irs_casadi.certificate import evaluation
 
     cert = evaluation.certify(result, n_real=args.realizations, seed=args.seed)
@@ -254,8 +263,8 @@ def _run(args: argparse.Namespace) -> int:
           + f" in {time.perf_counter() - t0:.1f} s")
     if not cert.ok:
         print("certificate FAILED", file=sys.stderr)
-        return EXIT_FAILURE
-    return EXIT_OK
+        return ExitStatus.FAILURE
+    return ExitStatus.OK
 
 
 def _one_line(exc: BaseException) -> str:

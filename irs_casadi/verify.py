@@ -29,11 +29,10 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi.certificate import Certificate, Check, certify
-from irs_casadi.common import interrupt
+from irs_casadi.common import ExitStatus, interrupt
 from irs_casadi.results import Result
 from irs_casadi.system import Scenario, preset
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_FAIL, EXIT_INTERRUPTED = 0, 2, 4, 130
 SCENARIO_CHECK = "scenario = claimed"
 
 
@@ -102,13 +101,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.realizations < 1:
         print("verify: error: --realizations: must be >= 1", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitStatus.BAD_INPUT
     if not args.rel_tol >= 0:
         print("verify: error: --rel-tol: must be >= 0", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitStatus.BAD_INPUT
     if args.seed < 0:
         print(f"verify: error: --seed: must be >= 0, got {args.seed}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitStatus.BAD_INPUT
     try:
         with interrupt.catching_sigint():
             claimed = _claimed(args)
@@ -117,10 +116,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                                    rel_tol=args.rel_tol)
     except ValueError as exc:
         print(f"verify: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitStatus.BAD_INPUT
     except KeyboardInterrupt:
         print("verify: interrupted, nothing written", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return ExitStatus.INTERRUPTED
     print(cert.summary())
     if args.write:
         try:
@@ -129,9 +128,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         except (OSError, ValueError) as exc:
             print(f"verify: error: cannot write certificate: {' '.join(str(exc).split())}",
                   file=sys.stderr)
-            return EXIT_BAD_INPUT
+            return ExitStatus.BAD_INPUT
         print(f"certificate written to {path}")
-    return EXIT_OK if cert.ok else EXIT_FAIL
+    return ExitStatus.OK if cert.ok else ExitStatus.FAILURE
 
 
 def _uses_npz_for_all(result: Result, path: str) -> bool:

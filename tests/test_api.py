@@ -61,9 +61,9 @@ def test_optimize_returns_a_certified_result(solved: ic.Result) -> None:
 
 
 def test_optimize_matches_the_pipeline_it_wraps(solved: ic.Result) -> None:
-    from irs_casadi.workflows import schemes
+    from irs_casadi.workflows import run_options, schemes
 
-    direct = schemes.run_scheme(ic.Scenario(**SMALL), "ps", api.run_options())
+    direct = schemes.run_scheme(ic.Scenario(**SMALL), "ps", run_options())
     assert direct.objective["total_w"] == pytest.approx(solved.objective["total_w"],
                                                         rel=1e-9)
     assert np.array_equal(direct.schedule, solved.schedule)

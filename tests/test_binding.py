@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from irs_casadi import solve
+from irs_casadi.common import ExitStatus
 from irs_casadi.optimizer import alternating, gains
 from irs_casadi.system.scenario import Scenario
 from irs_casadi.workflows import multistart, schemes
@@ -95,7 +96,7 @@ def test_exit_3_only_with_a_proof_for_every_trajectory(tmp_path):
     assert "reachable set" in out.message and "no trajectory is feasible" in out.message
     rc = solve.main(["--quiet", "--no-plot", "--gain", "exact", "--out", str(tmp_path / "o"),
                      "N=30", "rmin_bps_hz=12", "users_m=[[300,150,0],[50,400,0]]"])
-    assert rc == solve.EXIT_INFEASIBLE
+    assert rc == ExitStatus.INFEASIBLE
 
 
 def test_no_design_without_a_proof_is_not_called_infeasible():
