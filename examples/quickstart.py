@@ -14,8 +14,8 @@ import tempfile
 from pathlib import Path
 
 import irs_casadi as ic
-from irs_casadi import sweep
 from irs_casadi.figures import plotting
+from irs_casadi.workflows import sweep_spec, sweeps
 
 OUT = Path(os.environ.get("IRS_CASADI_EXAMPLE_OUT", "out/quickstart"))
 OUT.mkdir(parents=True, exist_ok=True)
@@ -75,10 +75,10 @@ plotting.save_figure(fig, OUT / "ps_vs_oma.png")
 
 # %%
 cache = Path(tempfile.mkdtemp(prefix="irs-quickstart-cache-"))
-specs = [sweep.RunSpec(scenario={"N": 60, "rmin_bps_hz": r}, scheme="ps",
+specs = [sweep_spec.RunSpec(scenario={"N": 60, "rmin_bps_hz": r}, scheme="ps",
                        options={"realizations": 300}, tags={"rmin": r})
          for r in (1.0, 2.0, 3.0)]
-records = sweep.run_sweep(specs, cache, executor="serial", progress=False)
+records = sweeps.run_sweep(specs, cache, executor="serial", progress=False)
 rows = []
 for rec in records:
     print(f"R_min = {rec.tags['rmin']:.1f}: {rec.status}, certified {rec.certified}, "

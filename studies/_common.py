@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi import sweep
 from irs_casadi.common.storage import atomic_write_json
 from irs_casadi.results import provenance
 from irs_casadi.results.result import Result
 from irs_casadi.system.scenario import Scenario
+from irs_casadi.workflows import sweep_spec, sweeps
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 DEFAULT_CACHE = Path("out") / "sweep-cache"
@@ -55,7 +55,7 @@ def preset_overrides(args: argparse.Namespace) -> dict[str, Any]:
     """The study's base scenario (``--preset``) as overrides of ``Scenario()`` ({} for
     Table II); every run spec of the study starts from them."""
     name = getattr(args, "preset", None)
-    return sweep.preset_overrides(name) if name else {}
+    return sweep_spec.preset_overrides(name) if name else {}
 
 
 def base_scenario(args: argparse.Namespace) -> Scenario:
@@ -108,13 +108,13 @@ def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[s
     return 0
 
 
-def run(specs: Sequence[sweep.RunSpec], args: argparse.Namespace) -> list[sweep.RunRecord]:
+def run(specs: Sequence[sweeps.RunSpec], args: argparse.Namespace) -> list[sweeps.RunRecord]:
     """Execute specs with the executor the CLI asked for (cached by input hash)."""
     executor = "dask" if args.dask else ("serial" if args.serial else "process")
     base = preset_overrides(args)
     if base:   # the spec's own overrides win over the preset's
         specs = [dataclasses.replace(s, scenario={**base, **dict(s.scenario)}) for s in specs]
-    records = sweep.run_sweep(specs, args.cache, executor=executor, workers=args.workers,
+    records = sweeps.run_sweep(specs, args.cache, executor=executor, workers=args.workers,
                               dask_address=args.dask)
     # A cached record carries the tags of whichever spec first computed it (another
     # study, or a duplicate spec here): give each record the tags of *this* spec.
@@ -140,14 +140,14 @@ def gain_for(overrides: dict[str, Any]) -> str:
     return "surrogate"
 
 
-def result_of(rec: sweep.RunRecord) -> Result | None:
+def result_of(rec: sweeps.RunRecord) -> Result | None:
     """The saved Result of a finished run, or None."""
     if rec.status != "solved" or not rec.result_path:
         return None
     return Result.load(rec.result_path)
 
 
-def run_summary(rec: sweep.RunRecord) -> dict[str, Any]:
+def run_summary(rec: sweeps.RunRecord) -> dict[str, Any]:
     """JSON-ready summary of a run: status, objective, certificate, tags, and the commit
     the run was computed at (``RunRecord.commit``: a cached run keeps its own)."""
     out: dict[str, Any] = {"key": rec.key, "status": rec.status, "message": rec.message,
@@ -333,7 +333,7 @@ def power_vs_x(args: argparse.Namespace, x_key: str, xs: Sequence[Any],
             ov = {**setup, **overrides(x)}
             gain = gain_for(ov)
             for sch in schemes:
-                specs.append(sweep.RunSpec(scenario=ov, scheme=sch, options={"gain": gain},
+                specs.append(sweeps.RunSpec(scenario=ov, scheme=sch, options={"gain": gain},
                                            tags={x_key: x, "setup": setup_label,
                                                  "scheme": sch}))
     for rec in run(specs, args):

@@ -8,8 +8,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from irs_casadi import sweep
 from irs_casadi.figures import plotting
+from irs_casadi.workflows import sweeps
 from studies import _common
 
 NAME = "comm_power_rate"
@@ -18,7 +18,7 @@ NAME = "comm_power_rate"
 def compute(args: argparse.Namespace) -> dict[str, Any]:
     """Solve PS and OMA and keep their power and rate arrays."""
     ov = {"T_s": 50.0, "N": 40} if args.quick else {"T_s": 100.0, "N": 1000}
-    specs = [sweep.RunSpec(scenario=ov, scheme=s, options={"gain": _common.gain_for(ov)},
+    specs = [sweeps.RunSpec(scenario=ov, scheme=s, options={"gain": _common.gain_for(ov)},
                            tags={"scheme": s}) for s in ("ps", "oma")]
     runs = []
     for rec in _common.run(specs, args):

@@ -10,9 +10,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from irs_casadi import sweep
 from irs_casadi.figures import plotting
 from irs_casadi.system.scenario import paper_users_k
+from irs_casadi.workflows import sweeps
 from studies import _common
 
 NAME = "convergence"
@@ -36,7 +36,7 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
     """Run the setups and collect their outer-iteration histories."""
     specs, labels = [], []
     for label, ov, scheme in _setups(args.quick):
-        specs.append(sweep.RunSpec(scenario=ov, scheme=scheme,
+        specs.append(sweeps.RunSpec(scenario=ov, scheme=scheme,
                                    options={"gain": _common.gain_for(ov)},
                                    tags={"label": label, "study": "schemes"}))
         labels.append(label)
@@ -44,7 +44,7 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
     n = 40 if args.quick else 500
     for k in ks:
         ov = {"N": n, "users_m": [list(u) for u in paper_users_k(k)]}
-        specs.append(sweep.RunSpec(scenario=ov, scheme="ps", options={"gain": "surrogate"},
+        specs.append(sweeps.RunSpec(scenario=ov, scheme="ps", options={"gain": "surrogate"},
                                    tags={"label": f"K={k}", "study": "users"}))
         labels.append(f"K={k}")
     records = _common.run(specs, args)

@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi import sweep
 from irs_casadi.certificate import evaluation
 from irs_casadi.figures import plotting
+from irs_casadi.workflows import sweeps
 from studies import _common
 
 NAME = "outage"
@@ -22,7 +22,7 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
     """Solve PS, OMA, NI and evaluate their per-slot outage by Monte-Carlo."""
     ov = {"T_s": 50.0, "N": 40} if args.quick else {"T_s": 100.0, "N": 1000}
     n_real = 300 if args.quick else 1000
-    specs = [sweep.RunSpec(scenario=ov, scheme=s, options={"gain": _common.gain_for(ov)},
+    specs = [sweeps.RunSpec(scenario=ov, scheme=s, options={"gain": _common.gain_for(ov)},
                            tags={"scheme": s}) for s in ("ps", "oma", "ni")]
     runs = []
     for rec in _common.run(specs, args):

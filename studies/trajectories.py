@@ -9,8 +9,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from irs_casadi import sweep
 from irs_casadi.figures import plotting
+from irs_casadi.workflows import sweeps
 from studies import _common
 
 NAME = "trajectories"
@@ -25,7 +25,7 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
     for t_s, n in durations:
         ov = {"T_s": t_s, "N": n}
         for sch in schemes:
-            specs.append(sweep.RunSpec(scenario=ov, scheme=sch,
+            specs.append(sweeps.RunSpec(scenario=ov, scheme=sch,
                                        options={"gain": _common.gain_for(ov)},
                                        tags={"T_s": t_s, "scheme": sch}))
     runs = []

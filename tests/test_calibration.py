@@ -23,6 +23,7 @@ import pytest
 from irs_casadi import sweep
 from irs_casadi.optimizer import alternating, gains, scheduling
 from irs_casadi.system.scenario import CALIBRATED_BANDWIDTH_HZ, PRESETS, Scenario, preset
+from irs_casadi.workflows import sweep_spec, sweeps
 from studies import _common, calibration
 
 
@@ -42,7 +43,8 @@ def test_preset_exists_validates_and_differs_only_in_bandwidth():
     cal = preset("paper_calibrated")
     assert cal.bandwidth_hz == CALIBRATED_BANDWIDTH_HZ != Scenario().bandwidth_hz
     assert cal == Scenario().replace(bandwidth_hz=CALIBRATED_BANDWIDTH_HZ)
-    assert sweep.preset_overrides("paper_calibrated") == {"bandwidth_hz": CALIBRATED_BANDWIDTH_HZ}
+    assert sweep_spec.preset_overrides("paper_calibrated") == \
+        {"bandwidth_hz": CALIBRATED_BANDWIDTH_HZ}
     assert preset("paper_calibrated", N=100).N == 100
     assert preset("paper_calibrated", bandwidth_hz=7.0).bandwidth_hz == 7.0
     assert Scenario.from_dict(cal.to_dict()) == cal
@@ -133,16 +135,17 @@ def test_round_up_2sig():
 
 # ---------------------------------------------------------------------- --preset everywhere
 def test_studies_run_specs_from_the_preset(monkeypatch: pytest.MonkeyPatch):
-    seen: list[sweep.RunSpec] = []
+    seen: list[sweep_spec.RunSpec] = []
 
-    def fake_run_sweep(specs: Any, *_a: Any, **_k: Any) -> list[sweep.RunRecord]:
+    def fake_run_sweep(specs: Any, *_a: Any, **_k: Any) -> list[sweeps.RunRecord]:
         seen.extend(specs)
-        return [sweep.RunRecord(key="k", spec=s.to_dict(), status="infeasible") for s in specs]
+        return [sweeps.RunRecord(key="k", spec=s.to_dict(), status="infeasible") for s in specs]
 
-    monkeypatch.setattr(sweep, "run_sweep", fake_run_sweep)
+    monkeypatch.setattr(sweeps, "run_sweep", fake_run_sweep)
     args = argparse.Namespace(preset="paper_calibrated", dask=None, serial=True,
                               cache=Path("unused"), workers=None)
-    specs = [sweep.RunSpec(scenario={"N": 40}), sweep.RunSpec(scenario={"bandwidth_hz": 3.0})]
+    specs = [sweep_spec.RunSpec(scenario={"N": 40}),
+             sweep_spec.RunSpec(scenario={"bandwidth_hz": 3.0})]
     _common.run(specs, args)
     assert [dict(s.scenario) for s in seen] == [{"bandwidth_hz": 150.0, "N": 40},
                                                 {"bandwidth_hz": 3.0}]
@@ -163,11 +166,11 @@ def test_study_cli_rejects_an_unknown_preset(tmp_path: Path, capsys: pytest.Capt
 def test_sweep_file_and_cli_take_the_preset(tmp_path: Path):
     spec = tmp_path / "s.toml"
     spec.write_text('[base]\nN = 40\n[grid]\nrmin_bps_hz = [1.0, 2.0]\nschemes = ["st"]\n')
-    specs = sweep.specs_from_toml(spec, preset="paper_calibrated")
+    specs = sweep_spec.specs_from_toml(spec, preset="paper_calibrated")
     assert all(s.scenario["bandwidth_hz"] == 150.0 and s.scenario["N"] == 40 for s in specs)
     spec.write_text('[base]\npreset = "paper_calibrated"\nbandwidth_hz = 9.0\n'
                     '[grid]\nN = [40]\n')
-    specs = sweep.specs_from_toml(spec)
+    specs = sweep_spec.specs_from_toml(spec)
     assert [dict(s.scenario) for s in specs] == [{"bandwidth_hz": 9.0, "N": 40}]
     spec.write_text('[base]\npreset = "nope"\n')
     assert sweep.main([str(spec), "--cache", str(tmp_path / "c")]) == 2

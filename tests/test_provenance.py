@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from irs_casadi import sweep
 from irs_casadi.results import provenance
+from irs_casadi.workflows import sweep_spec, sweeps
 from studies import _common
 
 needs_git = pytest.mark.skipif(shutil.which("git") is None, reason="git not installed")
@@ -105,10 +105,10 @@ def test_sweep_record_carries_the_commit(tmp_path: Path, monkeypatch: pytest.Mon
     study's summary of it."""
     stamp = {"sha": "b" * 40, "dirty": False}
     monkeypatch.setattr(provenance, "git_commit", lambda *a, **k: stamp)
-    spec = sweep.RunSpec(scenario={"T_s": 5.0, "N": 10}, scheme="ps")
-    rec = sweep.run_spec(spec, tmp_path)
+    spec = sweep_spec.RunSpec(scenario={"T_s": 5.0, "N": 10}, scheme="ps")
+    rec = sweeps.run_spec(spec, tmp_path)
     assert rec.status == "infeasible" and rec.commit == stamp
     monkeypatch.setattr(provenance, "git_commit", lambda *a, **k: None)
-    cached = sweep.load_record(tmp_path, rec.key)
+    cached = sweeps.load_record(tmp_path, rec.key)
     assert cached is not None and cached.commit == stamp      # the computing commit
     assert _common.run_summary(cached)["commit"] == stamp

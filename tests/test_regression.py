@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from irs_casadi import regression
 from irs_casadi.system import flight, scenario
 from irs_casadi.system.scenario import Scenario
+from irs_casadi.workflows import regression
 
 REF_DIR = Path(__file__).parent / "reference"
 REFS = sorted(REF_DIR.glob("*.json"))

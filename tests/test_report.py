@@ -120,9 +120,9 @@ def test_generated_tables_match_the_committed_data():
 def test_shipped_sweep_specs_are_valid(spec):
     """The sweep files the docs quote validate (as `irs_casadi.sweep` checks them before
     any run) and give PS and NI on exact gains."""
-    from irs_casadi import sweep
-    specs = sweep.specs_from_toml(spec, preset="paper_calibrated")
-    sweep.validate_specs(specs)
+    from irs_casadi.workflows import sweep_spec
+    specs = sweep_spec.specs_from_toml(spec, preset="paper_calibrated")
+    sweep_spec.validate_specs(specs)
     assert sorted(s.scheme for s in specs) == ["ni", "ps"]
     assert all(s.options.get("gain") == "exact" and s.scenario["alpha_rg"] == 2.0
                for s in specs)

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from irs_casadi import sweep
+from irs_casadi.workflows import sweeps
 
 PNG_MIN_BYTES = 10_000   # an empty Agg figure is ~5 kB; every study figure has data
 
@@ -53,8 +53,8 @@ def check_redraw(name: str, out: Path, tmp_path: Path, monkeypatch: pytest.Monke
     def no_solve(*_a: Any, **_k: Any) -> None:
         raise AssertionError("--from must not solve")
 
-    monkeypatch.setattr(sweep, "run_sweep", no_solve)
-    monkeypatch.setattr(sweep, "run_spec", no_solve)
+    monkeypatch.setattr(sweeps, "run_sweep", no_solve)
+    monkeypatch.setattr(sweeps, "run_spec", no_solve)
     empty = tmp_path / "empty-cache"
     redraw = tmp_path / "redraw"
     mod = importlib.import_module(f"studies.{name}")

@@ -11,7 +11,7 @@ import pytest
 
 from irs_casadi import sweep
 from irs_casadi.common import interrupt
-from irs_casadi.workflows import schemes
+from irs_casadi.workflows import fingerprint, schemes, sweep_spec, sweeps
 
 BASE = {"N": 16, "users_m": [[300.0, 150.0, 0.0], [50.0, 400.0, 0.0]]}
 OPTS = {"gain": "exact", "max_iter": 2, "realizations": 200}
@@ -19,48 +19,48 @@ RATES = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
 REPO = Path(__file__).resolve().parents[1]
 
 
-def four_specs() -> list[sweep.RunSpec]:
-    return sweep.grid_specs(BASE, {"rmin_bps_hz": [1.0, 2.0]}, ["st", "oma"], OPTS)
+def four_specs() -> list[sweep_spec.RunSpec]:
+    return sweep_spec.grid_specs(BASE, {"rmin_bps_hz": [1.0, 2.0]}, ["st", "oma"], OPTS)
 
 
-def six_specs() -> list[sweep.RunSpec]:
-    return sweep.grid_specs(BASE, {"rmin_bps_hz": RATES}, ["st"], OPTS)
+def six_specs() -> list[sweep_spec.RunSpec]:
+    return sweep_spec.grid_specs(BASE, {"rmin_bps_hz": RATES}, ["st"], OPTS)
 
 
 @pytest.fixture
 def executions(monkeypatch) -> list[str]:
     """Keys of the runs actually executed (not read from the cache), in order."""
     calls: list[str] = []
-    real = sweep._execute
+    real = sweeps._execute
 
     def counting(spec, opts, run_dir, record):
         calls.append(record.key)
         return real(spec, opts, run_dir, record)
 
-    monkeypatch.setattr(sweep, "_execute", counting)
+    monkeypatch.setattr(sweeps, "_execute", counting)
     return calls
 
 
 def test_keys_depend_on_inputs_not_tags():
-    a = sweep.RunSpec(scenario={"N": 16}, scheme="st", options=OPTS, tags={"x": 1})
-    b = sweep.RunSpec(scenario={"N": 16}, scheme="st", options=OPTS, tags={"x": 2})
-    c = sweep.RunSpec(scenario={"N": 17}, scheme="st", options=OPTS)
-    d = sweep.RunSpec(scenario={"N": 16}, scheme="oma", options=OPTS)
+    a = sweep_spec.RunSpec(scenario={"N": 16}, scheme="st", options=OPTS, tags={"x": 1})
+    b = sweep_spec.RunSpec(scenario={"N": 16}, scheme="st", options=OPTS, tags={"x": 2})
+    c = sweep_spec.RunSpec(scenario={"N": 17}, scheme="st", options=OPTS)
+    d = sweep_spec.RunSpec(scenario={"N": 16}, scheme="oma", options=OPTS)
     assert a.key() == b.key()
     assert len({a.key(), c.key(), d.key()}) == 3
     with pytest.raises(ValueError, match="options"):
-        sweep.RunSpec(options={"nope": 1})
+        sweep_spec.RunSpec(options={"nope": 1})
 
 
 def test_failed_run_is_recorded_and_does_not_stop(tmp_path, executions):
-    specs = [sweep.RunSpec(scenario={**BASE, "rmin_bps_hz": 40.0}, scheme="st", options=OPTS),
-             sweep.RunSpec(scenario=BASE, scheme="st", options=OPTS)]
-    recs = sweep.run_sweep(specs, tmp_path, executor="serial", progress=False)
+    specs = [sweep_spec.RunSpec(scenario={**BASE, "rmin_bps_hz": 40.0}, scheme="st", options=OPTS),
+             sweep_spec.RunSpec(scenario=BASE, scheme="st", options=OPTS)]
+    recs = sweeps.run_sweep(specs, tmp_path, executor="serial", progress=False)
     assert recs[0].status == "infeasible"
     assert recs[1].status == "solved" and recs[1].certified is True
     assert executions == [r.key for r in recs]
     # cached: a second call executes nothing and returns the same records
-    again = sweep.run_sweep(specs, tmp_path, executor="serial", progress=False)
+    again = sweeps.run_sweep(specs, tmp_path, executor="serial", progress=False)
     assert executions == [r.key for r in recs]
     assert [(r.key, r.status, r.objective) for r in again] == \
         [(r.key, r.status, r.objective) for r in recs]
@@ -69,9 +69,9 @@ def test_failed_run_is_recorded_and_does_not_stop(tmp_path, executions):
 def test_process_pool_and_dask_agree(tmp_path):
     pytest.importorskip("dask.distributed")
     specs = four_specs()
-    pool = sweep.run_sweep(specs, tmp_path / "pool", executor="process", workers=2,
+    pool = sweeps.run_sweep(specs, tmp_path / "pool", executor="process", workers=2,
                            progress=False)
-    dask = sweep.run_sweep(specs, tmp_path / "dask", executor="dask", workers=2,
+    dask = sweeps.run_sweep(specs, tmp_path / "dask", executor="dask", workers=2,
                            dask_address="local", progress=False)
     assert [r.status for r in pool] == ["solved"] * 4
     for a, b in zip(pool, dask, strict=True):
@@ -82,17 +82,17 @@ def test_process_pool_and_dask_agree(tmp_path):
 
 def test_interrupted_sweep_resumes_without_recomputing(tmp_path, executions):
     # interrupt from inside the sweep right after its 2nd finished run (no timing)
-    def stop_after_two(rec: sweep.RunRecord) -> None:
+    def stop_after_two(rec: sweeps.RunRecord) -> None:
         if len(executions) == 2:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        sweep.run_sweep(six_specs(), tmp_path, executor="serial", progress=False,
+        sweeps.run_sweep(six_specs(), tmp_path, executor="serial", progress=False,
                         on_record=stop_after_two)
     done = list(executions)
     assert len(done) == 2
-    assert sorted(p.parent.name for p in tmp_path.rglob(sweep.RECORD)) == sorted(done)
-    recs = sweep.run_sweep(six_specs(), tmp_path, executor="serial", progress=False)
+    assert sorted(p.parent.name for p in tmp_path.rglob(sweeps.RECORD)) == sorted(done)
+    recs = sweeps.run_sweep(six_specs(), tmp_path, executor="serial", progress=False)
     assert all(r.status == "solved" for r in recs)
     assert executions[:2] == done and len(executions) == 6     # 4 new runs, none twice
     assert len(set(executions)) == 6
@@ -114,8 +114,8 @@ def test_a_run_interrupted_inside_is_never_recorded(tmp_path, monkeypatch):
     monkeypatch.setattr(schemes, "run_scheme", swallowing)
     specs = six_specs()
     with pytest.raises(KeyboardInterrupt):
-        sweep.run_sweep(specs, tmp_path, executor="serial", progress=False)
-    recorded = {p.parent.name for p in tmp_path.rglob(sweep.RECORD)}
+        sweeps.run_sweep(specs, tmp_path, executor="serial", progress=False)
+    recorded = {p.parent.name for p in tmp_path.rglob(sweeps.RECORD)}
     assert recorded == {specs[0].key()}
     assert not interrupt.interrupted()    # the flag is cleared on leaving the sweep
 
@@ -123,22 +123,22 @@ def test_a_run_interrupted_inside_is_never_recorded(tmp_path, monkeypatch):
 def test_errors_are_retried_not_cached(tmp_path, executions):
     models = tmp_path / "models"
     models.mkdir()
-    spec = sweep.RunSpec(scenario=BASE, scheme="ps",
+    spec = sweep_spec.RunSpec(scenario=BASE, scheme="ps",
                          options={"max_iter": 1, "realizations": 100,
                                   "models_dir": str(models)})
-    (rec,) = sweep.run_sweep([spec], tmp_path / "cache", executor="serial", progress=False)
+    (rec,) = sweeps.run_sweep([spec], tmp_path / "cache", executor="serial", progress=False)
     assert rec.status == "error" and "surrogate" in rec.message
     run_dir = tmp_path / "cache" / rec.key
-    assert not (run_dir / sweep.RECORD).exists()
-    assert (run_dir / sweep.FAILURE_RECORD).is_file()
+    assert not (run_dir / sweeps.RECORD).exists()
+    assert (run_dir / sweeps.FAILURE_RECORD).is_file()
     # fix the cause (ship the models) and rerun: the run is executed again and solves
     for d in (REPO / "models").iterdir():
         if d.is_dir():
             shutil.copytree(d, models / d.name)
-    (rec2,) = sweep.run_sweep([spec], tmp_path / "cache", executor="serial", progress=False)
+    (rec2,) = sweeps.run_sweep([spec], tmp_path / "cache", executor="serial", progress=False)
     assert executions == [rec.key, rec.key]
     assert rec2.status == "solved"
-    assert (run_dir / sweep.RECORD).is_file() and not (run_dir / sweep.FAILURE_RECORD).exists()
+    assert (run_dir / sweeps.RECORD).is_file() and not (run_dir / sweeps.FAILURE_RECORD).exists()
 
 
 def test_impossible_geometry_is_infeasible_without_a_solve(tmp_path, monkeypatch):
@@ -146,10 +146,10 @@ def test_impossible_geometry_is_infeasible_without_a_solve(tmp_path, monkeypatch
         raise AssertionError("solved although a proof applies")
 
     monkeypatch.setattr(schemes, "run_scheme", no_solve)
-    spec = sweep.RunSpec(scenario={**BASE, "T_s": 5.0}, scheme="st", options=OPTS)
-    (rec,) = sweep.run_sweep([spec], tmp_path, executor="serial", progress=False)
+    spec = sweep_spec.RunSpec(scenario={**BASE, "T_s": 5.0}, scheme="st", options=OPTS)
+    (rec,) = sweeps.run_sweep([spec], tmp_path, executor="serial", progress=False)
     assert rec.status == "infeasible" and "start-to-end distance" in rec.message
-    assert sweep.load_record(tmp_path, rec.key) is not None    # a proof is cached
+    assert sweeps.load_record(tmp_path, rec.key) is not None    # a proof is cached
 
 
 BAD_SPECS = [
@@ -179,7 +179,7 @@ def test_bad_spec_is_refused_before_anything_runs(tmp_path, capsys, text, needle
     p = tmp_path / "spec.toml"
     p.write_text(text)
     with pytest.raises(ValueError) as err:
-        sweep.specs_from_toml(p)
+        sweep_spec.specs_from_toml(p)
     assert str(err.value).startswith(f"{p}: ") and needle in str(err.value), str(err.value)
     assert sweep.main([str(p), "--cache", str(tmp_path / "cache"), "--serial"]) == 2
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
@@ -191,20 +191,20 @@ def test_random_bytes_spec_names_the_file(tmp_path):
     p = tmp_path / "spec.toml"
     p.write_bytes(bytes(range(256)))
     with pytest.raises(ValueError, match=r"spec\.toml: not a text file"):
-        sweep.specs_from_toml(p)
+        sweep_spec.specs_from_toml(p)
 
 
 def test_a_single_scheme_string_is_one_scheme(tmp_path):
     p = tmp_path / "spec.toml"
     p.write_text('[grid]\nschemes = "ps"\nrmin_bps_hz = [1.0, 2.0]\n')
-    specs = sweep.specs_from_toml(p)
+    specs = sweep_spec.specs_from_toml(p)
     assert [s.scheme for s in specs] == ["ps", "ps"]
 
 
 def test_fingerprint_covers_result_code_only():
     import irs_casadi
     pkg = Path(irs_casadi.__file__).resolve().parent
-    files = sweep.fingerprint_files()
+    files = fingerprint.fingerprint_files()
     rel = {f.relative_to(pkg).as_posix() for f in files if f.is_relative_to(pkg)}
     assert not {"figures/plotting.py", "sweep.py", "solve.py", "verify.py"} & rel
     assert {"certificate/evaluation.py", "system/scenario.py", "system/channel.py",
@@ -212,13 +212,13 @@ def test_fingerprint_covers_result_code_only():
     assert any(f.suffix == ".json" and "models" in f.parts for f in files)
     # subpackages count (a package split must not drop code from the fingerprint)
     for sub in pkg.iterdir():
-        if (sub / "__init__.py").is_file() and sub.name not in sweep.FINGERPRINT_EXCLUDES:
+        if (sub / "__init__.py").is_file() and sub.name not in fingerprint.FINGERPRINT_EXCLUDES:
             assert sub / "__init__.py" in files
 
 
 def test_progress_is_quiet_when_stderr_is_not_a_terminal(tmp_path, capsys):
-    spec = sweep.RunSpec(scenario={**BASE, "T_s": 5.0}, scheme="st", options=OPTS)
-    sweep.run_sweep([spec], tmp_path, executor="serial", progress=True)
+    spec = sweep_spec.RunSpec(scenario={**BASE, "T_s": 5.0}, scheme="st", options=OPTS)
+    sweeps.run_sweep([spec], tmp_path, executor="serial", progress=True)
     assert capsys.readouterr().err == ""
 
 
@@ -229,9 +229,9 @@ CONT_SPEC = ('[base]\nN = 16\nusers_m = [[300.0, 150.0, 0.0], [50.0, 400.0, 0.0]
 
 
 def test_continuation_leaves_other_keys_alone_and_keys_the_start():
-    plain = sweep.grid_specs(BASE, {"rmin_bps_hz": [1.0, 2.0], "N": [16, 20]}, ["oma", "st"],
+    plain = sweep_spec.grid_specs(BASE, {"rmin_bps_hz": [1.0, 2.0], "N": [16, 20]}, ["oma", "st"],
                              OPTS)
-    cont = sweep.grid_specs(BASE, {"rmin_bps_hz": [1.0, 2.0], "N": [16, 20]}, ["oma", "st"],
+    cont = sweep_spec.grid_specs(BASE, {"rmin_bps_hz": [1.0, 2.0], "N": [16, 20]}, ["oma", "st"],
                             OPTS, continuation=True)
     assert all(s.chain is None for s in plain)
     assert [s.key() for s in plain] == [s.key() for s in cont]     # the chain is no input
@@ -263,9 +263,9 @@ def test_continuation_starts_each_point_from_the_previous_solution(tmp_path, mon
     p = tmp_path / "spec.toml"
     p.write_text(CONT_SPEC)
     cache = tmp_path / "cache"
-    plain_keys = [s.key() for s in sweep.specs_from_toml(p)]
+    plain_keys = [s.key() for s in sweep_spec.specs_from_toml(p)]
     assert sweep.main([str(p), "--cache", str(cache), "--serial", "--continuation"]) == 0
-    recs = sweep.run_sweep(sweep.specs_from_toml(p, continuation=True), cache,
+    recs = sweeps.run_sweep(sweep_spec.specs_from_toml(p, continuation=True), cache,
                            executor="serial", progress=False)      # all cached now
     assert len(executions) == 3 and [r.key for r in recs] == executions
     assert [r.status for r in recs] == ["solved"] * 3
@@ -275,7 +275,7 @@ def test_continuation_starts_each_point_from_the_previous_solution(tmp_path, mon
     assert recs[0].key == plain_keys[0]                   # the first point: default start
     assert recs[1].key != plain_keys[1] and recs[2].key != plain_keys[2]
     # the same file without continuation: runs from the default start, its own keys
-    again = sweep.run_sweep(sweep.specs_from_toml(p), cache, executor="serial",
+    again = sweeps.run_sweep(sweep_spec.specs_from_toml(p), cache, executor="serial",
                             progress=False)
     assert [r.key for r in again] == plain_keys
     assert executions[3:] == plain_keys[1:] and inits[3:] == [None, None]
