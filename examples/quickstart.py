@@ -15,7 +15,7 @@ from pathlib import Path
 
 import irs_casadi as ic
 from irs_casadi.figures import plotting
-from irs_casadi.workflows import sweep_spec, sweeps
+from irs_casadi.workflows import sweeps
 
 OUT = Path(os.environ.get("IRS_CASADI_EXAMPLE_OUT", "out/quickstart"))
 OUT.mkdir(parents=True, exist_ok=True)
@@ -69,15 +69,15 @@ plotting.save_figure(fig, OUT / "ps_vs_oma.png")
 
 # %% [markdown]
 # ## 4. A small sweep
-# `irs_casadi.sweep` runs a list of (scenario, scheme, options) specs, caches every
+# `irs_casadi.workflows.sweeps` runs a list of (scenario, scheme, options) specs, caches every
 # finished run by a hash of its inputs (an interrupted sweep resumes) and certifies
 # each one. Here: PS against the minimum rate R_min.
 
 # %%
 cache = Path(tempfile.mkdtemp(prefix="irs-quickstart-cache-"))
-specs = [sweep_spec.RunSpec(scenario={"N": 60, "rmin_bps_hz": r}, scheme="ps",
-                       options={"realizations": 300}, tags={"rmin": r})
-         for r in (1.0, 2.0, 3.0)]
+specs = [sweeps.RunSpec(scenario={"N": 60, "rmin_bps_hz": r}, scheme="ps",
+                         options={"realizations": 300}, tags={"rmin": r})
+          for r in (1.0, 2.0, 3.0)]
 records = sweeps.run_sweep(specs, cache, executor="serial", progress=False)
 rows = []
 for rec in records:

@@ -22,6 +22,9 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi.common import ExitStatus, InfeasibleError, vocabulary
+from irs_casadi.workflows import options
+
+DEFAULTS = options.DEFAULTS
 
 #: the flag of each run option (``workflows.options``): a bad value names the flag
 FLAGS = {"formulation": "--formulation", "gain": "--gain", "sp2_power": "--sp2-power",
@@ -44,19 +47,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, help="scenario TOML file (default: the paper's)")
     p.add_argument("--preset", help="named scenario preset (paper, paper_t100, k10, ni, "
                                     "paper_calibrated)")
-    p.add_argument("--scheme", default="ps", help="ps | oma | ni | cfa | pcsi | st")
-    p.add_argument("--formulation", default="affine", help="affine (default) | bigm")
-    p.add_argument("--gain", default="surrogate", help="surrogate (default) | exact")
-    p.add_argument("--sp2-power", default="joint",
+    p.add_argument("--scheme", default=vocabulary.SCHEME_PS,
+                   help=" | ".join(vocabulary.SCHEMES))
+    p.add_argument("--formulation", default=DEFAULTS["formulation"],
+                   help="affine (default) | bigm")
+    p.add_argument("--gain", default=DEFAULTS["gain"], help="surrogate (default) | exact")
+    p.add_argument("--sp2-power", default=DEFAULTS["sp2_power"],
                    help="joint (default: SP2 also re-optimizes the powers of the fixed "
                         "schedule) | fixed (the paper's SP2)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default out/<scheme>)")
-    p.add_argument("--max-iter", type=int, default=10, help="outer iterations (I_3,max)")
-    p.add_argument("--rel-tol", type=float, default=1e-4, help="outer relative-change tolerance")
+    p.add_argument("--max-iter", type=int, default=DEFAULTS["max_iter"],
+                   help="outer iterations (I_3,max)")
+    p.add_argument("--rel-tol", type=float, default=DEFAULTS["rel_tol"],
+                   help="outer relative-change tolerance")
     p.add_argument("--time-budget", type=float, default=None, help="outer wall-time budget (s)")
-    p.add_argument("--realizations", type=int, default=1000,
+    p.add_argument("--realizations", type=int, default=DEFAULTS["realizations"],
                    help="Monte-Carlo realizations per slot for the certificate")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=int, default=DEFAULTS["seed"],
                    help="extra seed of the certificate's Monte-Carlo (>= 0), mixed with a "
                         "hash of the result's content")
     p.add_argument("--models", default=None, help="folder of trained surrogates (default models/)")
@@ -68,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init", default=None, metavar="START",
                    help="start trajectory: paper (the scheme's default), paper@Z (altitude Z "
                         "m), reverse, straight, or a saved result.json / folder (warm start)")
-    p.add_argument("--starts", type=int, default=1,
+    p.add_argument("--starts", type=int, default=DEFAULTS["starts"],
                    help="run this many starts (1..6: --init or paper, straight, paper@200, "
                         "reverse, paper@150, paper@300) in parallel, keep the best")
     p.add_argument("--dask", default=None, metavar="ADDRESS|local",
@@ -111,7 +118,7 @@ def _fmt_progress(entry: dict[str, Any], t0: float) -> str:
         return (f"[{time.perf_counter() - t0:7.1f} s] iter {it}: rejected ({r['cause']}); "
                 f"retry with rate margin {r['retry_rate_margin_bps_hz']:.3g} bit/s/Hz, trust "
                 f"radius {r['retry_trust_radius_m']:.3g} m")
-    if entry.get("sp2_gain") == "exact" and obj:
+    if entry.get("sp2_gain") == vocabulary.GAIN_EXACT and obj:
         it = f"{it} (exact-gain polish)"
     if not obj:
         return f"[{time.perf_counter() - t0:7.1f} s] iter {it}: not accepted"
@@ -139,8 +146,6 @@ def main(argv: list[str] | None = None) -> int:
 def _run_options(args: argparse.Namespace) -> Any:
     """``schemes.RunOptions`` of the flags (``workflows.options``); ValueError naming the
     flag of a bad value."""
-    from irs_casadi.workflows import options
-
     try:
         options.check_option("realizations", args.realizations)
         options.check_option("seed", args.seed)

@@ -115,7 +115,7 @@ def run(specs: Sequence[sweeps.RunSpec], args: argparse.Namespace) -> list[sweep
     if base:   # the spec's own overrides win over the preset's
         specs = [dataclasses.replace(s, scenario={**base, **dict(s.scenario)}) for s in specs]
     records = sweeps.run_sweep(specs, args.cache, executor=executor, workers=args.workers,
-                              dask_address=args.dask)
+                               dask_address=args.dask)
     # A cached record carries the tags of whichever spec first computed it (another
     # study, or a duplicate spec here): give each record the tags of *this* spec.
     return [dataclasses.replace(rec, spec={**rec.spec, "tags": dict(spec.tags)})
@@ -334,8 +334,8 @@ def power_vs_x(args: argparse.Namespace, x_key: str, xs: Sequence[Any],
             gain = gain_for(ov)
             for sch in schemes:
                 specs.append(sweeps.RunSpec(scenario=ov, scheme=sch, options={"gain": gain},
-                                           tags={x_key: x, "setup": setup_label,
-                                                 "scheme": sch}))
+                                            tags={x_key: x, "setup": setup_label,
+                                                  "scheme": sch}))
     for rec in run(specs, args):
         s = run_summary(rec)
         group = rec.tags["scheme"].upper() + (f", {rec.tags['setup']}"

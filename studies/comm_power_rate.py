@@ -19,7 +19,7 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
     """Solve PS and OMA and keep their power and rate arrays."""
     ov = {"T_s": 50.0, "N": 40} if args.quick else {"T_s": 100.0, "N": 1000}
     specs = [sweeps.RunSpec(scenario=ov, scheme=s, options={"gain": _common.gain_for(ov)},
-                           tags={"scheme": s}) for s in ("ps", "oma")]
+                            tags={"scheme": s}) for s in ("ps", "oma")]
     runs = []
     for rec in _common.run(specs, args):
         entry = _common.run_summary(rec)

@@ -37,15 +37,15 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
     specs, labels = [], []
     for label, ov, scheme in _setups(args.quick):
         specs.append(sweeps.RunSpec(scenario=ov, scheme=scheme,
-                                   options={"gain": _common.gain_for(ov)},
-                                   tags={"label": label, "study": "schemes"}))
+                                    options={"gain": _common.gain_for(ov)},
+                                    tags={"label": label, "study": "schemes"}))
         labels.append(label)
     ks = range(1, 4) if args.quick else range(1, 11)
     n = 40 if args.quick else 500
     for k in ks:
         ov = {"N": n, "users_m": [list(u) for u in paper_users_k(k)]}
         specs.append(sweeps.RunSpec(scenario=ov, scheme="ps", options={"gain": "surrogate"},
-                                   tags={"label": f"K={k}", "study": "users"}))
+                                    tags={"label": f"K={k}", "study": "users"}))
         labels.append(f"K={k}")
     records = _common.run(specs, args)
     runs = []

@@ -23,7 +23,7 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
     ov = {"T_s": 50.0, "N": 40} if args.quick else {"T_s": 100.0, "N": 1000}
     n_real = 300 if args.quick else 1000
     specs = [sweeps.RunSpec(scenario=ov, scheme=s, options={"gain": _common.gain_for(ov)},
-                           tags={"scheme": s}) for s in ("ps", "oma", "ni")]
+                            tags={"scheme": s}) for s in ("ps", "oma", "ni")]
     runs = []
     for rec in _common.run(specs, args):
         entry = _common.run_summary(rec)

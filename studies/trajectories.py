@@ -26,8 +26,8 @@ def compute(args: argparse.Namespace) -> dict[str, Any]:
         ov = {"T_s": t_s, "N": n}
         for sch in schemes:
             specs.append(sweeps.RunSpec(scenario=ov, scheme=sch,
-                                       options={"gain": _common.gain_for(ov)},
-                                       tags={"T_s": t_s, "scheme": sch}))
+                                        options={"gain": _common.gain_for(ov)},
+                                        tags={"T_s": t_s, "scheme": sch}))
     runs = []
     for rec in _common.run(specs, args):
         res = _common.result_of(rec)

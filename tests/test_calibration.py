@@ -145,7 +145,7 @@ def test_studies_run_specs_from_the_preset(monkeypatch: pytest.MonkeyPatch):
     args = argparse.Namespace(preset="paper_calibrated", dask=None, serial=True,
                               cache=Path("unused"), workers=None)
     specs = [sweep_spec.RunSpec(scenario={"N": 40}),
-             sweep_spec.RunSpec(scenario={"bandwidth_hz": 3.0})]
+                  sweep_spec.RunSpec(scenario={"bandwidth_hz": 3.0})]
     _common.run(specs, args)
     assert [dict(s.scenario) for s in seen] == [{"bandwidth_hz": 150.0, "N": 40},
                                                 {"bandwidth_hz": 3.0}]

@@ -54,7 +54,7 @@ def test_keys_depend_on_inputs_not_tags():
 
 def test_failed_run_is_recorded_and_does_not_stop(tmp_path, executions):
     specs = [sweep_spec.RunSpec(scenario={**BASE, "rmin_bps_hz": 40.0}, scheme="st", options=OPTS),
-             sweep_spec.RunSpec(scenario=BASE, scheme="st", options=OPTS)]
+                  sweep_spec.RunSpec(scenario=BASE, scheme="st", options=OPTS)]
     recs = sweeps.run_sweep(specs, tmp_path, executor="serial", progress=False)
     assert recs[0].status == "infeasible"
     assert recs[1].status == "solved" and recs[1].certified is True
@@ -70,9 +70,9 @@ def test_process_pool_and_dask_agree(tmp_path):
     pytest.importorskip("dask.distributed")
     specs = four_specs()
     pool = sweeps.run_sweep(specs, tmp_path / "pool", executor="process", workers=2,
-                           progress=False)
+                            progress=False)
     dask = sweeps.run_sweep(specs, tmp_path / "dask", executor="dask", workers=2,
-                           dask_address="local", progress=False)
+                            dask_address="local", progress=False)
     assert [r.status for r in pool] == ["solved"] * 4
     for a, b in zip(pool, dask, strict=True):
         assert a.key == b.key and a.status == b.status
@@ -88,7 +88,7 @@ def test_interrupted_sweep_resumes_without_recomputing(tmp_path, executions):
 
     with pytest.raises(KeyboardInterrupt):
         sweeps.run_sweep(six_specs(), tmp_path, executor="serial", progress=False,
-                        on_record=stop_after_two)
+                         on_record=stop_after_two)
     done = list(executions)
     assert len(done) == 2
     assert sorted(p.parent.name for p in tmp_path.rglob(sweeps.RECORD)) == sorted(done)
@@ -124,8 +124,8 @@ def test_errors_are_retried_not_cached(tmp_path, executions):
     models = tmp_path / "models"
     models.mkdir()
     spec = sweep_spec.RunSpec(scenario=BASE, scheme="ps",
-                         options={"max_iter": 1, "realizations": 100,
-                                  "models_dir": str(models)})
+                              options={"max_iter": 1, "realizations": 100,
+                                       "models_dir": str(models)})
     (rec,) = sweeps.run_sweep([spec], tmp_path / "cache", executor="serial", progress=False)
     assert rec.status == "error" and "surrogate" in rec.message
     run_dir = tmp_path / "cache" / rec.key
@@ -230,9 +230,9 @@ CONT_SPEC = ('[base]\nN = 16\nusers_m = [[300.0, 150.0, 0.0], [50.0, 400.0, 0.0]
 
 def test_continuation_leaves_other_keys_alone_and_keys_the_start():
     plain = sweep_spec.grid_specs(BASE, {"rmin_bps_hz": [1.0, 2.0], "N": [16, 20]}, ["oma", "st"],
-                             OPTS)
+                                  OPTS)
     cont = sweep_spec.grid_specs(BASE, {"rmin_bps_hz": [1.0, 2.0], "N": [16, 20]}, ["oma", "st"],
-                            OPTS, continuation=True)
+                                 OPTS, continuation=True)
     assert all(s.chain is None for s in plain)
     assert [s.key() for s in plain] == [s.key() for s in cont]     # the chain is no input
     # one chain per scheme and value of the other axes, ordered along the first axis;
@@ -266,7 +266,7 @@ def test_continuation_starts_each_point_from_the_previous_solution(tmp_path, mon
     plain_keys = [s.key() for s in sweep_spec.specs_from_toml(p)]
     assert sweep.main([str(p), "--cache", str(cache), "--serial", "--continuation"]) == 0
     recs = sweeps.run_sweep(sweep_spec.specs_from_toml(p, continuation=True), cache,
-                           executor="serial", progress=False)      # all cached now
+                                 executor="serial", progress=False)      # all cached now
     assert len(executions) == 3 and [r.key for r in recs] == executions
     assert [r.status for r in recs] == ["solved"] * 3
     # point i started from point i-1's saved result, and its key says so
@@ -276,6 +276,24 @@ def test_continuation_starts_each_point_from_the_previous_solution(tmp_path, mon
     assert recs[1].key != plain_keys[1] and recs[2].key != plain_keys[2]
     # the same file without continuation: runs from the default start, its own keys
     again = sweeps.run_sweep(sweep_spec.specs_from_toml(p), cache, executor="serial",
-                            progress=False)
+                                  progress=False)
     assert [r.key for r in again] == plain_keys
     assert executions[3:] == plain_keys[1:] and inits[3:] == [None, None]
+
+
+def test_init_and_starts_are_run_options_of_options_and_grid(tmp_path):
+    p = tmp_path / "spec.toml"
+    p.write_text('[base]\nN = 16\n[grid]\ninit = ["paper", "straight"]\nschemes = ["oma"]\n'
+                 '[options]\nstarts = 2\ngain = "exact"\n')
+    specs = sweep_spec.specs_from_toml(p)
+    assert [s.options["init"] for s in specs] == ["paper", "straight"]
+    assert all(s.options["starts"] == 2 and "init" not in s.scenario for s in specs)
+    assert [s.tags["init"] for s in specs] == ["paper", "straight"]
+    assert len({s.key() for s in specs}) == 2          # the start is part of the key
+    one = sweep_spec.RunSpec(scenario={"N": 16}, scheme="oma", options={"starts": 1})
+    assert one.key() != replace(one, options={"starts": 2}).key()
+    for text, needle in (('[options]\ninit = "nowhere"\n', "options.init"),
+                         ('[options]\nstarts = 7\n', "options.starts")):
+        p.write_text(text)
+        with pytest.raises(ValueError, match=needle):
+            sweep_spec.specs_from_toml(p)

@@ -1,6 +1,7 @@
 """Run options: the flat options of the API, the command lines, sweeps and regression,
 checked and turned into a run's settings (``schemes.RunOptions``, the stopping rule of
-Algorithm 3 included) in one place.
+Algorithm 3 included) in one place. Importing it is light (``DEFAULTS`` serves the
+command lines' parsers); the optimizer is imported when settings are built.
 
 Every caller names an option as ``optimize`` does (``max_iter``, ``time_budget_s``,
 ...); a bad value is a ``ValueError("<name>: ...")`` (the command lines put their flag
@@ -13,12 +14,14 @@ import dataclasses
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from irs_casadi.common import validation, vocabulary
-from irs_casadi.optimizer import alternating
 
-from . import schemes
+if TYPE_CHECKING:
+    from irs_casadi.optimizer import alternating
+
+    from . import schemes
 
 #: every flat option and its default (``optimize``'s keywords, ``python -m
 #: irs_casadi.solve``'s flags, a sweep's ``[options]``)
@@ -77,6 +80,8 @@ def stopping_rule(max_iter: int, rel_tol: float,
                   time_budget_s: float | None = None) -> alternating.StoppingRule:
     """The outer stopping rule: relative change ``rel_tol`` or ``max_iter`` iterations,
     or the wall-time budget ``time_budget_s`` (s) when given."""
+    from irs_casadi.optimizer import alternating
+
     stopping: alternating.StoppingRule = (alternating.RelativeChange(rel_tol)
                                           | alternating.MaxIterations(max_iter))
     if time_budget_s is not None:
@@ -121,6 +126,10 @@ def run_options(*, formulation: str = DEFAULTS["formulation"],
     ------
     ValueError naming the option for a bad value.
     """
+    from irs_casadi.optimizer import alternating
+
+    from . import schemes
+
     flat = {"max_iter": max_iter, "rel_tol": rel_tol, "time_budget_s": time_budget_s,
             "models_dir": models_dir, "allow_model_mismatch": allow_model_mismatch,
             "save_phases": save_phases, "init": init, "dask": dask}
