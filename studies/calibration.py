@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from irs_casadi.optimizer import alternating, gains, scheduling
-from irs_casadi.optimizer import initial_trajectory as initial
+from irs_casadi.optimizer import initial_trajectories as initial
 from irs_casadi.system.scenario import Scenario
 from irs_casadi.workflows import schemes
 from studies import _common

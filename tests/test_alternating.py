@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from irs_casadi.optimizer import MaxIterations, TimeBudget, alternating, gains
-from irs_casadi.optimizer import initial_trajectory as initial
+from irs_casadi.optimizer import initial_trajectories as initial
 from irs_casadi.system import flight
 from irs_casadi.system.scenario import Scenario
 

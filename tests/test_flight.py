@@ -7,7 +7,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from irs_casadi.optimizer import alternating, flight_constraints
+from irs_casadi.optimizer import flight_constraints, project_flight_constraints
 from irs_casadi.system import flight
 from irs_casadi.system.scenario import Scenario, preset
 
@@ -160,13 +160,13 @@ def test_projection_is_the_closest_flyable_trajectory():
     zigzag comes back flyable, at least as close as any other flyable trajectory tried."""
     s = Scenario(N=40)
     straight = _straight(s)
-    out = alternating.project_flight_constraints(s, straight)
+    out = project_flight_constraints(s, straight)
     np.testing.assert_allclose(out, straight, atol=1e-4)   # IPOPT tol 1e-9 on a scaled objective
     zig = straight.copy()
     zig[1:-1, 0] += 40.0 * (-1.0) ** np.arange(1, s.N - 1)      # C13 violated
     zig[1:-1, 2] = s.tmax[2] + 20.0                              # C12 violated
     assert not flight_constraints.is_flyable(s, zig)
-    proj = alternating.project_flight_constraints(s, zig)
+    proj = project_flight_constraints(s, zig)
     assert flight_constraints.is_flyable(s, proj)
     d_proj = np.sum((proj - zig) ** 2)
     for alpha in (0.0, 0.5, 0.9):                                 # flyable alternatives
@@ -175,7 +175,7 @@ def test_projection_is_the_closest_flyable_trajectory():
         other = straight + alpha * (other - straight)
         if flight_constraints.is_flyable(s, other):
             assert d_proj <= np.sum((other - zig) ** 2) + 1e-6
-    flat = alternating.project_flight_constraints(
+    flat = project_flight_constraints(
         Scenario(N=40, t0_m=(0.0, 0.0, 100.0), tF_m=(500.0, 500.0, 100.0)), zig, 100.0)
     np.testing.assert_array_equal(flat[:, 2], 100.0)
     with pytest.raises(ValueError, match=r"^N"):

@@ -8,7 +8,7 @@ import pytest
 
 from irs_casadi.certificate import evaluation
 from irs_casadi.optimizer import feasibility
-from irs_casadi.optimizer import initial_trajectory as initial
+from irs_casadi.optimizer import initial_trajectories as initial
 from irs_casadi.system.scenario import Scenario
 
 D = float(np.hypot(500.0, 500.0))      # default |tF - t0| (m)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from irs_casadi.optimizer import alternating, direct, gains, restoration
-from irs_casadi.optimizer import initial_trajectory as initial
+from irs_casadi.optimizer import initial_trajectories as initial
 from irs_casadi.optimizer.scheduling import timesharing
 from irs_casadi.optimizer.scheduling.settings import SchedulingSettings
 from irs_casadi.optimizer.scheduling.solve import solve_scheduling
@@ -63,7 +63,7 @@ def test_direct_start_from_the_straight_line_finds_a_design(scen_1khz):
     out, fine = direct.coarse_trajectory(
         scen_1khz, start, sp1, allow_noma=False, rate_margin_bps_hz=0.02,
         settings=direct.DirectSettings(coarse_slots=50),
-        project=lambda sc, tr: alternating.project_flight_constraints(sc, tr))
+        project=lambda sc, tr: initial.project_flight_constraints(sc, tr))
     assert out.trajectory_m.shape == (50, 3) and fine.shape == (scen_1khz.N, 3)
     res = solve_scheduling(scen_1khz, ex.gain_table(fine), OMA)
     assert res.status == "solved", res.message

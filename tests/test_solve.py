@@ -17,7 +17,7 @@ import pytest
 from irs_casadi import solve
 from irs_casadi.common import interrupt
 from irs_casadi.optimizer import alternating
-from irs_casadi.optimizer import initial_trajectory as initial
+from irs_casadi.optimizer import initial_trajectories as initial
 from irs_casadi.workflows import schemes
 
 SMALL = ["N=20", "users_m=[[300,150,0],[50,400,0]]"]

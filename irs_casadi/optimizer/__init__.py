@@ -2,10 +2,6 @@
 subproblem 1 (``scheduling``), subproblem 2 (``trajectory``), Algorithm 3
 (``alternating``) with its stopping rules, starts and recovery, the direct NLP, phase 1
 and the proofs of infeasibility.
-
-``initial_trajectory`` is the module of the starts (its function of the same name is
-``initial_trajectory.initial_trajectory``: a submodule import binds the package
-attribute, so the surface cannot give the function that name).
 """
 
 from __future__ import annotations
@@ -29,14 +25,15 @@ _NAMES = {
     "TimeBudget": "stopping",
     "alternate": "alternating",
     "default_stopping": "stopping",
-    "polyline_trajectory": "initial_trajectory",
-    "project_flight_constraints": "initial_trajectory",
+    "initial_trajectory": "initial_trajectories",
+    "polyline_trajectory": "initial_trajectories",
+    "project_flight_constraints": "initial_trajectories",
     "relative_tol": "stopping",
-    "straight_trajectory": "initial_trajectory",
-    "visiting_order": "initial_trajectory",
+    "straight_trajectory": "initial_trajectories",
+    "visiting_order": "initial_trajectories",
 }
 _MODULES = ("alternating", "direct", "feasibility", "flight_constraints", "gains",
-            "initial_trajectory", "ipopt", "restoration", "scheduling", "stopping",
+            "initial_trajectories", "ipopt", "restoration", "scheduling", "stopping",
             "trajectory")
 
 __getattr__, __dir__, __all__ = lazy_surface(__name__, _NAMES, _MODULES)

@@ -55,7 +55,7 @@ from irs_casadi.system import Scenario, flight
 from . import direct, feasibility, recovery, restoration
 from .direct import DirectSettings
 from .gains import GainProvider
-from .initial_trajectory import project_flight_constraints
+from .initial_trajectories import project_flight_constraints
 from .restoration import RestorationSettings
 from .scheduling import SchedulingResult, SchedulingSettings, solve_scheduling, timesharing
 from .stopping import MaxIterations, RelativeChange, StoppingRule, default_stopping, relative_tol

@@ -342,7 +342,7 @@ def resample_trajectory(trajectory_m: np.ndarray, n: int) -> np.ndarray:
     """A trajectory (M, 3) resampled to n positions by a cubic spline in the slot index.
 
     The result keeps the endpoints; it is not projected onto the flight constraints
-    (``initial_trajectory.project_flight_constraints`` does that).
+    (``initial_trajectories.project_flight_constraints`` does that).
     """
     from scipy.interpolate import CubicSpline
 

@@ -113,7 +113,7 @@ class IpoptSettings:
 
 
 #: IPOPT settings of the least-squares projection onto the flight constraints C9-C14
-#: (``initial_trajectory.project_flight_constraints``).
+#: (``initial_trajectories.project_flight_constraints``).
 PROJECTION_SETTINGS = IpoptSettings(ipopt_max_iter=3000, ipopt_tol=1e-9)
 
 
