@@ -45,13 +45,3 @@ def exp(x: Any) -> Any:
 def fmax(x: Any, y: Any) -> Any:
     """Element-wise maximum, dispatched on type."""
     return ca.fmax(x, y) if (is_symbolic(x) or is_symbolic(y)) else np.maximum(x, y)
-
-
-def fmin(x: Any, y: Any) -> Any:
-    """Element-wise minimum, dispatched on type."""
-    return ca.fmin(x, y) if (is_symbolic(x) or is_symbolic(y)) else np.minimum(x, y)
-
-
-def arcsin(x: Any) -> Any:
-    """Inverse sine, dispatched on type."""
-    return ca.asin(x) if is_symbolic(x) else np.arcsin(x)

@@ -32,10 +32,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy import special, stats
 
+from irs_casadi.common.vocabulary import ROLE_NSIC, ROLE_OMA, ROLE_PCSI, ROLE_SIC
+
 from . import channel, geometry
 from .scenario import Scenario
 
-ROLES = ("sic", "nsic", "oma", "pcsi")
+ROLES = (ROLE_SIC, ROLE_NSIC, ROLE_OMA, ROLE_PCSI)
 
 
 def gain_from_stats(mean_abs: ArrayLike, var: ArrayLike, eps: float) -> np.ndarray:
@@ -130,14 +132,14 @@ def effective_stats(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
     -------
     (mean_abs, var), arrays of shape (B,).
     """
-    if role not in ("sic", "nsic", "oma"):
+    if role not in channel.CHANNEL_ROLES:
         raise ValueError(f"role: must be 'sic', 'nsic' or 'oma', got {role!r}")
     # the one formula of (|mu|, s2), shared with the optimizer's CasADi gain
     return channel.role_stats(scenario, channel.link_stats(scenario, t_m, user_m), role)
 
 
 def perfect_csi_gain(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
-                     role: str = "sic") -> np.ndarray:
+                     role: str = ROLE_SIC) -> np.ndarray:
     """Channel power gain of the pure-LoS model (baseline PCSI), shape (B,).
 
     Aligned roles: (a_d + M a_r)^2 with a_d = sqrt(beta0 d_AG^-alpha),
@@ -153,9 +155,9 @@ def perfect_csi_gain(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
     d_ar = geometry.distance_m(t, scenario.irs)
     d_rg = geometry.distance_m(u, scenario.irs)
     a_r = np.sqrt(scenario.beta0**2 / (d_ar**scenario.alpha_ar * d_rg**scenario.alpha_rg))
-    if role in ("sic", "oma", "pcsi"):
+    if role in (ROLE_SIC, ROLE_OMA, ROLE_PCSI):
         return (a_d + scenario.M * a_r) ** 2
-    if role == "nsic":
+    if role == ROLE_NSIC:
         if scenario.nsic_mean == "worst":
             return np.maximum(a_d - scenario.M * a_r, 0.0) ** 2
         return (a_d + a_r) ** 2
@@ -189,8 +191,8 @@ def guaranteed_gain(scenario: Scenario, t_m: ArrayLike, user: int | ArrayLike,
         raise ValueError(f"role: must be one of {ROLES}, got {role!r}")
     t = np.atleast_2d(np.asarray(t_m, dtype=float))
     u = _user_positions(scenario, user)
-    if role == "pcsi" or scenario.perfect_csi:
-        return perfect_csi_gain(scenario, t, u, "sic" if role == "pcsi" else role)
+    if role == ROLE_PCSI or scenario.perfect_csi:
+        return perfect_csi_gain(scenario, t, u, ROLE_SIC if role == ROLE_PCSI else role)
     mean, var = effective_stats(scenario, t, u, role)
     return gain_from_stats(mean, var, scenario.eps(role))
 
@@ -255,7 +257,7 @@ def guaranteed_gain_and_grad(scenario: Scenario, t_m: ArrayLike, user: int | Arr
     shifts = np.concatenate([np.zeros((1, 3)), step_m * np.eye(3), -step_m * np.eye(3)])
     pts = (t[None, :, :] + shifts[:, None, :]).reshape(-1, 3)
     uu = np.tile(u, (7, 1))
-    if role == "pcsi" or scenario.perfect_csi:
+    if role == ROLE_PCSI or scenario.perfect_csi:
         f_all = guaranteed_gain(scenario, pts, uu, role).reshape(7, b)
         return f_all[0], (f_all[1:4] - f_all[4:7]).T / (2.0 * step_m)
     mean, var = effective_stats(scenario, pts, uu, role)

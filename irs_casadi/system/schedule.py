@@ -14,9 +14,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from irs_casadi.common import vocabulary
+
 #: Role names of a served entry, indexed by :attr:`ServedEntries.role`.
-ROLE_NAMES = ("oma", "sic", "nsic")
-ROLE_OMA, ROLE_SIC, ROLE_NSIC = 0, 1, 2
+ROLE_NAMES = vocabulary.SCHEDULE_ROLES
+#: Role codes of :attr:`ServedEntries.role` (0 = OMA, 1 = SIC, 2 = non-SIC).
+ROLE_OMA, ROLE_SIC, ROLE_NSIC = (ROLE_NAMES.index(r) for r in (
+    vocabulary.ROLE_OMA, vocabulary.ROLE_SIC, vocabulary.ROLE_NSIC))
 
 
 @dataclass(frozen=True)
