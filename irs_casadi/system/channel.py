@@ -35,13 +35,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from irs_casadi.common import backend as _math
-from irs_casadi.common.vocabulary import ROLE_NSIC, ROLE_OMA, ROLE_SIC
+from irs_casadi.common import vocabulary as vocab
 
 from . import geometry
 from .scenario import Scenario
 
 #: the roles of a served user whose effective channel has a closed form
-CHANNEL_ROLES = (ROLE_SIC, ROLE_NSIC, ROLE_OMA)
+CHANNEL_ROLES = (vocab.ROLE_SIC, vocab.ROLE_NSIC, vocab.ROLE_OMA)
 
 #: Largest number of complex scatter values drawn at once by the sampler.
 _SAMPLER_CHUNK_ELEMENTS = 1 << 21
@@ -186,7 +186,7 @@ def role_stats(scenario: Scenario, stats: LinkStats, role: str) -> tuple[Any, An
     los, refl = stats.direct_los_amp, stats.refl_los_amp
     if not scenario.use_irs:
         return los, var
-    if role in (ROLE_SIC, ROLE_OMA):
+    if role in (vocab.ROLE_SIC, vocab.ROLE_OMA):
         return los + scenario.M * refl, var
     if scenario.nsic_mean == "worst":        # nsic, lower bound over every partner
         return _math.fmax(los - scenario.M * refl, 0.0), var

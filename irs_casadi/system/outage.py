@@ -32,12 +32,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy import special, stats
 
-from irs_casadi.common.vocabulary import ROLE_NSIC, ROLE_OMA, ROLE_PCSI, ROLE_SIC
+from irs_casadi.common import vocabulary as vocab
 
 from . import channel, geometry
 from .scenario import Scenario
 
-ROLES = (ROLE_SIC, ROLE_NSIC, ROLE_OMA, ROLE_PCSI)
+ROLES = (vocab.ROLE_SIC, vocab.ROLE_NSIC, vocab.ROLE_OMA, vocab.ROLE_PCSI)
 
 
 def gain_from_stats(mean_abs: ArrayLike, var: ArrayLike, eps: float) -> np.ndarray:
@@ -139,7 +139,7 @@ def effective_stats(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
 
 
 def perfect_csi_gain(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
-                     role: str = ROLE_SIC) -> np.ndarray:
+                     role: str = vocab.ROLE_SIC) -> np.ndarray:
     """Channel power gain of the pure-LoS model (baseline PCSI), shape (B,).
 
     Aligned roles: (a_d + M a_r)^2 with a_d = sqrt(beta0 d_AG^-alpha),
@@ -155,9 +155,9 @@ def perfect_csi_gain(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
     d_ar = geometry.distance_m(t, scenario.irs)
     d_rg = geometry.distance_m(u, scenario.irs)
     a_r = np.sqrt(scenario.beta0**2 / (d_ar**scenario.alpha_ar * d_rg**scenario.alpha_rg))
-    if role in (ROLE_SIC, ROLE_OMA, ROLE_PCSI):
+    if role in (vocab.ROLE_SIC, vocab.ROLE_OMA, vocab.ROLE_PCSI):
         return (a_d + scenario.M * a_r) ** 2
-    if role == ROLE_NSIC:
+    if role == vocab.ROLE_NSIC:
         if scenario.nsic_mean == "worst":
             return np.maximum(a_d - scenario.M * a_r, 0.0) ** 2
         return (a_d + a_r) ** 2
@@ -191,8 +191,8 @@ def guaranteed_gain(scenario: Scenario, t_m: ArrayLike, user: int | ArrayLike,
         raise ValueError(f"role: must be one of {ROLES}, got {role!r}")
     t = np.atleast_2d(np.asarray(t_m, dtype=float))
     u = _user_positions(scenario, user)
-    if role == ROLE_PCSI or scenario.perfect_csi:
-        return perfect_csi_gain(scenario, t, u, ROLE_SIC if role == ROLE_PCSI else role)
+    if role == vocab.ROLE_PCSI or scenario.perfect_csi:
+        return perfect_csi_gain(scenario, t, u, vocab.ROLE_SIC if role == vocab.ROLE_PCSI else role)
     mean, var = effective_stats(scenario, t, u, role)
     return gain_from_stats(mean, var, scenario.eps(role))
 
@@ -257,7 +257,7 @@ def guaranteed_gain_and_grad(scenario: Scenario, t_m: ArrayLike, user: int | Arr
     shifts = np.concatenate([np.zeros((1, 3)), step_m * np.eye(3), -step_m * np.eye(3)])
     pts = (t[None, :, :] + shifts[:, None, :]).reshape(-1, 3)
     uu = np.tile(u, (7, 1))
-    if role == ROLE_PCSI or scenario.perfect_csi:
+    if role == vocab.ROLE_PCSI or scenario.perfect_csi:
         f_all = guaranteed_gain(scenario, pts, uu, role).reshape(7, b)
         return f_all[0], (f_all[1:4] - f_all[4:7]).T / (2.0 * step_m)
     mean, var = effective_stats(scenario, pts, uu, role)
