@@ -12,7 +12,7 @@ from typing import Any
 
 from irs_casadi import sweep
 from irs_casadi.figures import plotting
-from irs_casadi.system.scenario import paper_users_k
+from irs_casadi.system import paper_users_k
 from studies import _common
 
 NAME = "convergence"

@@ -8,7 +8,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from irs_casadi.system.scenario import paper_users_k
+from irs_casadi.system import paper_users_k
 from studies import _common
 
 NAME = "number_of_users"

@@ -22,7 +22,7 @@ import pytest
 
 from irs_casadi import sweep
 from irs_casadi.optimizer import alternating, gains, scheduling
-from irs_casadi.system.scenario import CALIBRATED_BANDWIDTH_HZ, PRESETS, Scenario, preset
+from irs_casadi.system import CALIBRATED_BANDWIDTH_HZ, PRESETS, Scenario, preset
 from studies import _common, calibration
 
 

@@ -8,14 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from irs_casadi.system.scenario import (
-    PAPER_USERS_K10_XY_M,
-    Scenario,
-    UavParams,
-    _toml_scalar,
-    dumps_toml,
-    preset,
-)
+from irs_casadi.system import PAPER_USERS_K10_XY_M, Scenario, UavParams, dumps_toml, preset
+from irs_casadi.system.toml_io import _toml_scalar
 
 
 def test_defaults_are_table_ii(paper_scenario):

@@ -25,7 +25,8 @@ from scipy import optimize
 
 from irs_casadi.common import backend as _math
 
-from .scenario import Scenario, UavParams
+from .scenario import Scenario
+from .uav import UavParams
 
 
 def blade_parasite_power_w(uav: UavParams, speed_mps: Any) -> Any:

@@ -6,7 +6,8 @@ are converted to linear SI by properties (``beta0``, ``noise_w``, ...).
 
 Scenarios load from and save to TOML (``Scenario.from_toml`` / ``to_toml``), accept
 overrides (``replace(N=200)``, ``with_overrides(["N=200", "users_m=[[0,0,0]]"])``)
-and raise ``ValueError`` naming the offending field on any invalid value.
+and raise ``ValueError`` naming the offending field on any invalid value. ``preset``
+builds the paper's named scenarios (``presets``).
 """
 
 from __future__ import annotations
@@ -15,29 +16,29 @@ import dataclasses
 import hashlib
 import json
 import math
-import sys
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomli_w
 
 from irs_casadi.common import units
+from irs_casadi.common import vocabulary as vocab
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
-Vec3 = tuple[float, float, float]
-
-#: The K = 1..10 user list of Section V ("Average Total Power Consumption").
-PAPER_USERS_K10_XY_M: tuple[tuple[float, float], ...] = (
-    (300.0, 150.0), (50.0, 400.0), (100.0, 450.0), (200.0, 100.0), (150.0, 350.0),
-    (400.0, 400.0), (100.0, 250.0), (250.0, 250.0), (300.0, 400.0), (100.0, 50.0),
+from .field_checks import (
+    Vec3,
+    has_bool,
+    in_range,
+    positive,
+    probability,
+    reject_unknown,
+    show,
+    vec3,
 )
+from .presets import CALIBRATED_BANDWIDTH_HZ, PRESETS, paper_users_k
+from .toml_io import dumps_toml, parse_value, read_toml
+from .uav import UavParams
 
 FLIGHT_MODELS = ("paper", "full")
 #: Physically sensible ranges of the dB/dBm fields (beyond them the linear values
@@ -50,112 +51,123 @@ IRS_VARIANCE_MODELS = ("m", "m2")
 NSIC_MEAN_MODELS = ("worst", "paper")
 
 
-def _show(value: Any) -> str:
-    """A value for a message: plain Python numbers and lists, never ``np.float64(...)``."""
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_show(v) for v in value) + "]"
-    return repr(value)
-
-
-def _has_bool(value: Any) -> bool:
-    if isinstance(value, (bool, np.bool_)):
-        return True
-    if isinstance(value, (list, tuple)):
-        return any(_has_bool(v) for v in value)
-    if isinstance(value, np.ndarray):
-        return value.dtype == bool
-    return False
-
-
-def _vec3(name: str, value: Any) -> Vec3:
-    if _has_bool(value):
-        raise ValueError(f"{name}: expected 3 numbers, got {_show(value)}")
+# ---------------------------------------------------------------------- field checks
+def _users(value: Any) -> np.ndarray:
+    """User positions (K, 3), K >= 1, finite."""
+    if has_bool(value):
+        raise ValueError(f"users_m: expected a list of [x, y, z], got {show(value)}")
     try:
-        arr = np.asarray(value, dtype=float)
+        users = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: expected 3 numbers, got {_show(value)}") from exc
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: expected 3 finite numbers, got {_show(value)}")
-    return (float(arr[0]), float(arr[1]), float(arr[2]))
+        raise ValueError(
+            f"users_m: expected a list of [x, y, z], got {show(value)}") from exc
+    if users.ndim != 2 or users.shape[1] != 3 or users.shape[0] < 1:
+        raise ValueError(f"users_m: expected a K x 3 list with K >= 1, got shape {users.shape}")
+    if not np.all(np.isfinite(users)):
+        raise ValueError("users_m: positions must be finite")
+    return users
 
 
-def _number(name: str, value: Any) -> float:
-    """float(value); ValueError for booleans (TOML ``true`` is not 1) and non-numbers."""
-    if isinstance(value, (bool, np.bool_, str)):
-        raise ValueError(f"{name}: expected a number, got {_show(value)}")
+def _irs_elements(name: str, value: Any) -> tuple[int, int]:
+    """Two integer element counts (M_Rx, M_Ry), each >= 1."""
     try:
-        return float(value)
+        if has_bool(value) or isinstance(value, str):
+            raise ValueError
+        mx, my = (int(v) for v in value)
+        if any(float(v) != int(v) for v in value):
+            raise ValueError
     except (TypeError, ValueError, OverflowError) as exc:
-        raise ValueError(f"{name}: expected a number, got {_show(value)}") from exc
+        raise ValueError(f"{name}: expected two integers, got {show(value)}") from exc
+    if mx < 1 or my < 1:
+        raise ValueError(f"{name}: both counts must be >= 1, got {show(value)}")
+    return (mx, my)
 
 
-def _positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
-    v = _number(name, value)
-    if not math.isfinite(v) or (v < 0 if allow_zero else v <= 0):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name}: must be finite and {bound}, got {_show(value)}")
-    return v
+def _rmin(value: Any, n_users: int) -> float | tuple[float, ...]:
+    """R_min >= 0: one number, or one per user."""
+    if isinstance(value, str):
+        raise ValueError(f"rmin_bps_hz: expected a number or one per user, got {value!r}")
+    if isinstance(value, (list, tuple, np.ndarray)):
+        rr = tuple(positive("rmin_bps_hz", v, allow_zero=True) for v in value)
+        if len(rr) != n_users:
+            raise ValueError(
+                f"rmin_bps_hz: expected one value per user ({n_users}), got {len(rr)}")
+        return rr
+    return positive("rmin_bps_hz", value, allow_zero=True)
 
 
-def _finite(name: str, value: Any) -> float:
-    v = _number(name, value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name}: must be finite, got {_show(value)}")
-    return v
+def _slots(value: Any) -> int:
+    """The number of slots N >= 2 (an integral float is accepted)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        if not (isinstance(value, (float, np.floating)) and math.isfinite(value)
+                and float(value).is_integer()):
+            raise ValueError(f"N: expected an integer, got {show(value)}")
+    n = int(value)
+    if n < 2:
+        raise ValueError(f"N: must be >= 2, got {n}")
+    return n
 
 
-def _in_range(name: str, value: Any, lo: float, hi: float) -> float:
-    v = _finite(name, value)
-    if not lo <= v <= hi:
-        raise ValueError(f"{name}: must lie in [{lo:g}, {hi:g}], got {_show(value)}")
-    return v
+def _flag(name: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name}: expected true or false, got {value!r}")
+    return bool(value)
 
 
-def _reject_unknown(cls: type, kwargs: Mapping[str, Any], prefix: str = "") -> None:
-    """Raise ``ValueError("<name>: unknown parameter")`` for keywords that are not fields."""
-    names = {f.name for f in fields(cls)}
-    unknown = sorted(set(kwargs) - names)
-    if unknown:
-        raise ValueError(f"{prefix}{unknown[0]}: unknown parameter")
+def _choice(allowed: tuple[str, ...]) -> Any:
+    def check(name: str, value: Any) -> Any:
+        if value not in allowed:
+            raise ValueError(f"{name}: must be one of {allowed}, got {show(value)}")
+        return value
+    return check
 
 
-@dataclass(frozen=True)
-class UavParams:
-    """Rotary-wing UAV parameters (Table I of the paper, SI units)."""
+def _db_range(lo: float, hi: float) -> Any:
+    return lambda name, value: in_range(name, value, lo, hi)
 
-    def __new__(cls, *args: Any, **kwargs: Any) -> UavParams:
-        _reject_unknown(cls, kwargs, prefix="uav.")
-        return super().__new__(cls)
 
-    weight_n: float = 20.0
-    blade_angular_velocity_radps: float = 300.0
-    rotor_radius_m: float = 0.4
-    air_density_kgpm3: float = 1.225
-    rotor_solidity: float = 0.05
-    rotor_disc_area_m2: float = 0.503
-    induced_velocity_mps: float = 4.03
-    fuselage_drag_ratio: float = 0.3
-    blade_profile_power_w: float = 79.86
-    induced_power_w: float = 88.63
+#: (field, check) in the order they are checked, before the rates and the slots
+_FIELD_CHECKS = (
+    *((name, vec3) for name in ("irs_m", "t0_m", "tF_m", "tmin_m", "tmax_m")),
+    ("irs_elements", _irs_elements),
+    *((name, positive) for name in ("irs_spacing_m", "wavelength_m", "alpha_ag", "alpha_ar",
+                                    "alpha_rg", "bandwidth_hz", "T_s", "vmax_mps",
+                                    "amax_mps2")),
+    *((name, _db_range(lo, hi)) for name, (lo, hi) in DB_RANGES.items()),
+    *((name, probability) for name in ("eps_sic", "eps_nsic", "eps_oma")),
+)
+#: (field, check) of the system variants and model switches, after the placement
+_SWITCH_CHECKS = (
+    ("use_irs", _flag), ("perfect_csi", _flag),
+    ("flight_model", _choice(FLIGHT_MODELS)), ("irs_variance", _choice(IRS_VARIANCE_MODELS)),
+    ("nsic_mean", _choice(NSIC_MEAN_MODELS)),
+)
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            object.__setattr__(self, f.name, _positive(f"uav.{f.name}", getattr(self, f.name)))
 
-    @property
-    def tip_speed_mps(self) -> float:
-        """Rotor blade tip speed Omega * r (m/s)."""
-        return self.blade_angular_velocity_radps * self.rotor_radius_m
-
-    @property
-    def parasite_coeff(self) -> float:
-        """0.5 d0 rho s A_r (W / (m/s)^3), the coefficient of V^3."""
-        return (0.5 * self.fuselage_drag_ratio * self.air_density_kgpm3
-                * self.rotor_solidity * self.rotor_disc_area_m2)
+def _check_placement(s: Scenario, users: np.ndarray) -> None:
+    """The flight box, start and end inside it, users in the service area below it, the
+    IRS above the ground and apart from every user."""
+    lo, hi = np.asarray(s.tmin_m), np.asarray(s.tmax_m)
+    for i, axis in enumerate("xyz"):
+        if not lo[i] < hi[i]:
+            raise ValueError(f"tmin_m: tmin_m[{axis}] = {lo[i]} must be < "
+                             f"tmax_m[{axis}] = {hi[i]}")
+    for name in ("t0_m", "tF_m"):
+        p = np.asarray(getattr(s, name))
+        if np.any(p < lo) or np.any(p > hi):
+            raise ValueError(f"{name}: {getattr(s, name)} lies outside the box "
+                             f"tmin_m={s.tmin_m}, tmax_m={s.tmax_m}")
+    for k, u in enumerate(users):
+        if u[0] < lo[0] or u[0] > hi[0] or u[1] < lo[1] or u[1] > hi[1]:
+            raise ValueError(f"users_m: user {k} at {tuple(u)} lies outside the service area "
+                             f"x in [{lo[0]}, {hi[0]}], y in [{lo[1]}, {hi[1]}]")
+        if u[2] < 0 or u[2] >= lo[2]:
+            raise ValueError(f"users_m: user {k} height {u[2]} must be in [0, tmin_m[z])")
+    if s.irs_m[2] <= 0:
+        raise ValueError(f"irs_m: IRS height must be > 0, got {s.irs_m[2]}")
+    for k, u in enumerate(users):
+        if np.array_equal(u, np.asarray(s.irs_m)):
+            raise ValueError(f"irs_m: coincides with user {k} at {tuple(u)}")
 
 
 @dataclass(frozen=True)
@@ -172,7 +184,7 @@ class Scenario:
     """
 
     def __new__(cls, *args: Any, **kwargs: Any) -> Scenario:
-        _reject_unknown(cls, kwargs)
+        reject_unknown(cls, kwargs)
         return super().__new__(cls)
 
     # --- users and IRS (Table II) ---
@@ -217,100 +229,17 @@ class Scenario:
     uav: UavParams = field(default_factory=UavParams)
 
     # ------------------------------------------------------------------ validation
-    def __post_init__(self) -> None:  # one check per field, kept flat
+    def __post_init__(self) -> None:
         set_ = object.__setattr__
-        # users
-        if _has_bool(self.users_m):
-            raise ValueError(f"users_m: expected a list of [x, y, z], got {_show(self.users_m)}")
-        try:
-            users = np.asarray(self.users_m, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"users_m: expected a list of [x, y, z], got {_show(self.users_m)}") from exc
-        if users.ndim != 2 or users.shape[1] != 3 or users.shape[0] < 1:
-            raise ValueError(f"users_m: expected a K x 3 list with K >= 1, got shape {users.shape}")
-        if not np.all(np.isfinite(users)):
-            raise ValueError("users_m: positions must be finite")
+        users = _users(self.users_m)
         set_(self, "users_m", tuple(tuple(float(c) for c in row) for row in users))
-        for name in ("irs_m", "t0_m", "tF_m", "tmin_m", "tmax_m"):
-            set_(self, name, _vec3(name, getattr(self, name)))
-        # IRS
-        try:
-            if _has_bool(self.irs_elements) or isinstance(self.irs_elements, str):
-                raise ValueError
-            mx, my = (int(v) for v in self.irs_elements)
-            if any(float(v) != int(v) for v in self.irs_elements):
-                raise ValueError
-        except (TypeError, ValueError, OverflowError) as exc:
-            raise ValueError(
-                f"irs_elements: expected two integers, got {_show(self.irs_elements)}") from exc
-        if mx < 1 or my < 1:
-            raise ValueError(
-                f"irs_elements: both counts must be >= 1, got {_show(self.irs_elements)}")
-        set_(self, "irs_elements", (mx, my))
-        for name in ("irs_spacing_m", "wavelength_m", "alpha_ag", "alpha_ar", "alpha_rg",
-                     "bandwidth_hz", "T_s", "vmax_mps", "amax_mps2"):
-            set_(self, name, _positive(name, getattr(self, name)))
-        for name, (lo_db, hi_db) in DB_RANGES.items():
-            set_(self, name, _in_range(name, getattr(self, name), lo_db, hi_db))
-        for name in ("eps_sic", "eps_nsic", "eps_oma"):
-            v = _finite(name, getattr(self, name))
-            if not 0.0 < v < 1.0:
-                raise ValueError(f"{name}: must lie in (0, 1), got {_show(v)}")
-            set_(self, name, v)
-        # rates
-        r = self.rmin_bps_hz
-        if isinstance(r, str):
-            raise ValueError(f"rmin_bps_hz: expected a number or one per user, got {r!r}")
-        if isinstance(r, (list, tuple, np.ndarray)):
-            rr = tuple(_positive("rmin_bps_hz", v, allow_zero=True) for v in r)
-            if len(rr) != users.shape[0]:
-                raise ValueError(
-                    f"rmin_bps_hz: expected one value per user ({users.shape[0]}), got {len(rr)}")
-            set_(self, "rmin_bps_hz", rr)
-        else:
-            set_(self, "rmin_bps_hz", _positive("rmin_bps_hz", r, allow_zero=True))
-        # slots
-        if isinstance(self.N, (bool, np.bool_)) or not isinstance(self.N, (int, np.integer)):
-            if not (isinstance(self.N, (float, np.floating)) and math.isfinite(self.N)
-                    and float(self.N).is_integer()):
-                raise ValueError(f"N: expected an integer, got {_show(self.N)}")
-        set_(self, "N", int(self.N))
-        if self.N < 2:
-            raise ValueError(f"N: must be >= 2, got {self.N}")
-        # box
-        lo, hi = np.asarray(self.tmin_m), np.asarray(self.tmax_m)
-        for i, axis in enumerate("xyz"):
-            if not lo[i] < hi[i]:
-                raise ValueError(f"tmin_m: tmin_m[{axis}] = {lo[i]} must be < "
-                                 f"tmax_m[{axis}] = {hi[i]}")
-        for name in ("t0_m", "tF_m"):
-            p = np.asarray(getattr(self, name))
-            if np.any(p < lo) or np.any(p > hi):
-                raise ValueError(f"{name}: {getattr(self, name)} lies outside the box "
-                                 f"tmin_m={self.tmin_m}, tmax_m={self.tmax_m}")
-        for k, u in enumerate(users):
-            if u[0] < lo[0] or u[0] > hi[0] or u[1] < lo[1] or u[1] > hi[1]:
-                raise ValueError(f"users_m: user {k} at {tuple(u)} lies outside the service area "
-                                 f"x in [{lo[0]}, {hi[0]}], y in [{lo[1]}, {hi[1]}]")
-            if u[2] < 0 or u[2] >= lo[2]:
-                raise ValueError(f"users_m: user {k} height {u[2]} must be in [0, tmin_m[z])")
-        if self.irs_m[2] <= 0:
-            raise ValueError(f"irs_m: IRS height must be > 0, got {self.irs_m[2]}")
-        for k, u in enumerate(users):
-            if np.array_equal(u, np.asarray(self.irs_m)):
-                raise ValueError(f"irs_m: coincides with user {k} at {tuple(u)}")
-        for name in ("use_irs", "perfect_csi"):
-            v = getattr(self, name)
-            if not isinstance(v, (bool, np.bool_)):
-                raise ValueError(f"{name}: expected true or false, got {v!r}")
-            set_(self, name, bool(v))
-        for name, allowed in (("flight_model", FLIGHT_MODELS),
-                              ("irs_variance", IRS_VARIANCE_MODELS),
-                              ("nsic_mean", NSIC_MEAN_MODELS)):
-            if getattr(self, name) not in allowed:
-                raise ValueError(
-                    f"{name}: must be one of {allowed}, got {_show(getattr(self, name))}")
+        for name, check in _FIELD_CHECKS:
+            set_(self, name, check(name, getattr(self, name)))
+        set_(self, "rmin_bps_hz", _rmin(self.rmin_bps_hz, users.shape[0]))
+        set_(self, "N", _slots(self.N))
+        _check_placement(self, users)
+        for name, check in _SWITCH_CHECKS:
+            set_(self, name, check(name, getattr(self, name)))
         if isinstance(self.uav, Mapping):
             set_(self, "uav", _build(UavParams, self.uav, prefix="uav."))
         elif not isinstance(self.uav, UavParams):
@@ -403,7 +332,8 @@ class Scenario:
     def eps(self, role: str) -> float:
         """Maximum tolerable outage probability of a role ("sic", "nsic", "oma")."""
         try:
-            return {"sic": self.eps_sic, "nsic": self.eps_nsic, "oma": self.eps_oma}[role]
+            return {vocab.ROLE_SIC: self.eps_sic, vocab.ROLE_NSIC: self.eps_nsic,
+                    vocab.ROLE_OMA: self.eps_oma}[role]
         except KeyError:
             raise ValueError(f"role: must be 'sic', 'nsic' or 'oma', got {role!r}") from None
 
@@ -523,7 +453,7 @@ class Scenario:
 
 
 def _build(cls: type, data: Mapping[str, Any], prefix: str = "") -> Any:
-    _reject_unknown(cls, data, prefix)
+    reject_unknown(cls, data, prefix)
     kwargs = dict(data)
     if cls is Scenario and isinstance(kwargs.get("uav"), Mapping):
         kwargs["uav"] = _build(UavParams, kwargs["uav"], prefix="uav.")
@@ -532,79 +462,6 @@ def _build(cls: type, data: Mapping[str, Any], prefix: str = "") -> Any:
     except TypeError as exc:  # e.g. wrong nesting
         raise ValueError(f"{prefix}{exc}") from exc
 
-
-def read_toml(path: Path, what: str) -> dict[str, Any]:
-    """Parse a TOML file; ValueError naming the file when it cannot be read, is not UTF-8
-    text (e.g. random bytes) or is not valid TOML."""
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read {what} ({exc.strerror})") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a text file (invalid UTF-8 at byte {exc.start}); "
-                         f"expected a TOML {what}") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(" ".join(f"{path}: invalid TOML ({exc})".split())) from None
-
-
-def parse_value(raw: str) -> Any:
-    """Parse the VALUE of a ``KEY=VALUE`` override as TOML; bare words stay strings."""
-    try:
-        return tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        return raw
-
-
-def _toml_scalar(v: Any) -> str:
-    """One value as TOML text (e.g. the VALUE of a ``KEY=VALUE`` override)."""
-    v = _plain(v)
-    if isinstance(v, list):   # one line (tomli_w writes arrays over several lines)
-        return "[" + ", ".join(_toml_scalar(x) for x in v) + "]"
-    try:
-        return tomli_w.dumps({"v": v}).split("=", 1)[1].strip()
-    except TypeError:
-        raise ValueError(f"cannot write {_show(v)} as TOML") from None
-
-
-def _plain(v: Any) -> Any:
-    if isinstance(v, Mapping):
-        return {str(k): _plain(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return [_plain(x) for x in v]
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
-
-
-def dumps_toml(data: Mapping[str, Any]) -> str:
-    """TOML text of a table (``tomli_w``; NumPy values become plain numbers)."""
-    try:
-        return tomli_w.dumps(_plain(data))
-    except TypeError as exc:
-        raise ValueError(f"cannot write as TOML: {exc}") from None
-
-
-# ---------------------------------------------------------------------- presets
-def paper_users_k(K: int) -> tuple[Vec3, ...]:
-    """The first K users of the paper's K = 1..10 list (ground level)."""
-    if not 1 <= int(K) <= len(PAPER_USERS_K10_XY_M):
-        raise ValueError(f"K: must be in 1..{len(PAPER_USERS_K10_XY_M)}, got {K!r}")
-    return tuple((x, y, 0.0) for x, y in PAPER_USERS_K10_XY_M[: int(K)])
-
-
-PRESETS = ("paper", "k10", "paper_t100", "ni", "paper_calibrated")
-
-#: noise bandwidth of the ``paper_calibrated`` preset (Hz): a calibration, not a value the
-#: paper states. ``python -m studies.calibration`` finds B* = 144.96 Hz (bracket
-#: 144.86-144.96 Hz), above which the straight trajectory (ST) is proved infeasible at
-#: R_min = 3.5 bit/s/Hz, and ST still meets 3.0 up to 381 Hz; B* rounded up to two
-#: significant digits, 150 Hz, lies in that window under every reading of the paper the
-#: study checks (docs/reproduction.md, "Calibration").
-CALIBRATED_BANDWIDTH_HZ = 150.0
 
 
 def preset(name: str, **kwargs: Any) -> Scenario:
@@ -629,7 +486,7 @@ def preset(name: str, **kwargs: Any) -> Scenario:
         numeric = isinstance(K, (int, float, np.integer, np.floating)) and not isinstance(
             K, (bool, np.bool_))
         if not (numeric and math.isfinite(K) and float(K).is_integer()):
-            raise ValueError(f"K: expected an integer number of users, got {_show(K)}")
+            raise ValueError(f"K: expected an integer number of users, got {show(K)}")
         K = int(K)
         return Scenario(users_m=paper_users_k(K), **kwargs)
     if name == "ni":
@@ -637,8 +494,3 @@ def preset(name: str, **kwargs: Any) -> Scenario:
     if name == "paper_calibrated":
         return Scenario(**{"bandwidth_hz": CALIBRATED_BANDWIDTH_HZ, **kwargs})
     raise ValueError(f"preset: unknown preset {name!r} (known: {', '.join(PRESETS)})")
-
-
-def as_array_users(users: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
-    """User positions as a float array of shape (K, 3)."""
-    return np.asarray(users, dtype=float).reshape(-1, 3)
