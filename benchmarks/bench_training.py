@@ -23,12 +23,12 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from irs_casadi import train
-from irs_casadi.surrogate import artefact as sur
+from irs_casadi import surrogate as sur
+from irs_casadi.surrogate import training
 from irs_casadi.system.scenario import Scenario
 
 
-def _one(role_key: str, settings: train.TrainSettings) -> dict[str, float | str]:
+def _one(role_key: str, settings: training.TrainSettings) -> dict[str, float | str]:
     scen = Scenario(use_irs=False) if role_key == "ni" else Scenario()
     role = "sic" if role_key == "ni" else role_key
     rng_train, rng_fresh = (np.random.default_rng(s)
@@ -38,11 +38,11 @@ def _one(role_key: str, settings: train.TrainSettings) -> dict[str, float | str]
     label_s = time.perf_counter() - t0
     lo, hi = sur.input_box(scen)
     load0 = os.getloadavg()[0]
-    res = train.fit(q, u, lo, hi, settings, progress=False)
+    res = training.fit(q, u, lo, hi, settings, progress=False)
     load1 = os.getloadavg()[0]
     hit = next((h for h in res.history if h["val_nmse"] <= sur.NMSE_TARGET), None)
-    fresh = train.evaluate(scen, role, res.network(), settings.fresh_samples, rng_fresh,
-                           settings.sampling)
+    fresh = sur.evaluate(scen, role, res.network(), settings.fresh_samples, rng_fresh,
+                         settings.sampling)
     return {"role": role_key, "samples": settings.samples, "label_s": label_s,
             "target_epoch": hit["epoch"] + 1 if hit else float("nan"),
             "target_s": hit["time_s"] + label_s if hit else float("nan"),
@@ -59,10 +59,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--samples", type=int, default=None)
     p.add_argument("--epochs", type=int, default=None)
     args = p.parse_args(argv)
-    d = train.TrainSettings()
+    d = training.TrainSettings()
     samples = args.samples or (40_000 if args.quick else d.samples)
     epochs = args.epochs or (30 if args.quick else d.epochs)
-    settings = train.TrainSettings(samples=samples, epochs=epochs,
+    settings = training.TrainSettings(samples=samples, epochs=epochs,
                                    fresh_samples=min(d.fresh_samples, samples))
     rows = []
     for r in args.roles.split(","):

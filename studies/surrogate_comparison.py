@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi.surrogate import artefact as surrogate
+from irs_casadi import surrogate
 from studies import _common
 
 NAME = "surrogate_comparison"

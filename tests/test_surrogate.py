@@ -12,8 +12,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from irs_casadi.surrogate import artefact as sur
-from irs_casadi.surrogate.network import random_network
+from irs_casadi import surrogate as sur
+from irs_casadi.surrogate import artefact, random_network
 from irs_casadi.system import outage
 from irs_casadi.system.scenario import Scenario
 
@@ -165,7 +165,7 @@ def test_corrupted_missing_and_mismatched_files(tmp_path: Path) -> None:
     # garbage npz with a matching checksum in its sidecar
     path.write_bytes(b"not a zip file at all")
     meta = json.loads(good_side)
-    meta["npz_sha256"] = sur._file_sha256(path)
+    meta["npz_sha256"] = artefact._file_sha256(path)
     side.write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="corrupted model file") as exc:
         sur.load(path)

@@ -10,8 +10,9 @@ import pytest
 
 pytest.importorskip("torch")
 
+from irs_casadi import surrogate as sur
 from irs_casadi import train
-from irs_casadi.surrogate import artefact as sur
+from irs_casadi.surrogate import training
 from irs_casadi.system.scenario import Scenario
 
 REPO = Path(__file__).resolve().parent.parent
@@ -33,12 +34,12 @@ LEARN = dict(hidden=(128, 64), samples=20000, epochs=40, batch_size=512, lr=3e-3
 
 def test_fit_is_deterministic_and_learns() -> None:
     q, u, lo, hi = _data()
-    st = train.TrainSettings(**TINY, seed=3)
-    a = train.fit(q, u, lo, hi, st)
-    b = train.fit(q, u, lo, hi, st)
+    st = training.TrainSettings(**TINY, seed=3)
+    a = training.fit(q, u, lo, hi, st)
+    b = training.fit(q, u, lo, hi, st)
     for wa, wb in zip(a.weights, b.weights, strict=True):
         np.testing.assert_array_equal(wa, wb)
-    c = train.fit(q, u, lo, hi, train.TrainSettings(**TINY, seed=4))
+    c = training.fit(q, u, lo, hi, training.TrainSettings(**TINY, seed=4))
     assert not np.array_equal(a.weights[0], c.weights[0])
     hist = [h["val_loss"] for h in a.history]
     assert min(hist) < 0.5 * hist[0]
@@ -47,7 +48,7 @@ def test_fit_is_deterministic_and_learns() -> None:
     # relative error; the scaling is folded in (raw metres in, u in SI out)
     s = Scenario()
     q_l, u_l = sur.generate_dataset(s, "sic", LEARN["samples"], np.random.default_rng(0))
-    net = train.fit(q_l, u_l, lo, hi, train.TrainSettings(**LEARN, seed=0)).network()
+    net = training.fit(q_l, u_l, lo, hi, training.TrainSettings(**LEARN, seed=0)).network()
     q_f, u_f = sur.generate_dataset(s, "sic", 3000, np.random.default_rng(11))
     rel = np.abs(net.forward(q_f) - u_f) / u_f
     const = np.abs(np.median(u_l) - u_f) / u_f
@@ -57,8 +58,8 @@ def test_fit_is_deterministic_and_learns() -> None:
 
 def test_early_stopping_keeps_best_heldout_state() -> None:
     q, u, lo, hi = _data()
-    st = train.TrainSettings(**{**TINY, "epochs": 40}, lr=0.3, patience=2, seed=0)
-    res = train.fit(q, u, lo, hi, st)
+    st = training.TrainSettings(**{**TINY, "epochs": 40}, lr=0.3, patience=2, seed=0)
+    res = training.fit(q, u, lo, hi, st)
     # with a huge learning rate the held-out loss stops improving and training stops early
     assert len(res.history) < 40
     assert len(res.history) - 1 - res.best_epoch == 2
@@ -78,10 +79,10 @@ def test_settings_validation() -> None:
                       ({"dtype": "float16"}, "dtype"), ({"nmse_weight": -1.0}, "nmse_weight"),
                       ({"seed": -1}, "seed")):
         with pytest.raises(ValueError, match=rf"^{field}"):
-            train.TrainSettings(**kw)
+            training.TrainSettings(**kw)
     q, u, lo, hi = _data(100)
     with pytest.raises(ValueError, match=r"^u"):
-        train.fit(q, -u, lo, hi, train.TrainSettings(**TINY))
+        training.fit(q, -u, lo, hi, training.TrainSettings(**TINY))
 
 
 def test_cli_train_and_check(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -122,5 +123,5 @@ def test_check_passes_on_shipped_model(capsys: pytest.CaptureFixture[str]) -> No
 def test_scenario_from_label_params_round_trip() -> None:
     s = Scenario(use_irs=False, eps_nsic=0.05, tmax_m=(400.0, 500.0, 250.0),
                  tF_m=(400.0, 500.0, 150.0), users_m=((300.0, 150.0, 0.0),))
-    r = train.scenario_from_label_params(s.label_params())
+    r = training.scenario_from_label_params(s.label_params())
     assert r.label_hash() == s.label_hash()

@@ -1,5 +1,7 @@
-"""The outage-guaranteed gain surrogate (Sec. IV-A): the ReLU network, its label
-generator, the artefact on disk (weights, scaling, input box, sidecar) and training.
+"""The outage-guaranteed gain surrogate (Sec. IV-A): the ReLU network, the roles a
+network serves, its training inputs and labels, its accuracy, the artefact on disk
+(weights, scaling, input box, sidecar) and training (``training``, the only module
+that imports torch; its names are imported on first use).
 """
 
 from __future__ import annotations
@@ -7,9 +9,40 @@ from __future__ import annotations
 from irs_casadi.common import lazy_surface
 
 _NAMES = {
+    "DTYPES": "training",
+    "FORMAT_VERSION": "artefact",
+    "FitResult": "training",
+    "MODELS_ENV": "artefact",
+    "NETWORK_ROLES": "roles",
+    "NMSE_TARGET": "metrics",
     "ReluNetwork": "network",
+    "SamplingSettings": "sampling",
+    "Surrogate": "artefact",
+    "TrainSettings": "training",
+    "UNIFORM": "sampling",
+    "accuracy": "metrics",
+    "check": "training",
+    "default_models_dir": "artefact",
+    "evaluate": "metrics",
+    "fit": "training",
+    "generate_dataset": "sampling",
+    "input_box": "sampling",
+    "input_scaling": "training",
+    "inv_gain_labels": "sampling",
+    "load": "artefact",
+    "load_for_scenario": "artefact",
+    "model_dir_for": "artefact",
+    "probe_points": "artefact",
+    "random_network": "network",
+    "roles_to_train": "roles",
+    "sample_inputs": "sampling",
+    "save": "artefact",
+    "scenario_from_label_params": "training",
+    "serves": "roles",
+    "shipped_models_dir": "artefact",
     "stack_inputs": "network",
+    "train_role": "training",
 }
-_MODULES = ("artefact", )
+_MODULES = ("artefact", "training")
 
 __getattr__, __dir__, __all__ = lazy_surface(__name__, _NAMES, _MODULES)
