@@ -21,6 +21,7 @@ import sys
 from collections.abc import Sequence
 
 from irs_casadi.common import ExitStatus
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.surrogate import (
     DTYPES,
     NETWORK_ROLES,
@@ -36,7 +37,7 @@ def _parser() -> argparse.ArgumentParser:
     d = TrainSettings()
     p = argparse.ArgumentParser(prog="python -m irs_casadi.train",
                                 description="Train (or --check) outage-guaranteed gain surrogates.")
-    p.add_argument("--role", default="sic", help="sic | nsic | oma | all (default sic)")
+    p.add_argument("--role", default=vocab.ROLE_SIC, help="sic | nsic | oma | all (default sic)")
     p.add_argument("--samples", type=int, default=None,
                    help=f"labelled samples (default {d.samples}; with --check 100000)")
     p.add_argument("--epochs", type=int, default=d.epochs)
