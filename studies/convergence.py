@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi.figures import plotting
-from irs_casadi.system.scenario import paper_users_k
+from irs_casadi.system import paper_users_k
 from irs_casadi.workflows import sweeps
 from studies import _common
 

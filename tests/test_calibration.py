@@ -23,7 +23,7 @@ import pytest
 from irs_casadi import sweep
 from irs_casadi.optimizer import alternating, gains, scheduling
 from irs_casadi.optimizer import initial_trajectories as initial
-from irs_casadi.system.scenario import CALIBRATED_BANDWIDTH_HZ, PRESETS, Scenario, preset
+from irs_casadi.system import CALIBRATED_BANDWIDTH_HZ, PRESETS, Scenario, preset
 from irs_casadi.workflows import sweep_spec, sweeps
 from studies import _common, calibration
 
