@@ -65,6 +65,12 @@ def induced_power_paper_w(uav: UavParams, nu_mps: Any) -> Any:
     return induced_power_w(uav, nu_mps, "paper")
 
 
+def power_from_speeds_w(uav: UavParams, speed_h_mps: Any, v_z_mps: Any, model: str = "paper") -> Any:
+    """Flight power P_h(V) + G v_z (W) at horizontal speed V and vertical speed v_z (m/s);
+    NumPy or CasADi (the caller chooses how V is computed, e.g. smoothed near 0)."""
+    return horizontal_power_w(uav, speed_h_mps, model) + uav.weight_n * v_z_mps
+
+
 def power_w(scenario: Scenario, v_mps: ArrayLike, model: str | None = None) -> np.ndarray:
     """Flight power P_fly(v) = P_h(|v_h|) + G v_z (W); NumPy.
 
@@ -81,8 +87,7 @@ def power_w(scenario: Scenario, v_mps: ArrayLike, model: str | None = None) -> n
     speed_h = np.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2)
     m = model or scenario.flight_model
     with np.errstate(divide="ignore"):
-        ph = horizontal_power_w(scenario.uav, speed_h, m)
-    return ph + scenario.uav.weight_n * v[..., 2]
+        return power_from_speeds_w(scenario.uav, speed_h, v[..., 2], m)
 
 
 def segment_velocities_mps(scenario: Scenario, trajectory_m: ArrayLike) -> np.ndarray:
