@@ -295,8 +295,8 @@ def _flight_power(scenario: Scenario, fv: Any) -> Any:
     """Average flight power P_h(|v_h|) + G v_z of the N - 1 segments (smoothed |v_h|)."""
     V = fv.velocities
     speed = ca.sqrt(V[0, :] ** 2 + V[1, :] ** 2 + _SPEED_SMOOTHING_MPS**2)
-    return ca.sum2(flight.power_from_speeds_w(scenario.uav, speed, V[2, :], scenario.flight_model)
-                   ) / (scenario.N - 1)
+    power = flight.power_from_speeds_w(scenario.uav, speed, V[2, :], scenario.flight_model)
+    return ca.sum2(power) / (scenario.N - 1)
 
 
 def _set_start(opti: ca.Opti, scenario: Scenario, cm: _CommModel, traj0: np.ndarray,

@@ -65,7 +65,8 @@ def induced_power_paper_w(uav: UavParams, nu_mps: Any) -> Any:
     return induced_power_w(uav, nu_mps, "paper")
 
 
-def power_from_speeds_w(uav: UavParams, speed_h_mps: Any, v_z_mps: Any, model: str = "paper") -> Any:
+def power_from_speeds_w(uav: UavParams, speed_h_mps: Any, v_z_mps: Any,
+                        model: str = "paper") -> Any:
     """Flight power P_h(V) + G v_z (W) at horizontal speed V and vertical speed v_z (m/s);
     NumPy or CasADi (the caller chooses how V is computed, e.g. smoothed near 0)."""
     return horizontal_power_w(uav, speed_h_mps, model) + uav.weight_n * v_z_mps
