@@ -64,7 +64,7 @@ def test_casadi_matches_numpy():
 def test_math_helpers_dispatch():
     x = np.array([0.5, 2.0, 8.0])
     sym = ca.MX.sym("x", 3)
-    for name, ref in (("sqrt", np.sqrt), ("log", np.log), ("log2", np.log2), ("exp", np.exp)):
+    for name, ref in (("sqrt", np.sqrt), ("log2", np.log2), ("exp", np.exp)):
         fn = getattr(_math, name)
         np.testing.assert_allclose(fn(x), ref(x), rtol=1e-15)
         assert _math.is_symbolic(fn(sym))

@@ -27,11 +27,6 @@ def sqrt(x: Any) -> Any:
     return ca.sqrt(x) if is_symbolic(x) else np.sqrt(x)
 
 
-def log(x: Any) -> Any:
-    """Natural logarithm, dispatched on type."""
-    return ca.log(x) if is_symbolic(x) else np.log(x)
-
-
 def log2(x: Any) -> Any:
     """Base-2 logarithm, dispatched on type."""
     return ca.log(x) / LN2 if is_symbolic(x) else np.log2(x)
