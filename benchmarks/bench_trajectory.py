@@ -30,23 +30,32 @@ with the powers fixed and optimized (``optimize_power``); objective = flight plu
 communication power. ``bigm/tr`` uses big-M bounds over the trust region (rebuilt every
 iteration), ``bigm`` over the flight box (only up to ``--box-max-n``: N = 10 took
 1.5-3 minutes per run on 2 busy cores).
+
+``--default-run [--n 500] [--variants base,warm_start,expand]`` replays the first
+subproblem-2 call of the default run (scheme "ps", shipped surrogates, joint SP2 power;
+its inputs are captured by running Algorithm 3 up to that call) with each variant of
+``TrajectorySettings`` and prints CPU time (the machine is shared: wall time is not
+comparable between runs), wall time, IPOPT iterations per SCA step and the flight power.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 
 import numpy as np
 from scipy.optimize import nnls
 
+from irs_casadi.optimizer import alternating as alt
 from irs_casadi.optimizer import gains
 from irs_casadi.optimizer.trajectory.sca import solve_trajectory
 from irs_casadi.optimizer.trajectory.settings import TrajectorySettings
 from irs_casadi.surrogate.network import ReluNetwork, stack_inputs
 from irs_casadi.system import flight
 from irs_casadi.system.scenario import Scenario
+from irs_casadi.workflows import schemes
 from irs_casadi.workflows.schemes import round_robin_oma
 
 USERS2 = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0))
@@ -189,6 +198,48 @@ def formulations_table(sizes: tuple[int, ...], box_max_n: int) -> None:
                       f"{res.status}{extra}", flush=True)
 
 
+class _CapturedError(Exception):
+    """Raised by the capture hook to stop Algorithm 3 at its first SP2 call."""
+
+
+def first_sp2_call(sc: Scenario) -> tuple[tuple, TrajectorySettings]:
+    """Inputs (scenario, schedule, power, provider, trajectory) and settings of the first
+    subproblem-2 call of the default run on ``sc``."""
+    seen: list = []
+
+    def hook(*args, **_kw):
+        seen.append(args)
+        raise _CapturedError
+
+    orig, alt.solve_trajectory = alt.solve_trajectory, hook
+    try:
+        schemes.run_scheme(sc, "ps", schemes.RunOptions())
+    except _CapturedError:
+        pass
+    finally:
+        alt.solve_trajectory = orig
+    if not seen:
+        raise RuntimeError("the default run made no subproblem-2 call")
+    return tuple(seen[0][:5]), seen[0][5]
+
+
+def default_run_table(n: int, variants: list[str]) -> None:
+    """Replay the default run's first SP2 call with settings variants (CPU time)."""
+    args, base = first_sp2_call(Scenario(N=n, T_s=50.0))
+    print(f"N = {n}; base settings: expand={base.expand}, warm_start={base.warm_start}, "
+          f"optimize_power={base.optimize_power}")
+    print("| variant | CPU [s] | wall [s] | SCA it | IPOPT it per SCA step | fly out [W] |")
+    print("|---|---|---|---|---|---|")
+    for v in variants:
+        st = base if v == "base" else dataclasses.replace(base, **{v: True})
+        c0, w0 = time.process_time(), time.perf_counter()
+        res = solve_trajectory(*args, st)
+        cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+        its = [h["ipopt_iterations"] for h in res.history]
+        print(f"| {v} | {cpu:.2f} | {wall:.1f} | {len(its)} | {its} | "
+              f"{res.fly_power_w:.7f} |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 250/500 and bigm N = 10 only")
@@ -201,7 +252,15 @@ def main() -> None:
                     help="N of --formulations")
     ap.add_argument("--box-max-n", type=int, default=10,
                     help="largest N of the big-M rows with box bounds (--formulations)")
+    ap.add_argument("--default-run", action="store_true",
+                    help="only: replay the default run's first SP2 call with --variants")
+    ap.add_argument("--n", type=int, default=500, help="N of --default-run (T = 50 s)")
+    ap.add_argument("--variants", default="base,warm_start,expand",
+                    help="comma-separated: base and boolean TrajectorySettings fields")
     args = ap.parse_args()
+    if args.default_run:
+        default_run_table(args.n, args.variants.split(","))
+        return
     if args.formulations:
         formulations_table(tuple(args.sizes), args.box_max_n)
         return
