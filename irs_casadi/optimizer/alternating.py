@@ -32,7 +32,9 @@ Where communication binds (issue 9; ``AlternatingSettings`` documents each switc
   its retry settings are recorded in the history (``"rejection"``).
 - *Exact-gain polish.* After phase 2 on a surrogate, where comm power is a visible
   share of the total, a few more iterations run with subproblem 2 on the exact gains
-  and their gradients (``"sp2_gain": "exact"`` in the history).
+  and their gradients (``"sp2_gain": "exact"`` in the history), always in the affine
+  formulation (``"sp2_formulation"``; the exact gains have no network for big-M). An
+  error inside the polish ends it and keeps the best design so far (a warning).
 
 On the literal Table II (milliwatts of comm power) none of these fires, and the loop
 is the paper's Algorithm 3.
@@ -201,14 +203,32 @@ def alternate(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: Gain
         stop_reason = _phase2(scenario, sp2_provider, sp1_provider, settings, settings.stopping,
                               state, history, progress, "", max_worse=worse)
         if recovery.polish_applies(sp2_provider, settings, state.obj, stop_reason):
-            rule = RelativeChange(relative_tol(settings.stopping)) \
-                | MaxIterations(settings.polish_iterations)
-            state.objectives = [state.obj["total_w"]]
-            polish = _phase2(scenario, sp1_provider, sp1_provider, settings, rule, state,
-                             history, progress, "exact", max_worse=1)
+            polish = _polish(scenario, sp1_provider, settings, state, history, progress)
             stop_reason = f"{stop_reason}; exact-gain polish: {polish}"
     return AlternatingOutcome(state.traj, state.sp1, state.obj, history, vocab.SOLVED, "",
                               stop_reason, time.perf_counter() - t_start, state.warnings)
+
+
+def _polish(scenario: Scenario, exact: GainProvider, settings: AlternatingSettings,
+            state: _Phase2, history: list[dict[str, Any]],
+            progress: Callable[[dict[str, Any]], None] | None) -> str:
+    """The exact-gain polish from the best iterate of phase 2; returns its stop reason.
+
+    Subproblem 2 runs in the formulation of ``recovery.polish_settings`` (affine: the
+    exact gains have no network for big-M). The polish is an improvement step: an error
+    inside it ends it, the best design so far is kept and a warning says why.
+    """
+    rule = RelativeChange(relative_tol(settings.stopping)) \
+        | MaxIterations(settings.polish_iterations)
+    state.objectives = [state.obj["total_w"]]
+    try:
+        return _phase2(scenario, exact, exact, recovery.polish_settings(settings), rule,
+                       state, history, progress, vocab.GAIN_EXACT, max_worse=1)
+    except Exception as exc:           # never lose the design for an improvement step
+        why = f"{type(exc).__name__}: {exc}"
+        state.warnings.append(f"exact-gain polish failed at outer iteration {state.it} "
+                              f"({why}); the best design before it is returned")
+        return f"failed at outer iteration {state.it} ({why})"
 
 
 def _initial_design(scenario: Scenario, sp2_provider: GainProvider,
@@ -427,6 +447,7 @@ def _step(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: GainProv
     entry: dict[str, Any] = {"iteration": state.it, "sp2": _sp2_summary(sp2)}
     if tag:
         entry["sp2_gain"] = tag
+        entry["sp2_formulation"] = settings.trajectory.formulation
     retry = rec.retry_entry()
     if retry is not None:
         entry["recovery"] = retry

@@ -12,11 +12,12 @@ Where communication binds, a rejected outer step does not end phase 2 (issue 9):
 
 After phase 2 on a surrogate, where comm power is a visible share of the total, the
 *exact-gain polish* runs a few more iterations with subproblem 2 on the exact gains
-(:func:`polish_applies`).
+(:func:`polish_applies`), always in the affine formulation (:func:`polish_settings`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -130,3 +131,13 @@ def polish_applies(sp2_provider: gains.GainProvider, settings: AlternatingSettin
         return False
     return objective_w["comm_w"] >= settings.polish_comm_share * objective_w["total_w"]
 
+
+
+def polish_settings(settings: AlternatingSettings) -> AlternatingSettings:
+    """The settings of the exact-gain polish: subproblem 2 in the affine formulation,
+    whatever the main one (big-M models a ReLU network; the exact gains have none, and
+    their affine model with gradients is what the polish is for)."""
+    if settings.trajectory.formulation == vocab.FORMULATION_AFFINE:
+        return settings
+    traj = dataclasses.replace(settings.trajectory, formulation=vocab.FORMULATION_AFFINE)
+    return dataclasses.replace(settings, trajectory=traj)
