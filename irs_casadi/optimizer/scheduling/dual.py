@@ -20,6 +20,7 @@ from scipy import optimize
 from irs_casadi.system import LN2
 
 from .problem import UNIT_RATES, Problem
+from .symmetry import balance_choice
 
 #: Upper limit of a rate price (units p_unit per bit/s/Hz); reaching it signals
 #: infeasibility.
@@ -193,7 +194,8 @@ def dual_heuristic(prob: Problem, lam0_w: np.ndarray | None = None) -> DualSolut
     _, pi = softmin(lagr, 1e-3 * temp)
     best = lagr.argmin(axis=1)
     best_l = lagr[np.arange(N), best]
-    choice = np.where(best_l < 0.0, best, -1)
+    # interchangeable users (same gains) tie: spread their slots (``symmetry``)
+    choice = balance_choice(prob, np.where(best_l < 0.0, best, -1), r1, r2)
     bound = float(np.minimum(best_l, 0.0).mean() + lam @ rmin)
     return DualSolution(p_unit, lam, r1, r2, power, lagr, pi, choice, bound,
                          float((pi * power).sum(axis=1).mean()), n_eval,
