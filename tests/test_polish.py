@@ -73,3 +73,48 @@ def test_a_failure_inside_the_polish_keeps_the_best_design(monkeypatch):
     assert out.objective_w["total_w"] == pytest.approx(min(accepted))
     assert "exact-gain polish: failed" in out.stop_reason
     assert any("fake failure inside the polish" in w for w in out.warnings)
+
+
+@pytest.mark.parametrize("scheme, gain", [(vocab.SCHEME_PS, vocab.GAIN_EXACT),
+                                          (vocab.SCHEME_PCSI, vocab.GAIN_SURROGATE)])
+def test_bigm_without_a_network_is_refused_before_any_solve(monkeypatch, scheme, gain):
+    """Big-M on the exact or perfect-CSI gains (no network) used to fail in the first
+    subproblem 2, after subproblem 1 and the direct start had run."""
+    from irs_casadi.workflows import schemes
+
+    def no_solve(*args, **kwargs):
+        raise AssertionError("Algorithm 3 started")
+
+    monkeypatch.setattr(alternating, "alternate", no_solve)
+    options = schemes.RunOptions(formulation=vocab.FORMULATION_BIGM, gain=gain)
+    with pytest.raises(ValueError, match=r"^formulation: bigm .* has none"):
+        schemes.run_scheme(_scenario(), scheme, options)
+
+
+def test_solve_cli_refuses_bigm_with_exact_gains(monkeypatch, capsys):
+    from irs_casadi import solve
+
+    monkeypatch.setattr(alternating, "alternate", lambda *args, **kwargs: pytest.fail(
+        "Algorithm 3 started"))
+    rc = solve.main(["--formulation", "bigm", "--gain", "exact", "--no-plot", "--quiet",
+                     "N=10"])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "formulation: bigm" in err[0]
+
+
+@pytest.mark.slow
+def test_bigm_run_on_the_calibrated_preset_keeps_its_design_through_the_polish():
+    """``--preset paper_calibrated --formulation bigm N=10`` reached the exact-gain
+    polish and failed there ("needs a ReLU network"), losing every iteration."""
+    from irs_casadi.system import preset
+    from irs_casadi.workflows import schemes
+
+    res = schemes.run_scheme(preset("paper_calibrated", N=10), vocab.SCHEME_PS,
+                             schemes.RunOptions(formulation=vocab.FORMULATION_BIGM))
+    assert res.solver["status"] == vocab.SOLVED, res.solver["message"]
+    assert "exact-gain polish" in res.solver["stop_reason"]
+    polish = [h for h in res.history if h.get("sp2_gain") == vocab.GAIN_EXACT]
+    assert polish and all(h["sp2_formulation"] == vocab.FORMULATION_AFFINE for h in polish)
+    main = [h for h in res.history if h.get("iteration", 0) > 0 and not h.get("sp2_gain")]
+    assert main and all(h["sp2"]["status"] == vocab.SOLVED for h in main if h.get("accepted"))

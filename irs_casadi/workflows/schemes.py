@@ -149,9 +149,9 @@ def run_scheme(base: Scenario, scheme_name: str = vocabulary.SCHEME_PS,
                progress: Callable[[dict[str, Any]], None] | None = None) -> Result:
     """Solve one scheme on a scenario and return its Result (not yet certified).
 
-    Raises ValueError for bad input (unknown scheme, missing surrogate model) and
-    ``feasibility.InfeasibleError`` when the flight geometry is impossible for every
-    trajectory (nothing is solved; the straight baseline would break the speed limit).
+    Raises ValueError for bad input (unknown scheme, missing surrogate model, big-M
+    without a network for subproblem 2) and ``feasibility.InfeasibleError`` when the
+    flight geometry is impossible for every trajectory (nothing is solved; the straight baseline would break the speed limit).
     """
     options = options or RunOptions()
     scheme = get_scheme(scheme_name)
@@ -160,6 +160,11 @@ def run_scheme(base: Scenario, scheme_name: str = vocabulary.SCHEME_PS,
     if options.formulation == vocabulary.FORMULATION_BIGM and scenario.N > BIGM_MAX_N:
         raise ValueError(f"formulation: bigm builds ~300 indicators per scheduled slot and "
                          f"is limited to N <= {BIGM_MAX_N} (got N = {scenario.N})")
+    if options.formulation == vocabulary.FORMULATION_BIGM and scheme.optimize_trajectory \
+            and (scheme.perfect_csi or options.gain == vocabulary.GAIN_EXACT):
+        source = scheme.name if scheme.perfect_csi else f"gain {options.gain!r}"
+        raise ValueError(f"formulation: bigm models the surrogate's ReLU networks; "
+                         f"{source} has none (use formulation 'affine')")
     t0 = time.perf_counter()
     sched_settings = dataclasses.replace(options.alternating.scheduling,
                                          allow_noma=scheme.allow_noma)
