@@ -151,7 +151,8 @@ def run_scheme(base: Scenario, scheme_name: str = vocabulary.SCHEME_PS,
 
     Raises ValueError for bad input (unknown scheme, missing surrogate model, big-M
     without a network for subproblem 2) and ``feasibility.InfeasibleError`` when the
-    flight geometry is impossible for every trajectory (nothing is solved; the straight baseline would break the speed limit).
+    flight geometry is impossible for every trajectory (nothing is solved; the straight
+    baseline would break the speed limit).
     """
     options = options or RunOptions()
     scheme = get_scheme(scheme_name)
