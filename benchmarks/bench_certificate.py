@@ -6,12 +6,18 @@ Usage::
         [--realizations 1000] [--repeat 1]
     OMP_NUM_THREADS=1 python benchmarks/bench_certificate.py --outage-test
         [--designs 243] [--realizations 1000] [--simulated 20000]
+    OMP_NUM_THREADS=1 python benchmarks/bench_certificate.py --result out/ps/result.json
+        [--repeat 5]
+
+Every mode takes ``--sampler aggregate|elements|both`` (default aggregate), the
+Monte-Carlo's channel sampler (``channel.sample_effective_channel``); ``both`` prints
+each mode's rows once per sampler.
 
 ``--outage-test`` measures the certificate's Monte-Carlo outage test
-(``irs_casadi.outage_test``) instead of its speed: the false-failure rate on designs
+(``certificate.binomial_test``) instead of its speed: the false-failure rate on designs
 whose every served entry has outage exactly eps, and the power on the same designs
 with outage exactly 1.5 eps (see ``outage_designs``), through ``evaluation.certify``
-(full vector channel); then the same two rates from ``--simulated`` replications that
+(vector channel, the given sampler); then the same two rates from ``--simulated`` replications that
 draw the failure counts directly from Binomial(n_real, true outage) per entry (the
 test alone, for a precise estimate of a rate near 0.1 %).
 
@@ -19,6 +25,9 @@ Every slot is a NOMA pair (two served users per slot, the Monte-Carlo's worst ca
 with powers from the exact outage-guaranteed gains on the straight line. Prints one
 table row per N: served entries, certify wall time, the share of the Monte-Carlo and
 of the analytic outage, and the peak resident memory of the process.
+
+``--result`` times ``certify`` (compute only: the result is loaded first) on a saved
+result, e.g. the default run's: the best of ``--repeat`` calls per sampler.
 """
 
 from __future__ import annotations
@@ -33,6 +42,7 @@ import numpy as np
 
 from irs_casadi.certificate import binomial_test as outage_test
 from irs_casadi.certificate import evaluation, outage_analytic, outage_monte_carlo
+from irs_casadi.results import load_result
 from irs_casadi.results.result import Result
 from irs_casadi.system import noma, outage
 from irs_casadi.system.scenario import Scenario
@@ -109,10 +119,11 @@ def _simulated_rates(designs: list[tuple[Result, np.ndarray]], n_real: int, reps
     return rejected / reps
 
 
-def outage_test_benchmark(count: int, n_real: int, simulated: int) -> None:
+def outage_test_benchmark(count: int, n_real: int, simulated: int,
+                          sampler: str = "aggregate") -> None:
     """Print the false-failure rate and the power of the certificate's outage test."""
     print(f"designs: {count} per outage level, n_real = {n_real}, family-wise alpha = "
-          f"{outage_test.DEFAULT_ALPHA:g}")
+          f"{outage_test.DEFAULT_ALPHA:g}, sampler = {sampler}")
     print(f"{'true outage':>12} {'designs':>8} {'rejected':>9} {'rate':>8} {'95% CI':>17} "
           f"{'extended':>9} {'max |analytic - target|':>24} {'certify_s':>10}")
     rows = {}
@@ -123,7 +134,7 @@ def outage_test_benchmark(count: int, n_real: int, simulated: int) -> None:
         sims = []
         for sc, seed in outage_designs(count):
             res = exact_outage_oma_design(sc, factor * sc.eps_oma)
-            cert = evaluation.certify(res, n_real=n_real, seed=seed)
+            cert = evaluation.certify(res, n_real=n_real, seed=seed, sampler=sampler)
             test = cert.outage_test
             fails += not test.ok
             extended += test.stages == 2
@@ -166,35 +177,63 @@ def main(argv: list[str] | None = None) -> int:
                     help="designs per outage level with --outage-test (default 243)")
     ap.add_argument("--simulated", type=int, default=20000,
                     help="simulated replications with --outage-test (0: none)")
+    ap.add_argument("--sampler", choices=("aggregate", "elements", "both"), default="aggregate",
+                    help="the Monte-Carlo's channel sampler (both: one run each)")
+    ap.add_argument("--result", default=None, metavar="RESULT.json",
+                    help="time certify on this saved result instead of the NOMA designs")
     args = ap.parse_args(argv)
-    if args.outage_test:
-        outage_test_benchmark(args.designs, args.realizations, args.simulated)
-        return 0
+    samplers = ("aggregate", "elements") if args.sampler == "both" else (args.sampler,)
     if os.environ.get("OMP_NUM_THREADS") != "1":
         print("note: set OMP_NUM_THREADS=1 for comparable timings", file=sys.stderr)
+    for sampler in samplers:
+        if args.outage_test:
+            outage_test_benchmark(args.designs, args.realizations, args.simulated, sampler)
+        elif args.result:
+            saved_result_benchmark(args.result, args.realizations, args.repeat, sampler)
+        else:
+            speed_benchmark(args.sizes, args.realizations, args.repeat, sampler)
+    return 0
+
+
+def saved_result_benchmark(path: str, n_real: int, repeat: int, sampler: str) -> None:
+    """Print the best-of-``repeat`` wall time of ``certify`` on a saved result."""
+    res = load_result(path)
+    sc = res.scenario_obj()
+    times = []
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        cert = evaluation.certify(res, n_real=n_real, seed=0, sampler=sampler)
+        times.append(time.perf_counter() - t0)
+    print(f"| {path} | N={sc.N} K={sc.K} M={sc.M} | {sampler} | R={n_real} | best "
+          f"{min(times):.3f} s | median {np.median(times):.3f} s | ok {cert.ok} | stages "
+          f"{cert.outage_test.stages} |", flush=True)
+
+
+def speed_benchmark(sizes: list[int], n_real: int, repeat: int, sampler: str) -> None:
+    """Print one row per N of the NOMA designs: certify, Monte-Carlo and analytic times."""
+    print(f"sampler = {sampler}")
     print(f"{'N':>6} {'K':>3} {'M':>5} {'R':>6} {'entries':>8} {'certify_s':>10} "
           f"{'mc_s':>8} {'analytic_s':>11} {'peak_rss_mb':>12} {'ok':>5}")
-    for n in args.sizes:
+    for n in sizes:
         sc = Scenario(N=n, T_s=n / 10.0)          # tau = 0.1 s as in the paper
         res = noma_result(sc)
         best = np.inf
-        for _ in range(args.repeat):
+        for _ in range(repeat):
             t0 = time.perf_counter()
-            cert = evaluation.certify(res, n_real=args.realizations, seed=0)
+            cert = evaluation.certify(res, n_real=n_real, seed=0, sampler=sampler)
             best = min(best, time.perf_counter() - t0)
         arrays = (sc, res.trajectory_m, res.schedule, res.power_w, res.rate_bps_hz)
         t0 = time.perf_counter()
-        outage_monte_carlo(*arrays, n_real=args.realizations, rng=np.random.default_rng(0))
+        outage_monte_carlo(*arrays, n_real=n_real, rng=np.random.default_rng(0), sampler=sampler)
         t_mc = time.perf_counter() - t0
         t0 = time.perf_counter()
         outage_analytic(*arrays)
         t_an = time.perf_counter() - t0
         rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
         entries = int(np.sum(~np.isnan(cert.analytic_outage)))
-        print(f"{n:>6} {sc.K:>3} {sc.M:>5} {args.realizations:>6} {entries:>8} "
+        print(f"{n:>6} {sc.K:>3} {sc.M:>5} {n_real:>6} {entries:>8} "
               f"{best:>10.2f} {t_mc:>8.2f} {t_an:>11.3f} {rss_mb:>12.0f} {cert.ok!s:>5}",
               flush=True)
-    return 0
 
 
 if __name__ == "__main__":

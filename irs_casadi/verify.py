@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi.certificate import Certificate, Check, certify
-from irs_casadi.common import ExitStatus, interrupt
+from irs_casadi.common import ExitStatus, interrupt, vocabulary
 from irs_casadi.results import Result
 from irs_casadi.system import Scenario, preset
 
@@ -55,6 +55,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=0,
                     help="extra Monte-Carlo seed (>= 0), mixed with a hash of the result's "
                          "content (default 0)")
+    ap.add_argument("--sampler", choices=vocabulary.SAMPLERS, default=vocabulary.SAMPLER_AGGREGATE,
+                    help="Monte-Carlo channel sampler: aggregate (default) | elements")
     ap.add_argument("--rel-tol", type=float, default=1e-6,
                     help="relative tolerance of the deterministic checks (default 1e-6)")
     ap.add_argument("--write", action="store_true",
@@ -113,7 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             claimed = _claimed(args)
             result = Result.load(args.result)
             cert = certify_against(result, claimed, n_real=args.realizations, seed=args.seed,
-                                   rel_tol=args.rel_tol)
+                                   rel_tol=args.rel_tol, sampler=args.sampler)
     except ValueError as exc:
         print(f"verify: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return ExitStatus.BAD_INPUT

@@ -148,8 +148,9 @@ def test_vectorized_equals_rowwise(strong_irs_scenario, box_positions_m):
     np.testing.assert_allclose(batch, rows, rtol=1e-13)
 
 
+@pytest.mark.parametrize("sampler", ["aggregate", "elements"])
 @pytest.mark.parametrize("scenario_name", ["paper", "strong"])
-def test_sampled_mean_and_variance_match_closed_form(scenario_name, paper_scenario,
+def test_sampled_mean_and_variance_match_closed_form(scenario_name, sampler, paper_scenario,
                                                      strong_irs_scenario):
     s = paper_scenario if scenario_name == "paper" else strong_irs_scenario
     rng = np.random.default_rng(2024)
@@ -159,7 +160,7 @@ def test_sampled_mean_and_variance_match_closed_form(scenario_name, paper_scenar
     n = 10_000
     for ph in (phase.theorem1_phases_rad(s, t, user),
                rng.uniform(0, 2 * np.pi, (len(t), s.M))):
-        h = channel.sample_effective_channel(s, t, user, ph, n, rng)
+        h = channel.sample_effective_channel(s, t, user, ph, n, rng, sampler)
         assert h.shape == (len(t), n)
         mu = channel.effective_mean(s, t, user, ph)
         var = channel.effective_variance(s, t, user)
@@ -227,3 +228,44 @@ def test_edge_positions_are_finite(paper_scenario):
                 channel.effective_variance(s, t, u),
                 channel.sample_effective_channel(s, t, u, None, 10, np.random.default_rng(0))):
         assert np.all(np.isfinite(arr))
+
+
+def _ks_p(a: np.ndarray, b: np.ndarray) -> float:
+    """Smallest two-sample Kolmogorov-Smirnov p-value over Re h, Im h and |h|^2."""
+    from scipy import stats
+
+    return min(stats.ks_2samp(f(a), f(b)).pvalue
+               for f in (np.real, np.imag, lambda h: np.abs(h) ** 2))
+
+
+@pytest.mark.parametrize("irs_variance", ["m", "m2"])
+def test_aggregate_sampler_has_the_elements_distribution(strong_irs_scenario, irs_variance):
+    """The cascade's scatter drawn once per realization, CN(0, sum_m |w_m|^2), has the
+    distribution of the element-by-element channel (two-sample KS on Re h, Im h, |h|^2),
+    whatever ``irs_variance`` says (the variance comes from w, never from
+    ``scatter_variance``); the same test rejects a variance off by a factor of M.
+    alpha_AG = 5 makes the direct link weak, so the cascade's scatter dominates h."""
+    s = strong_irs_scenario.replace(irs_variance=irs_variance, alpha_ag=5.0)
+    t = np.array([[60.0, 420.0, 150.0], [0.0, 400.0, 100.0]])
+    user = s.users[1]                                          # next to the IRS
+    n = 20_000
+    ph = np.random.default_rng(5).uniform(0.0, 2.0 * np.pi, (len(t), s.M))
+    h_el = channel.sample_effective_channel(s, t, user, ph, n, np.random.default_rng(6),
+                                            "elements")
+    h_ag = channel.sample_effective_channel(s, t, user, ph, n, np.random.default_rng(7))
+    for i in range(len(t)):
+        assert _ks_p(h_el[i], h_ag[i]) > 1e-3, i
+    # power: the aggregate channel with sum_m |w_m|^2 scaled by M or 1/M is rejected
+    rng = np.random.default_rng(8)
+    dh_ag = channel._cn(rng, (len(t), n))
+    z = channel._cn(rng, (len(t), n))
+    for factor in (s.M, 1.0 / s.M):
+        wrong = channel.end_to_end_channel_aggregate(s, t, user, ph, dh_ag, np.sqrt(factor) * z)
+        for i in range(len(t)):
+            assert _ks_p(h_el[i], wrong[i]) < 1e-6, (factor, i)
+
+
+def test_sampler_names_are_checked(paper_scenario, box_positions_m):
+    with pytest.raises(ValueError, match=r"^sampler: must be one of aggregate, elements"):
+        channel.sample_effective_channel(paper_scenario, box_positions_m, paper_scenario.users[0],
+                                         None, 10, np.random.default_rng(0), "element")

@@ -142,6 +142,34 @@ def test_certificate_dict_and_summary(feasible_cert):
     assert "FAIL" not in text and text.splitlines()[-1].startswith("certificate: OK")
 
 
+def test_sampler_is_an_option_recorded_in_the_certificate(feasible, feasible_cert, tmp_path):
+    """certify(sampler=...): "aggregate" by default, "elements" on request, recorded in
+    the certificate (to_dict, summary, and result.json through verify --sampler)."""
+    import json
+
+    from irs_casadi import verify
+
+    assert feasible_cert.sampler == "aggregate" == feasible_cert.to_dict()["sampler"]
+    assert feasible_cert.outage.sampler == "aggregate"
+    el = certify(feasible, n_real=400, seed=3, sampler="elements")
+    assert el.ok, el.summary()
+    assert el.to_dict()["sampler"] == "elements" and el.outage.sampler == "elements"
+    assert "sampler=elements" in el.summary().splitlines()[-1]
+    with pytest.raises(ValueError, match=r"^sampler: must be one of aggregate, elements"):
+        certify(feasible, n_real=10, sampler="fast")
+    with pytest.raises(ValueError, match=r"^sampler"):
+        outage_monte_carlo(feasible.scenario_obj(), feasible.trajectory_m, feasible.schedule,
+                           feasible.power_w, feasible.rate_bps_hz, 10,
+                           np.random.default_rng(0), sampler="fast")
+    path = feasible.save(tmp_path / "r")
+    assert verify.main([str(path), "--realizations", "200", "--sampler", "elements",
+                        "--write"]) == 0
+    assert json.loads(path.read_text())["certificate"]["sampler"] == "elements"
+    with pytest.raises(SystemExit) as exc:
+        verify.main([str(path), "--sampler", "fast"])
+    assert exc.value.code == 2
+
+
 # ---------------------------------------------------------------------- planted violations
 def _failed(res: Result, n_real: int = 400) -> set[str]:
     cert = certify(res, n_real=n_real, seed=1)
@@ -382,7 +410,8 @@ def test_memory_chunking_and_validation(feasible):
     served = rate > 0
     rate[served] = np.where(certain[np.nonzero(served)[0]], rate[served] + 40.0, 1e-12)
     pattern = np.where(served, certain[:, None].astype(float), np.nan)
-    for chunk_bytes in (1, 3 * 200 * sc.M * 16 + 1, 256 * 2**20):
+    seven_slots = 7 * montecarlo._BYTES_PER_SAMPLE * 200 * 2 + 1   # 2 draws (aggregate)
+    for chunk_bytes in (1, seven_slots, 256 * 2**20):
         rep = outage_monte_carlo(*args[:4], rate, n_real=200, rng=np.random.default_rng(1),
                                  max_chunk_bytes=chunk_bytes)
         assert np.array_equal(rep.per_slot, pattern, equal_nan=True), chunk_bytes

@@ -1,5 +1,6 @@
 """Outage-guaranteed gains: ncx2 factors, anchors, and Monte-Carlo outage of the FULL
-M-element vector channel (channel.sample_effective_channel) at the exact gains."""
+M-element vector channel (channel.sample_effective_channel, element by element) at the
+exact gains."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ from irs_casadi.system import channel, outage, phase
 from irs_casadi.system.scenario import Scenario
 
 N_REAL = 4000
+#: the independent proof: one scattered draw per IRS element
+ELEMENTS = "elements"
 
 
 def _std(p: float, n: int) -> float:
@@ -107,7 +110,7 @@ def test_mc_outage_at_exact_gain(which, use_irs, paper_scenario, strong_irs_scen
         partner = (k + 1) % s.K
         # SIC and OMA: IRS aligned to this user (Theorem 1)
         h = channel.sample_effective_channel(s, t, u, phase.theorem1_phases_rad(s, t, u),
-                                             N_REAL, rng)
+                                             N_REAL, rng, ELEMENTS)
         for role in ("sic", "oma"):
             eps = s.eps(role)
             out = _mc_outage(h, outage.guaranteed_gain(s, t, k, role))
@@ -115,7 +118,7 @@ def test_mc_outage_at_exact_gain(which, use_irs, paper_scenario, strong_irs_scen
             assert np.all(np.abs(out - eps) <= 4 * _std(eps, N_REAL)), (role, k, out)
         # non-SIC: IRS phases actually set for the SIC partner
         ph_p = phase.theorem1_phases_rad(s, t, s.users[partner])
-        h = channel.sample_effective_channel(s, t, u, ph_p, N_REAL, rng)
+        h = channel.sample_effective_channel(s, t, u, ph_p, N_REAL, rng, ELEMENTS)
         eps = s.eps("nsic")
         exact = _mc_outage(h, outage.gain_with_phases(s, t, u, ph_p, eps))
         assert abs(exact.mean() - eps) <= 3 * _std(eps, n_pool), ("nsic exact", k, exact)
@@ -136,7 +139,7 @@ def test_mc_rejects_paper_variance_and_paper_nsic_mean(strong_irs_scenario, box_
     n_pool = N_REAL * len(t)
     eps = 0.01
     h = channel.sample_effective_channel(s, t, u, phase.theorem1_phases_rad(s, t, u),
-                                         N_REAL, rng)
+                                         N_REAL, rng, ELEMENTS)
     right = _mc_outage(h, outage.guaranteed_gain(s, t, k, "sic")).mean()
     m2 = _mc_outage(h, outage.guaranteed_gain(s.replace(irs_variance="m2"), t, k, "sic")).mean()
     assert abs(right - eps) <= 3 * _std(eps, n_pool)
@@ -147,7 +150,7 @@ def test_mc_rejects_paper_variance_and_paper_nsic_mean(strong_irs_scenario, box_
     assert _mc_outage(h, wrong).mean() < eps - 5 * _std(eps, n_pool)
     # non-SIC user with the partner's phases
     h = channel.sample_effective_channel(
-        s, t, u, phase.theorem1_phases_rad(s, t, s.users[partner]), N_REAL, rng)
+        s, t, u, phase.theorem1_phases_rad(s, t, s.users[partner]), N_REAL, rng, ELEMENTS)
     paper = _mc_outage(h, outage.guaranteed_gain(s.replace(nsic_mean="paper"), t, k, "nsic"))
     worst = _mc_outage(h, outage.guaranteed_gain(s, t, k, "nsic"))
     assert paper.mean() > eps + 5 * _std(eps, n_pool)

@@ -21,8 +21,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from irs_casadi.common import vocabulary
 from irs_casadi.results import Result
-from irs_casadi.system import ROLE_NAMES, Scenario, Schedule, flight
+from irs_casadi.system import ROLE_NAMES, Scenario, Schedule, channel, flight
 from irs_casadi.system import ROLE_NSIC as _NSIC
 from irs_casadi.system import ROLE_OMA as _OMA
 from irs_casadi.system import ROLE_SIC as _SIC
@@ -98,7 +99,8 @@ def _inputs(obj: Result | Mapping[str, Any]) -> _Inputs:
 
 
 def certify(result_or_arrays: Result | Mapping[str, Any], n_real: int = 1000, seed: int = 0,
-            rel_tol: float = 1e-6, *, max_chunk_bytes: int = 256 * 2**20) -> Certificate:
+            rel_tol: float = 1e-6, *, max_chunk_bytes: int = 256 * 2**20,
+            sampler: str = vocabulary.SAMPLER_AGGREGATE) -> Certificate:
     """Check a design against problem ``proposed_formulation_origion`` from its arrays.
 
     Parameters
@@ -111,6 +113,10 @@ def certify(result_or_arrays: Result | Mapping[str, Any], n_real: int = 1000, se
     seed : seed of the Monte-Carlo generator.
     rel_tol : relative tolerance of every deterministic check.
     max_chunk_bytes : memory budget of one Monte-Carlo chunk (bytes).
+    sampler : the Monte-Carlo's channel sampler, "aggregate" (default: the cascade's
+        scattered sum as one CN(0, sum_m |w_m|^2) draw per realization, the same
+        distribution as M element draws) or "elements" (one draw per IRS element);
+        recorded in the certificate.
 
     Returns
     -------
@@ -118,6 +124,7 @@ def certify(result_or_arrays: Result | Mapping[str, Any], n_real: int = 1000, se
     ones when present, else the ones the schedule implies (Theorem 1).
     """
     t_start = time.perf_counter()
+    channel.check_sampler(sampler)
     x = _inputs(result_or_arrays)
     c = Checker(float(rel_tol))
 
@@ -127,7 +134,8 @@ def certify(result_or_arrays: Result | Mapping[str, Any], n_real: int = 1000, se
         return Certificate(checks=tuple(c.checks), objective_recomputed=recomputed,
                            outage=report, analytic_outage=analytic, n_real=int(n_real),
                            seed=int(seed), rel_tol=float(rel_tol),
-                           wall_time_s=time.perf_counter() - t_start, outage_test=mc_test)
+                           wall_time_s=time.perf_counter() - t_start, outage_test=mc_test,
+                           sampler=sampler)
 
     if not _check_finite(c, x):   # a failed run: nothing else can be evaluated
         return finish({}, None, None)
@@ -135,7 +143,7 @@ def certify(result_or_arrays: Result | Mapping[str, Any], n_real: int = 1000, se
     _check_powers(c, x)                       # C3, C4
     _check_rates(c, x, sched)                 # C5
     report, analytic, mc_test = _check_outage(c, x, sched is not None, n_real, seed,
-                                              max_chunk_bytes)     # C6-C8
+                                              max_chunk_bytes, sampler)     # C6-C8
     _check_trajectory(c, x)                   # C9-C14
     _check_phases(c, x)                       # C15
     recomputed = _check_objective(c, x)       # objective, physical flight bound
@@ -211,7 +219,7 @@ _MC_SLOT = "C6-C8 outage, MC per-slot max"
 
 
 def _check_outage(c: Checker, x: _Inputs, valid: bool, n_real: int, seed: int,
-                  max_chunk_bytes: int
+                  max_chunk_bytes: int, sampler: str
                   ) -> tuple[OutageReport | None, np.ndarray | None, OutageTestResult | None]:
     """C6-C8: analytic outage per role and the Monte-Carlo outage test.
 
@@ -223,7 +231,7 @@ def _check_outage(c: Checker, x: _Inputs, valid: bool, n_real: int, seed: int,
             c.skip(name, "skipped: invalid schedule")
         return None, None, None
     analytic = _check_outage_analytic(c, x)
-    report, mc_test = _check_outage_mc(c, x, n_real, seed, max_chunk_bytes)
+    report, mc_test = _check_outage_mc(c, x, n_real, seed, max_chunk_bytes, sampler)
     return report, analytic, mc_test
 
 
@@ -249,8 +257,8 @@ def _check_outage_analytic(c: Checker, x: _Inputs) -> np.ndarray:
     return analytic
 
 
-def _check_outage_mc(c: Checker, x: _Inputs, n_real: int, seed: int, max_chunk_bytes: int
-                     ) -> tuple[OutageReport, OutageTestResult]:
+def _check_outage_mc(c: Checker, x: _Inputs, n_real: int, seed: int, max_chunk_bytes: int,
+                     sampler: str) -> tuple[OutageReport, OutageTestResult]:
     """C6-C8 by Monte-Carlo: the exact binomial test per user at a family-wise level
     (``binomial_test.run``, draws seeded by the design's content), and the pooled and
     per-slot frequencies against eps + 3 std (informational).
@@ -262,7 +270,7 @@ def _check_outage_mc(c: Checker, x: _Inputs, n_real: int, seed: int, max_chunk_b
     def _sample(n_r: int, rng: np.random.Generator) -> OutageReport:
         return outage_monte_carlo(sc, t, x.schedule, x.power_w, x.rate_bps_hz, n_r,
                                   rng=rng, phases_rad=x.phases_rad,
-                                  max_chunk_bytes=max_chunk_bytes)
+                                  max_chunk_bytes=max_chunk_bytes, sampler=sampler)
 
     seed_seq = binomial_test.content_seed(
         (t, x.schedule, x.power_w, x.rate_bps_hz, x.phases_rad), sc.to_dict(), seed)

@@ -2,9 +2,12 @@
 analytic outage.
 
 - ``outage_monte_carlo``: per-slot and pooled per-user outage frequencies from the
-  FULL M-element vector channel (``channel.sample_effective_channel``) with the IRS
+  M-element vector channel (``channel.sample_effective_channel``) with the IRS
   phases the schedule implies (Theorem 1, aligned to the SIC/OMA user; the non-SIC
-  user sees its partner's phases), chunked over slots to bound memory.
+  user sees its partner's phases), chunked over slots to bound memory. The cascade's
+  scattered sum is drawn as one CN(0, sum_m |w_m|^2) variable per realization
+  (``sampler="aggregate"``, the default: the same distribution) or element by element
+  (``"elements"``).
 - ``outage_analytic``: the same events with the closed-form distribution of h
   (mean with the phases actually set, total variance), no sampling; perfect-CSI
   scenarios are deterministic.
@@ -25,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from irs_casadi.common import vocabulary
 from irs_casadi.system import (
     ROLE_NAMES,
     Scenario,
@@ -41,8 +45,8 @@ from irs_casadi.system import ROLE_SIC as _SIC
 #: Relative margin of a deterministic (perfect-CSI) decision |h|^2 < thr: an
 #: allocation exactly at capacity is not an outage because of rounding.
 DETERMINISTIC_RTOL = 1e-9
-#: Upper estimate of the bytes per (realization x IRS element) alive while one chunk is
-#: drawn (normals, complex copies, conjugate); sizes the chunks of slots.
+#: Upper estimate of the bytes per complex normal drawn (realization x draw) alive while
+#: one chunk is drawn (normals, complex copies, conjugate); sizes the chunks of slots.
 _BYTES_PER_SAMPLE = 96
 
 
@@ -156,6 +160,7 @@ class OutageReport:
         served.
     n_real : realizations per served (slot, user).
     trials : int array (K,), number of trials behind ``pooled`` (served slots x n_real).
+    sampler : the channel sampler that drew the realizations (``vocabulary.SAMPLERS``).
     eps : array (N, K), the tolerated outage of each served entry (by role); NaN elsewhere.
     threshold_slot : array (N, K), eps + 3 sqrt(eps (1 - eps) / n_real).
     threshold_pooled : array (K,), e + 3 sqrt(e (1 - e) / trials) with e the mean eps of
@@ -172,6 +177,7 @@ class OutageReport:
     threshold_slot: np.ndarray
     threshold_pooled: np.ndarray
     role: np.ndarray
+    sampler: str = vocabulary.SAMPLER_AGGREGATE
 
     def pooled_excess(self) -> np.ndarray:
         """pooled - threshold_pooled per user, shape (K,) (> 0: outage constraint fails)."""
@@ -182,8 +188,9 @@ def outage_monte_carlo(scenario: Scenario, trajectory_m: ArrayLike, schedule: Ar
                        power_w: ArrayLike, rate_bps_hz: ArrayLike, n_real: int = 1000,
                        rng: np.random.Generator | None = None, *,
                        phases_rad: ArrayLike | None = None,
-                       max_chunk_bytes: int = 256 * 2**20) -> OutageReport:
-    """Monte-Carlo outage of a design with the full M-element vector channel.
+                       max_chunk_bytes: int = 256 * 2**20,
+                       sampler: str = vocabulary.SAMPLER_AGGREGATE) -> OutageReport:
+    """Monte-Carlo outage of a design with the M-element vector channel.
 
     Parameters
     ----------
@@ -198,11 +205,14 @@ def outage_monte_carlo(scenario: Scenario, trajectory_m: ArrayLike, schedule: Ar
     phases_rad : array (N, M) of IRS phases (rad); None: the phases the schedule implies
         (``phase.schedule_phases_rad``).
     max_chunk_bytes : memory budget of one chunk of slots (bytes).
+    sampler : "aggregate" (default: one draw per realization for the cascade's
+        scatter) or "elements" (one per IRS element); ``channel.sample_effective_channel``.
 
     Returns
     -------
     OutageReport
     """
+    channel.check_sampler(sampler)
     if not isinstance(rng, np.random.Generator):
         raise ValueError("rng: expected a numpy.random.Generator")
     if int(n_real) < 1:
@@ -215,7 +225,7 @@ def outage_monte_carlo(scenario: Scenario, trajectory_m: ArrayLike, schedule: Ar
     if scenario.perfect_csi:
         thr = thr * (1.0 - DETERMINISTIC_RTOL)
     ph = _phases(scenario, t, sched, phases_rad)
-    per_entry = _BYTES_PER_SAMPLE * n_real * (scenario.M if scenario.use_irs else 1)
+    per_entry = _BYTES_PER_SAMPLE * n_real * channel.draws_per_realization(scenario, sampler)
     chunk = max(1, int(max_chunk_bytes) // per_entry)
     users = scenario.users
     counts = np.zeros(entries.slot.size, dtype=np.int64)
@@ -223,7 +233,8 @@ def outage_monte_carlo(scenario: Scenario, trajectory_m: ArrayLike, schedule: Ar
         sl = slice(start, start + chunk)
         slots = entries.slot[sl]
         h = channel.sample_effective_channel(scenario, t[slots], users[entries.user[sl]],
-                                             None if ph is None else ph[slots], n_real, rng)
+                                             None if ph is None else ph[slots], n_real, rng,
+                                             sampler)
         gain = h.real * h.real + h.imag * h.imag
         counts[sl] = np.count_nonzero(gain < thr[sl, None], axis=1)
     freq = counts / n_real
@@ -243,7 +254,7 @@ def outage_monte_carlo(scenario: Scenario, trajectory_m: ArrayLike, schedule: Ar
         per_slot=_to_table(n, K, entries, freq), pooled=pooled, n_real=n_real,
         trials=trials.astype(np.int64), eps=eps_tab,
         threshold_slot=eps_tab + 3.0 * np.sqrt(eps_tab * (1.0 - eps_tab) / n_real),
-        threshold_pooled=thr_pooled, role=role)
+        threshold_pooled=thr_pooled, role=role, sampler=sampler)
 
 
 def outage_analytic(scenario: Scenario, trajectory_m: ArrayLike, schedule: ArrayLike,

@@ -72,6 +72,8 @@ class Certificate:
     n_real, seed, rel_tol : settings of the run.
     wall_time_s : time certify took (s).
     outage_test : the Monte-Carlo outage test (``binomial_test.run``), None if not run.
+    sampler : the Monte-Carlo's channel sampler (``vocabulary.SAMPLERS``: "aggregate",
+        the cascade's scatter as one draw per realization, or "elements").
     """
 
     checks: tuple[Check, ...]
@@ -83,6 +85,7 @@ class Certificate:
     rel_tol: float
     wall_time_s: float
     outage_test: OutageTestResult | None = None
+    sampler: str = vocabulary.SAMPLER_AGGREGATE
 
     @property
     def ok(self) -> bool:
@@ -115,14 +118,15 @@ class Certificate:
             lines.append(line)
         verdict = "OK" if self.ok else f"FAILED ({len(self.failed)} checks)"
         lines.append(f"certificate: {verdict}  [n_real={self.n_real}, seed={self.seed}, "
-                     f"rel_tol={self.rel_tol:g}, {self.wall_time_s:.2f} s]")
+                     f"sampler={self.sampler}, rel_tol={self.rel_tol:g}, {self.wall_time_s:.2f} s]")
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict for ``Result.certificate``."""
         out: dict[str, Any] = {
             "schema": vocabulary.CERTIFICATE_SCHEMA, "ok": self.ok, "n_real": self.n_real,
-            "seed": self.seed, "rel_tol": self.rel_tol, "wall_time_s": self.wall_time_s,
+            "seed": self.seed, "sampler": self.sampler, "rel_tol": self.rel_tol,
+            "wall_time_s": self.wall_time_s,
             "versions": versions(), "objective_recomputed": self.objective_recomputed,
             "checks": [c.to_dict() for c in self.checks], "failed": list(self.failed)}
         if self.outage is not None:

@@ -35,6 +35,13 @@ SCHEME_PCSI = "pcsi"
 SCHEME_ST = "st"
 SCHEMES = (SCHEME_PS, SCHEME_OMA, SCHEME_NI, SCHEME_CFA, SCHEME_PCSI, SCHEME_ST)
 
+# samplers of the certificate's Monte-Carlo (``channel.sample_effective_channel``)
+#: one CN(0, sum_m |w_m|^2) draw per realization for the cascade's scatter (default)
+SAMPLER_AGGREGATE = "aggregate"
+#: one CN(0, 1) draw per IRS element and realization
+SAMPLER_ELEMENTS = "elements"
+SAMPLERS = (SAMPLER_AGGREGATE, SAMPLER_ELEMENTS)
+
 # subproblem 2
 FORMULATION_AFFINE = "affine"
 FORMULATION_BIGM = "bigm"

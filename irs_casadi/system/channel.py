@@ -300,6 +300,45 @@ def effective_variance(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike) ->
     return scatter_variance(scenario, link_stats(scenario, t_m, user_m))
 
 
+def _direct_channel(scenario: Scenario, t: np.ndarray, u: np.ndarray,
+                    dh_ag: np.ndarray) -> np.ndarray:
+    """h_k^AG = sqrt(beta0 / d^alpha) (sqrt(kappa/(1+kappa)) LoS + sqrt(1/(1+kappa)) dh_ag),
+    complex (B, R), for positions t, u (B, 3) m and scattered parts dh_ag (B, R)."""
+    kappa = rician_factor_ag(scenario, t, u)[:, None]
+    d_ag = geometry.distance_m(t, u)
+    scale = np.sqrt(scenario.beta0 / d_ag**scenario.alpha_ag)[:, None]
+    los_ag = np.exp(-2j * np.pi * d_ag / scenario.wavelength_m)[:, None]
+    return scale * (np.sqrt(kappa / (1.0 + kappa)) * los_ag + np.sqrt(1.0 / (1.0 + kappa)) * dh_ag)
+
+
+def _cascade_parts(scenario: Scenario, t: np.ndarray, u: np.ndarray,
+                   phases_rad: ArrayLike | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The deterministic parts of the cascaded link (h_k^RG)^H Phi h^AR.
+
+    Returns
+    -------
+    w : complex (B, M), Phi h^AR (sqrt of W/W): the scattered part of the cascade is
+        sum_m conj(dh_m) w_m.
+    amp_rg : (B, 1), sqrt(beta0 / d_RG^alpha_RG) (the IRS-GU path loss).
+    los : complex (B, 1), sum_m conj(h_m^RG,LoS) w_m (the cascaded LoS sum).
+    """
+    b, m = t.shape[0], scenario.M
+    phi = np.zeros((b, m)) if phases_rad is None else np.broadcast_to(
+        np.asarray(phases_rad, dtype=float), (b, m))
+    w = np.exp(1j * phi) * uav_irs_channel(scenario, t)           # Phi h^AR, (B, M)
+    d_rg = geometry.distance_m(u, scenario.irs)
+    amp_rg = np.sqrt(scenario.beta0 / d_rg**scenario.alpha_rg)[:, None]
+    g_rg = irs_gu_los(scenario, u)                                  # (B, M)
+    los = np.sum(np.conj(g_rg) * w, axis=-1)[:, None]               # (B, 1)
+    return w, amp_rg, los
+
+
+def _positions(t_m: ArrayLike, user_m: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    t = np.atleast_2d(np.asarray(t_m, dtype=float))
+    u = np.atleast_2d(np.asarray(user_m, dtype=float))
+    return np.broadcast_arrays(t, u)
+
+
 def end_to_end_channel(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
                        phases_rad: ArrayLike | None, dh_ag: ArrayLike,
                        dh_rg: ArrayLike | None) -> np.ndarray:
@@ -316,42 +355,61 @@ def end_to_end_channel(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
     -------
     complex array (B, R) (sqrt of W/W).
     """
-    t = np.atleast_2d(np.asarray(t_m, dtype=float))
-    u = np.atleast_2d(np.asarray(user_m, dtype=float))
-    t, u = np.broadcast_arrays(t, u)
-    b = t.shape[0]
-    dh_ag = np.asarray(dh_ag)
-    kappa = rician_factor_ag(scenario, t, u)[:, None]
-    d_ag = geometry.distance_m(t, u)
-    scale = np.sqrt(scenario.beta0 / d_ag**scenario.alpha_ag)[:, None]
-    los_ag = np.exp(-2j * np.pi * d_ag / scenario.wavelength_m)[:, None]
-    h = scale * (np.sqrt(kappa / (1.0 + kappa)) * los_ag + np.sqrt(1.0 / (1.0 + kappa)) * dh_ag)
+    t, u = _positions(t_m, user_m)
+    h = _direct_channel(scenario, t, u, np.asarray(dh_ag))
     if not scenario.use_irs:
         return h
     if dh_rg is None:
         raise ValueError("dh_rg: required when the scenario has an IRS")
-    m = scenario.M
-    phi = np.zeros((b, m)) if phases_rad is None else np.broadcast_to(
-        np.asarray(phases_rad, dtype=float), (b, m))
-    w = np.exp(1j * phi) * uav_irs_channel(scenario, t)           # Phi h^AR, (B, M)
-    kr = scenario.kappa_rg
-    d_rg = geometry.distance_m(u, scenario.irs)
-    amp_rg = np.sqrt(scenario.beta0 / d_rg**scenario.alpha_rg)[:, None]
-    g_rg = irs_gu_los(scenario, u)                                  # (B, M)
-    los = np.sum(np.conj(g_rg) * w, axis=-1)[:, None]               # (B, 1)
+    w, amp_rg, los = _cascade_parts(scenario, t, u, phases_rad)
     # sum_m conj(dh[b, r, m]) w[b, m] as one batched matrix product (B, R)
     scat = np.conj(np.matmul(np.asarray(dh_rg), np.conj(w)[:, :, None])[..., 0])
-    return h + amp_rg * (np.sqrt(kr / (1.0 + kr)) * los + np.sqrt(1.0 / (1.0 + kr)) * scat)
+    return h + _cascade(scenario, amp_rg, los, scat)
+
+
+def end_to_end_channel_aggregate(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
+                                 phases_rad: ArrayLike | None, dh_ag: ArrayLike,
+                                 z_rg: ArrayLike | None) -> np.ndarray:
+    """h_k as ``end_to_end_channel``, the cascade's scattered sum drawn as one variable.
+
+    With the phases and positions fixed, sum_m conj(dh_m) w_m with dh_m iid CN(0, 1) is
+    exactly CN(0, sum_m |w_m|^2) (w = Phi h^AR, built as in ``end_to_end_channel``), so
+    it is sqrt(sum_m |w_m|^2) z with z ~ CN(0, 1): the same distribution of h_k as the
+    element-by-element channel, from one draw per realization instead of M.
+
+    Parameters and result as ``end_to_end_channel``, with ``z_rg`` a complex array
+    (B, R) of CN(0, 1) draws in place of ``dh_rg`` (None without the IRS).
+    """
+    t, u = _positions(t_m, user_m)
+    h = _direct_channel(scenario, t, u, np.asarray(dh_ag))
+    if not scenario.use_irs:
+        return h
+    if z_rg is None:
+        raise ValueError("z_rg: required when the scenario has an IRS")
+    w, amp_rg, los = _cascade_parts(scenario, t, u, phases_rad)
+    std = np.sqrt(np.sum(w.real * w.real + w.imag * w.imag, axis=-1))[:, None]   # (B, 1)
+    return h + _cascade(scenario, amp_rg, los, std * np.asarray(z_rg))
+
+
+def _cascade(scenario: Scenario, amp_rg: np.ndarray, los: np.ndarray,
+             scat: np.ndarray) -> np.ndarray:
+    """amp_rg (sqrt(kappa_RG/(1+kappa_RG)) LoS + sqrt(1/(1+kappa_RG)) scattered), (B, R)."""
+    kr = scenario.kappa_rg
+    return amp_rg * (np.sqrt(kr / (1.0 + kr)) * los + np.sqrt(1.0 / (1.0 + kr)) * scat)
 
 
 def sample_effective_channel(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
                              phases_rad: ArrayLike | None, n_real: int,
-                             rng: np.random.Generator) -> np.ndarray:
-    """Draw realizations of h_k = h^AG + (h^RG)^H Phi h^AR from the full vector channel.
+                             rng: np.random.Generator,
+                             sampler: str = vocab.SAMPLER_AGGREGATE) -> np.ndarray:
+    """Draw realizations of h_k = h^AG + (h^RG)^H Phi h^AR of the vector channel.
 
-    Every IRS element gets its own CN(0, 1) scattered component (the closed form is
-    not used; ``end_to_end_channel`` does the algebra). Perfect-CSI scenarios are
-    pure LoS (no scattering). Draws are made in chunks of realizations to bound memory.
+    ``sampler="elements"``: every IRS element gets its own CN(0, 1) scattered component
+    (``end_to_end_channel``). ``"aggregate"`` (default): the cascade's scattered sum is
+    one CN(0, sum_m |w_m|^2) draw per realization (``end_to_end_channel_aggregate``),
+    the same distribution of h_k from M times fewer normals; the LoS terms are summed
+    element by element in both. Perfect-CSI scenarios are pure LoS (no scattering).
+    Draws are made in chunks of realizations to bound memory.
 
     Parameters
     ----------
@@ -359,29 +417,51 @@ def sample_effective_channel(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLi
     phases_rad : array (B, M) of IRS phases, or None (IRS phases 0).
     n_real : number of realizations R per position (>= 1).
     rng : numpy Generator (the only source of randomness).
+    sampler : ``vocabulary.SAMPLERS``: "aggregate" or "elements".
 
     Returns
     -------
     complex array (B, R) (sqrt of W/W).
     """
+    check_sampler(sampler)
     if int(n_real) < 1:
         raise ValueError(f"n_real: must be >= 1, got {n_real!r}")
     n_real = int(n_real)
-    t = np.atleast_2d(np.asarray(t_m, dtype=float))
-    u = np.atleast_2d(np.asarray(user_m, dtype=float))
-    t, u = np.broadcast_arrays(t, u)
+    t, u = _positions(t_m, user_m)
     b = t.shape[0]
     if scenario.perfect_csi:
         return np.repeat(perfect_csi_mean(scenario, t, u, phases_rad)[:, None], n_real, axis=1)
-    m = scenario.M if scenario.use_irs else 1
-    chunk = max(1, _SAMPLER_CHUNK_ELEMENTS // max(1, b * m))
+    elements = sampler == vocab.SAMPLER_ELEMENTS
+    chunk = max(1, _SAMPLER_CHUNK_ELEMENTS // max(1, b * draws_per_realization(scenario,
+                                                                                sampler)))
     out = np.empty((b, n_real), dtype=complex)
     for start in range(0, n_real, chunk):
         r = min(chunk, n_real - start)
         dh_ag = _cn(rng, (b, r))
-        dh_rg = _cn(rng, (b, r, scenario.M)) if scenario.use_irs else None
-        out[:, start:start + r] = end_to_end_channel(scenario, t, u, phases_rad, dh_ag, dh_rg)
+        if elements:
+            dh_rg = _cn(rng, (b, r, scenario.M)) if scenario.use_irs else None
+            h = end_to_end_channel(scenario, t, u, phases_rad, dh_ag, dh_rg)
+        else:
+            z_rg = _cn(rng, (b, r)) if scenario.use_irs else None
+            h = end_to_end_channel_aggregate(scenario, t, u, phases_rad, dh_ag, z_rg)
+        out[:, start:start + r] = h
     return out
+
+
+def check_sampler(sampler: str) -> str:
+    """``sampler`` if it is one of ``vocabulary.SAMPLERS``, else ``ValueError("sampler: ...")``."""
+    if sampler not in vocab.SAMPLERS:
+        raise ValueError(f"sampler: must be one of {', '.join(vocab.SAMPLERS)}, "
+                         f"got {sampler!r}")
+    return sampler
+
+
+def draws_per_realization(scenario: Scenario, sampler: str) -> int:
+    """Complex normals drawn per realization of one (slot, user): 1 + M for "elements"
+    with the IRS, 2 for "aggregate" with the IRS, 1 without it."""
+    if not scenario.use_irs:
+        return 1
+    return 1 + scenario.M if sampler == vocab.SAMPLER_ELEMENTS else 2
 
 
 def perfect_csi_mean(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
@@ -397,9 +477,7 @@ def perfect_csi_mean(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
     -------
     complex array (B,) (sqrt of W/W).
     """
-    t = np.atleast_2d(np.asarray(t_m, dtype=float))
-    u = np.atleast_2d(np.asarray(user_m, dtype=float))
-    t, u = np.broadcast_arrays(t, u)
+    t, u = _positions(t_m, user_m)
     d_ag = geometry.distance_m(t, u)
     h = np.sqrt(scenario.beta0 / d_ag**scenario.alpha_ag) * np.exp(
         -2j * np.pi * d_ag / scenario.wavelength_m)
