@@ -18,6 +18,12 @@ def test_tail_p_value_is_exact():
     assert binomial_test.tail_p_value(30, {0.01: 2000}) == pytest.approx(
         stats.binom.sf(29, 2000, 0.01), rel=1e-12)
     assert binomial_test.tail_p_value(0, {0.01: 2000}) == 1.0
+    # the incomplete beta function equals scipy.stats' binomial tail over whole ranges
+    for trials, eps in ((2000, 0.01), (60000, 0.01), (150000, 0.001), (7, 0.3)):
+        k = np.arange(1, min(trials, 3000) + 1)
+        got = [binomial_test.tail_p_value(int(x), {eps: trials}) for x in k]
+        np.testing.assert_allclose(got, stats.binom.sf(k - 1, trials, eps), rtol=1e-12, atol=0)
+    assert binomial_test.tail_p_value(8, {0.3: 7}) == 0.0
     # two tolerances: the convolution equals brute-force enumeration
     n1, e1, n2, e2 = 12, 0.1, 9, 0.3
     pmf = np.zeros(n1 + n2 + 1)

@@ -26,6 +26,18 @@ def _mc_outage(h: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- closed forms and anchors
+def test_ncx2_functions_equal_scipy_stats():
+    """``outage.ncx2_cdf`` / ``ncx2_ppf`` (scipy.special, no scipy.stats import) agree
+    with ``scipy.stats.ncx2`` to 1e-12 relative, including nc = 0, x = 0 and x = inf."""
+    x = np.concatenate([[0.0, np.inf], np.logspace(-10, 3.5, 120)])[:, None]
+    nc = np.concatenate([[0.0], np.logspace(-8, 4.5, 80)])[None, :]
+    ref = stats.ncx2.cdf(x, 2.0, nc)
+    np.testing.assert_allclose(outage.ncx2_cdf(x, 2.0, nc), ref, rtol=1e-12, atol=0)
+    for q in (1e-4, 0.01, 0.1, 0.5):
+        np.testing.assert_allclose(outage.ncx2_ppf(q, 2.0, nc[:, 1:]),
+                                   stats.ncx2.ppf(q, 2.0, nc[:, 1:]), rtol=1e-12, atol=0)
+
+
 @pytest.mark.parametrize("eps", [1e-4, 0.01, 0.1, 0.5])
 def test_rayleigh_closed_form(eps):
     s2 = np.array([1e-15, 0.3, 2.0])

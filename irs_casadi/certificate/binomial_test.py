@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import signal, stats
+from scipy import special
 
 #: family-wise level of the test (probability that a feasible design fails)
 DEFAULT_ALPHA = 1e-3
@@ -165,6 +165,12 @@ def content_seed(arrays: Sequence[Any], scenario: Mapping[str, Any] | None = Non
 def tail_p_value(failures: int, trials_by_eps: Mapping[float, int]) -> float:
     """P(S >= failures) for S = sum over eps of Binomial(trials, eps) (independent).
 
+    One tolerance (the paper's case): the regularized incomplete beta function
+    I_eps(failures, trials - failures + 1) (``special.betainc``, the function
+    ``scipy.stats.binom.sf`` evaluates: the same values, without importing
+    ``scipy.stats``). Several: the convolution of the binomial pmfs (``scipy.stats``
+    and ``scipy.signal`` are imported then only).
+
     Parameters
     ----------
     failures : observed failure count.
@@ -175,7 +181,11 @@ def tail_p_value(failures: int, trials_by_eps: Mapping[float, int]) -> float:
         return 1.0
     if len(groups) == 1:
         e, t = groups[0]
-        return float(stats.binom.sf(failures - 1, t, e))
+        if failures > t:
+            return 0.0
+        return float(special.betainc(float(failures), float(t - failures + 1), e))
+    from scipy import signal, stats
+
     pmf = np.ones(1)
     for e, t in groups:
         pmf = signal.fftconvolve(pmf, stats.binom.pmf(np.arange(t + 1), t, e))

@@ -35,7 +35,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from scipy import stats
+from scipy import special
 
 from irs_casadi.common import interrupt, validation
 from irs_casadi.common import vocabulary as vocab
@@ -93,7 +93,7 @@ def quantile_spline(eps: float) -> ca.Function:
     """
     x = np.concatenate([np.linspace(0.0, 10.0, 201)[:-1],
                         np.linspace(10.0, _X_MAX, _X_POINTS - 200)])
-    q = np.sqrt(stats.ncx2.ppf(eps, 2.0, np.maximum(x * x, 1e-300)))
+    q = np.sqrt(special.chndtrix(eps, 2.0, np.maximum(x * x, 1e-300)))   # = ncx2.ppf
     q[0] = np.sqrt(-2.0 * np.log1p(-eps))           # central chi-square (Rayleigh)
     return ca.interpolant("ncx2_quantile", "bspline", [x], q)
 

@@ -24,13 +24,17 @@ paper's M^2 (``"m2"``). ``use_irs=False`` drops the reflected link (baseline NI)
 user with its partner's phases); ``guaranteed_gain_and_grad`` differentiates f through
 the implicit-function derivatives of the quantile (``gain_sensitivities``).
 Monte-Carlo proofs of all of this against the full M-element channel: tests/test_outage.py.
+
+The noncentral chi-square CDF and quantile are ``scipy.special.chndtr`` and
+``chndtrix`` (``ncx2_cdf``, ``ncx2_ppf``), the functions ``scipy.stats.ncx2`` calls, so
+the values are the same while ``scipy.stats`` (seconds to import) is never loaded.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import special, stats
+from scipy import special
 
 from irs_casadi.common import vocabulary as vocab
 
@@ -38,6 +42,34 @@ from . import channel, geometry
 from .scenario import Scenario
 
 ROLES = (vocab.ROLE_SIC, vocab.ROLE_NSIC, vocab.ROLE_OMA, vocab.ROLE_PCSI)
+
+
+def ncx2_cdf(x: ArrayLike, df: float, nc: ArrayLike) -> np.ndarray:
+    """Noncentral chi-square CDF, equal to ``scipy.stats.ncx2.cdf(x, df, nc)``.
+
+    ``special.chndtr`` for nc > 0, the central ``special.chdtr`` at nc = 0 (as
+    ``scipy.stats`` does); 0 for x <= 0.
+
+    Parameters
+    ----------
+    x : array, argument (>= 0; dimensionless).  df : degrees of freedom (> 0).
+    nc : array, noncentrality (>= 0), broadcast against ``x``.
+    """
+    x, nc = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(nc, dtype=float))
+    xp = np.maximum(x, 0.0)
+    return np.where(nc > 0, special.chndtr(xp, df, np.where(nc > 0, nc, 1.0)),
+                    special.chdtr(df, xp))
+
+
+def ncx2_ppf(q: float, df: float, nc: ArrayLike) -> np.ndarray:
+    """Noncentral chi-square quantile for nc > 0, equal to ``scipy.stats.ncx2.ppf``.
+
+    Parameters
+    ----------
+    q : probability in (0, 1).  df : degrees of freedom (> 0).
+    nc : array, noncentrality (> 0).
+    """
+    return special.chndtrix(q, df, np.asarray(nc, dtype=float))
 
 
 def gain_from_stats(mean_abs: ArrayLike, var: ArrayLike, eps: float) -> np.ndarray:
@@ -72,7 +104,7 @@ def gain_from_stats(mean_abs: ArrayLike, var: ArrayLike, eps: float) -> np.ndarr
     ric = ~det & ~ray
     if np.any(ric):
         nc = 2.0 * mu[ric] ** 2 / s2[ric]
-        f[ric] = 0.5 * s2[ric] * stats.ncx2.ppf(eps, 2.0, nc)
+        f[ric] = 0.5 * s2[ric] * ncx2_ppf(eps, 2.0, nc)
     return f
 
 
@@ -92,7 +124,7 @@ def outage_probability(mean_abs: ArrayLike, var: ArrayLike, gain: ArrayLike) -> 
     mu, s2, g = np.broadcast_arrays(np.asarray(mean_abs, dtype=float),
                                     np.asarray(var, dtype=float),
                                     np.asarray(gain, dtype=float))
-    return stats.ncx2.cdf(2.0 * g / s2, 2.0, 2.0 * mu * mu / s2)
+    return ncx2_cdf(2.0 * g / s2, 2.0, 2.0 * mu * mu / s2)
 
 
 def gain_with_phases(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
