@@ -1,5 +1,6 @@
 """Outage-guaranteed gains: ncx2 factors, anchors, and Monte-Carlo outage of the FULL
-M-element vector channel (channel.sample_effective_channel) at the exact gains."""
+M-element vector channel (channel.sample_effective_channel, element by element) at the
+exact gains."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ from irs_casadi.system import channel, outage, phase
 from irs_casadi.system.scenario import Scenario
 
 N_REAL = 4000
+#: the independent proof: one scattered draw per IRS element
+ELEMENTS = "elements"
 
 
 def _std(p: float, n: int) -> float:
@@ -23,6 +26,18 @@ def _mc_outage(h: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- closed forms and anchors
+def test_ncx2_functions_equal_scipy_stats():
+    """``outage.ncx2_cdf`` / ``ncx2_ppf`` (scipy.special, no scipy.stats import) agree
+    with ``scipy.stats.ncx2`` to 1e-12 relative, including nc = 0, x = 0 and x = inf."""
+    x = np.concatenate([[0.0, np.inf], np.logspace(-10, 3.5, 120)])[:, None]
+    nc = np.concatenate([[0.0], np.logspace(-8, 4.5, 80)])[None, :]
+    ref = stats.ncx2.cdf(x, 2.0, nc)
+    np.testing.assert_allclose(outage.ncx2_cdf(x, 2.0, nc), ref, rtol=1e-12, atol=0)
+    for q in (1e-4, 0.01, 0.1, 0.5):
+        np.testing.assert_allclose(outage.ncx2_ppf(q, 2.0, nc[:, 1:]),
+                                   stats.ncx2.ppf(q, 2.0, nc[:, 1:]), rtol=1e-12, atol=0)
+
+
 @pytest.mark.parametrize("eps", [1e-4, 0.01, 0.1, 0.5])
 def test_rayleigh_closed_form(eps):
     s2 = np.array([1e-15, 0.3, 2.0])
@@ -107,7 +122,7 @@ def test_mc_outage_at_exact_gain(which, use_irs, paper_scenario, strong_irs_scen
         partner = (k + 1) % s.K
         # SIC and OMA: IRS aligned to this user (Theorem 1)
         h = channel.sample_effective_channel(s, t, u, phase.theorem1_phases_rad(s, t, u),
-                                             N_REAL, rng)
+                                             N_REAL, rng, ELEMENTS)
         for role in ("sic", "oma"):
             eps = s.eps(role)
             out = _mc_outage(h, outage.guaranteed_gain(s, t, k, role))
@@ -115,7 +130,7 @@ def test_mc_outage_at_exact_gain(which, use_irs, paper_scenario, strong_irs_scen
             assert np.all(np.abs(out - eps) <= 4 * _std(eps, N_REAL)), (role, k, out)
         # non-SIC: IRS phases actually set for the SIC partner
         ph_p = phase.theorem1_phases_rad(s, t, s.users[partner])
-        h = channel.sample_effective_channel(s, t, u, ph_p, N_REAL, rng)
+        h = channel.sample_effective_channel(s, t, u, ph_p, N_REAL, rng, ELEMENTS)
         eps = s.eps("nsic")
         exact = _mc_outage(h, outage.gain_with_phases(s, t, u, ph_p, eps))
         assert abs(exact.mean() - eps) <= 3 * _std(eps, n_pool), ("nsic exact", k, exact)
@@ -136,7 +151,7 @@ def test_mc_rejects_paper_variance_and_paper_nsic_mean(strong_irs_scenario, box_
     n_pool = N_REAL * len(t)
     eps = 0.01
     h = channel.sample_effective_channel(s, t, u, phase.theorem1_phases_rad(s, t, u),
-                                         N_REAL, rng)
+                                         N_REAL, rng, ELEMENTS)
     right = _mc_outage(h, outage.guaranteed_gain(s, t, k, "sic")).mean()
     m2 = _mc_outage(h, outage.guaranteed_gain(s.replace(irs_variance="m2"), t, k, "sic")).mean()
     assert abs(right - eps) <= 3 * _std(eps, n_pool)
@@ -147,7 +162,7 @@ def test_mc_rejects_paper_variance_and_paper_nsic_mean(strong_irs_scenario, box_
     assert _mc_outage(h, wrong).mean() < eps - 5 * _std(eps, n_pool)
     # non-SIC user with the partner's phases
     h = channel.sample_effective_channel(
-        s, t, u, phase.theorem1_phases_rad(s, t, s.users[partner]), N_REAL, rng)
+        s, t, u, phase.theorem1_phases_rad(s, t, s.users[partner]), N_REAL, rng, ELEMENTS)
     paper = _mc_outage(h, outage.guaranteed_gain(s.replace(nsic_mean="paper"), t, k, "nsic"))
     worst = _mc_outage(h, outage.guaranteed_gain(s, t, k, "nsic"))
     assert paper.mean() > eps + 5 * _std(eps, n_pool)
