@@ -10,6 +10,7 @@ from irs_casadi.common import lazy_surface
 
 _NAMES = {
 }
-_MODULES = ("alternating", "direct", "feasibility", "gains", "initial_trajectory", )
+_MODULES = ("alternating", "cell_gains", "direct", "feasibility", "gains", "initial_trajectory",
+            "motion_bound", )
 
 __getattr__, __dir__, __all__ = lazy_surface(__name__, _NAMES, _MODULES)
