@@ -205,25 +205,33 @@ def _gain_bound(m: np.ndarray, v_lo: np.ndarray, v_hi: np.ndarray, eps: float) -
     return cell.max(axis=1)[np.ravel(inv)]
 
 
-def rate_bound_proof(scenario: Scenario) -> Proof | None:
-    """The time-sharing bound over the reachable set: a proof for every trajectory, or None.
+def rate_bound_proof(scenario: Scenario, allow_noma: bool = True) -> Proof | None:
+    """The time-sharing bound over the reachable set, else the motion-aware bound: a
+    proof for every trajectory, or None.
 
     Rates grow with the gains, so the targets of every trajectory, schedule and power
     allocation are at most those of the time-sharing relaxation
     (``timesharing.relax``) at the gain upper bounds of :func:`gain_upper_bounds`; when
     its certified dual bound on the common margin is negative, no trajectory meets
     the rate targets (for NOMA schemes and OMA alike: OMA is a subset of the options).
+    When it does not apply, the cell-graph bound along every flyable path
+    (``motion_bound``, issue 20) is tried. ``allow_noma=False`` (OMA-only schemes)
+    makes the second bound tighter; the default is valid for every scheme.
     """
+    from . import motion_bound
     from .scheduling import timesharing
 
     if not np.any(scenario.rmin > 0):
         return None
     ts = timesharing.relax(scenario, gain_upper_bounds(scenario), allow_noma=True)
-    if not ts.infeasible:
+    if ts.infeasible:
+        return Proof("rate targets over the reachable set",
+                     f"{ts.proof_message()} with gains bounded above at every position the "
+                     f"UAV can reach in each slot; no trajectory is feasible")
+    if flight_geometry_proof(scenario) is not None:
         return None
-    return Proof("rate targets over the reachable set",
-                 f"{ts.proof_message()} with gains bounded above at every position the UAV "
-                 f"can reach in each slot; no trajectory is feasible")
+    found = motion_bound.motion_proof(scenario, allow_noma)
+    return None if found is None else Proof(*found)
 
 
 def proofs(scenario: Scenario) -> list[Proof]:

@@ -310,3 +310,26 @@ def max_common_scale_upper_bound(scenario: Scenario, allow_noma: bool = True,
     """Smallest scale s of the targets that the cell-graph bound proves unreachable:
     no trajectory meets s R_min (any s' >= s too); inf when no user has a target."""
     return motion_bound(scenario, allow_noma, settings).scale
+
+
+def motion_proof(scenario: Scenario, allow_noma: bool = True,
+                 settings: MotionSettings | None = None) -> tuple[str, str] | None:
+    """(name, message) of the cell-graph proof when it shows the targets unreachable by
+    every trajectory, else None (``feasibility.rate_bound_proof`` wraps it in a Proof)."""
+    act = np.flatnonzero(scenario.rmin > 0)
+    if act.size == 0:
+        return None
+    res = motion_bound(scenario, allow_noma, settings, stop_below=1.0, stop_above=1.0)
+    if not res.scale < 1.0:
+        return None
+    lam = res.prices / res.prices[act].max()
+    need = float(scenario.N * lam[act] @ scenario.rmin[act])
+    got = res.value / float(res.prices[act].max())
+    names = ", ".join(f"{k}: {lam[k]:.3g}" for k in act if lam[k] > 1e-4)
+    return ("rate targets along every flyable path",
+            f"users {[int(k) for k in act]}: R_min = {np.round(scenario.rmin[act], 4).tolist()}"
+            f" bit/s/Hz cannot be met: with weights {{{names}}} the weighted rate summed over"
+            f" the {scenario.N} slots is at most {got:.6g} < {need:.6g} required along every"
+            f" path of {res.cell_m:.3g} m cells (blocks of {res.block_slots} slots, moves"
+            f" <= vmax tau per slot, altitude free, gains at their bounds over each cell);"
+            f" even {res.scale:.4g} x R_min is out of reach; no trajectory is feasible")

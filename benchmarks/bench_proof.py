@@ -1,0 +1,150 @@
+"""Benchmark of the motion-aware proof of infeasibility: tightness and cost.
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_proof.py [--quick]
+
+For each case the table gives the feasibility bracket on the largest common scale s of
+the targets (s R_min reachable by some design):
+
+- ``lower``: a design: the best of a few waypoint tours (t0 -> users at the lowest
+  altitude -> tF at full speed, the spare time spread as hovering over the users), each
+  with the time-sharing relaxation's achievable margin on that fixed trajectory (a
+  lower bound on what that trajectory supports with time sharing; the binary rounding
+  is within a slot or two at these N);
+- ``upper``: ``motion_bound.max_common_scale_upper_bound`` (the scale the cell-graph
+  bound proves unreachable), with its cost in seconds;
+- ``per-slot``: the same scale for the per-slot proof (``feasibility.rate_bound_proof``)
+  by bisection (N <= 100 only: it costs seconds per call at N = 500);
+- ``gap``: upper / lower - 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import time
+
+import numpy as np
+
+from irs_casadi.optimizer import feasibility, motion_bound
+from irs_casadi.optimizer.scheduling import timesharing
+from irs_casadi.system import Scenario, outage
+
+
+def tour_trajectory(sc: Scenario, order: list[int], dwell: np.ndarray) -> np.ndarray:
+    """t0 -> users (in ``order``, at the lowest altitude) -> tF at vmax, hovering over
+    user order[i] a share dwell[i] of the spare time; positions (N, 3) at the slots."""
+    z = float(sc.tmin[2])
+    way = [np.asarray(sc.t0_m)] + [np.array([*sc.users[k][:2], z]) for k in order] \
+        + [np.asarray(sc.tF_m)]
+    way = [np.clip(w, sc.tmin, sc.tmax) for w in way]
+    seg = [float(np.linalg.norm(b - a)) for a, b in itertools.pairwise(way)]
+    total = (sc.N - 1) * sc.tau_s
+    spare = total - sum(seg) / sc.vmax_mps
+    if spare < 0:
+        raise ValueError("tour too long")
+    dwell = np.asarray(dwell, float) / max(float(np.sum(dwell)), 1e-12) * spare
+    # time knots: travel, hover, travel, ...
+    knots_t, knots_p = [0.0], [way[0]]
+    for i, length in enumerate(seg):
+        knots_t.append(knots_t[-1] + length / sc.vmax_mps)
+        knots_p.append(way[i + 1])
+        if i < len(order):
+            knots_t.append(knots_t[-1] + dwell[i])
+            knots_p.append(way[i + 1])
+    t = np.arange(sc.N) * sc.tau_s
+    kt = np.asarray(knots_t) * (total / knots_t[-1])
+    kp = np.asarray(knots_p)
+    return np.column_stack([np.interp(t, kt, kp[:, d]) for d in range(3)])
+
+
+def trajectory_scale(sc: Scenario, traj: np.ndarray, allow_noma: bool = True) -> float:
+    """Largest common scale of the targets the time-sharing relaxation reaches on a
+    fixed trajectory (achievable margin >= 0), by bisection."""
+    roles = ("sic", "nsic", "oma") if allow_noma else ("oma",)
+    gains = {r: np.column_stack([outage.guaranteed_gain(sc, traj, k, r) for k in range(sc.K)])
+             for r in roles}
+    lo, hi = 0.0, 1.0
+    rmin = sc.rmin
+    ok = lambda s: timesharing.relax(sc.replace(rmin_bps_hz=tuple(s * rmin)), gains,  # noqa: E731
+                                     allow_noma).margin_bps_hz >= 0
+    while ok(hi):
+        lo, hi = hi, 2 * hi
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+def nearest_order(sc: Scenario) -> list[int]:
+    left, p, order = list(range(sc.K)), np.asarray(sc.t0_m)[:2], []
+    while left:
+        k = min(left, key=lambda i: float(np.linalg.norm(sc.users[i][:2] - p)))
+        order.append(k)
+        left.remove(k)
+        p = sc.users[k][:2]
+    return order
+
+
+def tour_lower(sc: Scenario, allow_noma: bool = True, tries: int = 12, seed: int = 0) -> float:
+    """Best trajectory_scale over a few tours (nearest-neighbour order, random dwells)."""
+    rng = np.random.default_rng(seed)
+    order = nearest_order(sc)
+    best = 0.0
+    for i in range(tries):
+        dwell = np.ones(sc.K) if i == 0 else rng.dirichlet(np.ones(sc.K))
+        try:
+            traj = tour_trajectory(sc, order, dwell)
+        except ValueError:
+            return best
+        best = max(best, trajectory_scale(sc, traj, allow_noma))
+    return best
+
+
+def per_slot_scale(sc: Scenario) -> float:
+    """Smallest scale the per-slot proof proves unreachable (bisection, 12 steps)."""
+    lo, hi = 0.0, 1.0
+    rmin = sc.rmin
+    fires = lambda s: feasibility.rate_bound_proof(  # noqa: E731
+        sc.replace(rmin_bps_hz=tuple(s * rmin))) is not None
+    while not fires(hi):
+        lo, hi = hi, 2 * hi
+    for _ in range(12):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if fires(mid) else (mid, hi)
+    return hi
+
+
+def cases(quick: bool) -> dict[str, tuple[Scenario, bool]]:
+    rng = np.random.default_rng(3)
+    users6 = tuple((float(x), float(y), 0.0) for x, y in rng.uniform(0, 500, (6, 2)))
+    k6 = dict(users_m=users6, bandwidth_hz=300.0, T_s=60.0, rmin_bps_hz=2.5)
+    out = {
+        "default N=100": (Scenario(N=100), True),
+        "K6 300 Hz T60 N100 OMA": (Scenario(**k6, N=100), False),
+        "K6 300 Hz T60 N100 NOMA": (Scenario(**k6, N=100), True),
+        "K2 300 Hz T40 N100": (Scenario(users_m=users6[:2], bandwidth_hz=300.0, T_s=40.0,
+                                        N=100), True),
+    }
+    if not quick:
+        out["default N=500"] = (Scenario(), True)
+        out["K6 300 Hz T60 N500 NOMA"] = (Scenario(**k6, N=500), True)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="N = 100 cases only")
+    args = ap.parse_args()
+    print(f"{'case':28s} {'lower':>8s} {'upper':>8s} {'gap':>7s} {'time':>7s} "
+          f"{'per-slot':>9s}")
+    for name, (sc, noma) in cases(args.quick).items():
+        low = tour_lower(sc, noma)
+        t = time.perf_counter()
+        up = motion_bound.max_common_scale_upper_bound(sc, noma)
+        el = time.perf_counter() - t
+        ps = f"{per_slot_scale(sc):9.4f}" if sc.N <= 100 else f"{'-':>9s}"
+        print(f"{name:28s} {low:8.4f} {up:8.4f} {up / low - 1:7.1%} {el:6.2f}s {ps}")
+
+
+if __name__ == "__main__":
+    main()

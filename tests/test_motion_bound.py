@@ -1,0 +1,175 @@
+"""Soundness of the motion-aware proof (issue 20, items 1 and 5).
+
+The cell-graph bound must never prove infeasible a scenario with a design: the gain
+bounds hold at sampled points of every cell, the max-filters are exact, and on
+scenarios whose targets are raised to the largest common scale a flyable trajectory of
+their own supports (time sharing on that fixed trajectory: a relaxation of the real
+problem that the bound also relaxes), the bound's scale is at least that scale and no
+proof fires. The reference cases (tests/reference) are not proved infeasible.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import ndimage, stats
+
+from irs_casadi import regression
+from irs_casadi.optimizer import cell_gains, feasibility, flight_constraints, gains, motion_bound
+from irs_casadi.optimizer.scheduling import timesharing
+from irs_casadi.system import Scenario, outage
+
+DATA = Path(__file__).parent / "data"
+USERS7 = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0), (100.0, 450.0, 0.0), (200.0, 100.0, 0.0),
+          (150.0, 350.0, 0.0), (400.0, 400.0, 0.0), (100.0, 250.0, 0.0))
+COARSE = motion_bound.MotionSettings(cells_per_side=50)
+
+
+def _gain_table(sc: Scenario, traj: np.ndarray) -> dict[str, np.ndarray]:
+    return {r: np.column_stack([outage.guaranteed_gain(sc, traj, k, r) for k in range(sc.K)])
+            for r in ("sic", "nsic", "oma")}
+
+
+def _trajectory_scale(sc: Scenario, g: dict[str, np.ndarray], allow_noma: bool,
+                      lo: float = 0.0, hi: float = 4.0, steps: int = 12) -> float:
+    """Largest s in [lo, hi] with an achievable time-sharing margin >= 0 for s R_min
+    (bisection; lo when even lo fails)."""
+    def ok(s: float) -> bool:
+        return timesharing.relax(sc.replace(rmin_bps_hz=tuple(s * sc.rmin)), g,
+                                 allow_noma).margin_bps_hz >= 0
+
+    if ok(hi):
+        return hi
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+def _random_route(sc: Scenario, rng: np.random.Generator, stops: int) -> np.ndarray:
+    """t0 -> random stops (random altitudes) -> tF at vmax, the spare time hovering at
+    the stops (random shares): a flyable trajectory (speed <= vmax, in the box)."""
+    pts = [np.asarray(sc.t0_m)] + [rng.uniform(sc.tmin, sc.tmax) for _ in range(stops)] \
+        + [np.asarray(sc.tF_m)]
+    seg = np.array([np.linalg.norm(b - a) for a, b in itertools.pairwise(pts)])
+    total = (sc.N - 1) * sc.tau_s
+    while seg.sum() / sc.vmax_mps > total:            # shorten: pull stops towards t0-tF
+        pts = [pts[0]] + [0.5 * (p + 0.5 * (pts[0] + pts[-1])) for p in pts[1:-1]] + [pts[-1]]
+        seg = np.array([np.linalg.norm(b - a) for a, b in itertools.pairwise(pts)])
+    dwell = rng.dirichlet(np.ones(stops)) * (total - seg.sum() / sc.vmax_mps)
+    kt, kp = [0.0], [pts[0]]
+    for i, length in enumerate(seg):
+        kt.append(kt[-1] + length / sc.vmax_mps)
+        kp.append(pts[i + 1])
+        if i < stops:
+            kt.append(kt[-1] + dwell[i])
+            kp.append(pts[i + 1])
+    t = np.arange(sc.N) * sc.tau_s
+    kt = np.asarray(kt) * (total / kt[-1])
+    kp = np.asarray(kp)
+    return np.column_stack([np.interp(t, kt, kp[:, d]) for d in range(3)])
+
+
+@pytest.mark.parametrize("kw", [{}, {"irs_variance": "m2", "nsic_mean": "paper"},
+                                {"use_irs": False}, {"perfect_csi": True},
+                                {"eps_oma": 0.2, "eps_nsic": 0.001, "a1_db": 3.0,
+                                 "tmin_m": (0.0, 0.0, 50.0)}])
+def test_column_gain_bounds_hold_at_sampled_points(kw: dict) -> None:
+    sc = Scenario(N=20, users_m=((250.0, 250.0, 0.0), (10.0, 490.0, 0.0), (400.0, 30.0, 40.0)),
+                  **kw)
+    grid = cell_gains.CellGrid.over_box(sc, 10.0)
+    ub = cell_gains.column_gain_bounds(sc, grid, layers=3)
+    rng = np.random.default_rng(1)
+    P = 6000
+    pts = rng.uniform(sc.tmin, sc.tmax, (P, 3))
+    pts[: P // 3, 2] = sc.tmin[2]                       # the best altitude of most cells
+    pts[P // 3: P // 2, 2] = sc.tmax[2]
+    near = rng.integers(0, sc.K, P // 4)                # points right above the users
+    pts[-P // 4:, :2] = sc.users[near, :2] + rng.uniform(-3, 3, (P // 4, 2))
+    pts = np.clip(pts, sc.tmin, sc.tmax)
+    i = np.minimum(((pts[:, 0] - grid.x0) // grid.h).astype(int), grid.nx - 1)
+    j = np.minimum(((pts[:, 1] - grid.y0) // grid.h).astype(int), grid.ny - 1)
+    for role in ("sic", "nsic", "oma"):
+        for k in range(sc.K):
+            g = outage.guaranteed_gain(sc, pts, k, role)
+            assert np.all(g <= ub[role][i, j, k]), (role, k)
+
+
+def test_tabulated_quantile_is_an_upper_bound() -> None:
+    rng = np.random.default_rng(2)
+    rho = np.concatenate([10 ** rng.uniform(-10, 5.5, 3000), [0.0, 1e-9, 1e5, 3e5]])
+    for eps in (0.01, 0.2, 0.001):
+        exact = 0.5 * stats.ncx2.ppf(eps, 2.0, 2.0 * rho)
+        assert np.all(cell_gains.g_upper(rho, eps) >= exact)
+        assert np.all(cell_gains.g_upper(rho, eps) <= exact * 1.01 + 1e-3 * eps)
+
+
+def test_footprint_filter_is_exact() -> None:
+    gr = motion_bound._Graph(Scenario(N=20), COARSE, True)
+    a = np.random.default_rng(0).normal(size=gr.grid.shape)
+    for r in (0.0, 3.0, 10.0, 17.3, 45.0):
+        ref = ndimage.maximum_filter(a, footprint=gr.footprint(r), mode="constant",
+                                     cval=-np.inf)
+        assert np.array_equal(ref, gr.maxf(a, r))
+
+
+def test_path_rates_are_a_subgradient() -> None:
+    """The backtracked path's rate vector reproduces the DP value at its prices."""
+    sc = Scenario(N=40, T_s=30.0)
+    gr = motion_bound._Graph(sc, COARSE, True)
+    lam = np.array([0.5, 0.3, 0.2])
+    value, rate = motion_bound._evaluate(gr, lam)
+    assert value == pytest.approx(float(lam @ rate), rel=1e-9)
+
+
+@pytest.mark.parametrize("case", ["ps_k3_calibrated", "oma_k2_exact", "oma_k3_calibrated_rmin3p5",
+                                  "ps_k3_1mhz_exact"])
+def test_reference_cases_are_not_proved_infeasible(case: str) -> None:
+    sc = regression.case_scenario(regression.CASES[case])
+    assert feasibility.rate_bound_proof(sc) is None
+    assert motion_bound.max_common_scale_upper_bound(sc) >= 1.0
+
+
+def test_edge_of_a_certified_oma_design_is_not_proved_infeasible() -> None:
+    """The 7-user OMA edge trajectory (a binary design at a thin margin): targets raised
+    to the largest scale it supports are not proved infeasible."""
+    sc = Scenario(users_m=USERS7, bandwidth_hz=1.0)
+    traj = np.load(DATA / "binding_oma7_edge_trajectory.npy")
+    assert flight_constraints.is_flyable(sc, traj)
+    g = gains.ExactGains(sc).gain_table(traj)
+    s = _trajectory_scale(sc, g, False, lo=1.0, hi=1.2, steps=8)
+    assert s > 1.0
+    assert motion_bound.max_common_scale_upper_bound(sc, allow_noma=False) >= s
+    edge = sc.replace(rmin_bps_hz=tuple(s * sc.rmin))
+    assert feasibility.rate_bound_proof(edge, allow_noma=False) is None
+
+
+def test_small_instances_search_over_routes() -> None:
+    """K = 2, few slots: the best of many random flyable routes (time sharing on each)
+    supports a scale the bound never undercuts; at that scale no proof fires."""
+    rng = np.random.default_rng(0)
+    users = tuple((float(x), float(y), 0.0) for x, y in rng.uniform(50, 450, (2, 2)))
+    sc = Scenario(users_m=users, N=12, T_s=30.0, bandwidth_hz=300.0, rmin_bps_hz=2.0)
+    routes = [_random_route(sc, rng, int(rng.integers(1, 4))) for _ in range(400)]
+    for traj in routes:
+        assert flight_constraints.flight_violation(sc, traj)["speed_mps"] <= 1e-9
+    # screen the routes by the OMA rate sum at peak power, search the best few exactly
+    score = [np.min(np.log2(1 + sc.p_peak_w * _gain_table(sc, t)["sic"] / sc.noise_w).sum(0))
+             for t in routes]
+    best = 0.0
+    for i in np.argsort(score)[-12:]:
+        best = max(best, _trajectory_scale(sc, _gain_table(sc, routes[i]), True))
+    up = motion_bound.max_common_scale_upper_bound(sc)
+    assert up >= best
+    assert feasibility.rate_bound_proof(sc.replace(rmin_bps_hz=best * 2.0)) is None
+
+
+def test_proof_fires_and_names_its_numbers() -> None:
+    sc = Scenario(N=100, rmin_bps_hz=7.6)           # per-slot bound 7.76, motion ~7.52
+    proof = feasibility.rate_bound_proof(sc)
+    assert proof is not None and proof.name == "rate targets along every flyable path"
+    assert "R_min = [7.6, 7.6, 7.6]" in proof.message and "x R_min" in proof.message
+    assert feasibility.rate_bound_proof(sc.replace(rmin_bps_hz=7.0)) is None
