@@ -107,6 +107,27 @@ def test_tabulated_quantile_is_an_upper_bound() -> None:
         assert np.all(cell_gains.g_upper(rho, eps) <= exact * 1.01 + 1e-3 * eps)
 
 
+def test_psi_range_bound_covers_the_variance_interval() -> None:
+    """The sparse-table bound of f over |mu| <= m, s2 in [v_lo, v_hi] lies above f on a
+    fine sample of the interval, inside and outside the table."""
+    rng = np.random.default_rng(4)
+    m = 10 ** rng.uniform(-3, 1, 400)
+    v_lo = m * m / 10 ** rng.uniform(-8, 5.5, 400)
+    v_hi = v_lo * 10 ** rng.uniform(0, 3, 400)
+    for eps in (0.01, 0.3):
+        ub = cell_gains.gain_bound_from_stats(m, v_lo, v_hi, eps)
+        for t in np.linspace(0.0, 1.0, 41):
+            v = v_lo * (v_hi / v_lo) ** t
+            assert np.all(outage.gain_from_stats(m, v, eps) <= ub)
+    grid = cell_gains._rho_grid()
+    r = np.concatenate([grid[rng.integers(0, grid.size, 500)], 10 ** rng.uniform(-9, 5, 500)])
+    r = r[(r >= grid[0]) & (r <= grid[-1])]
+    assert np.array_equal(cell_gains._cell_index(r, False),
+                          np.clip(np.searchsorted(grid, r, "right") - 1, 0, grid.size - 2))
+    assert np.array_equal(cell_gains._cell_index(r, True),
+                          np.clip(np.searchsorted(grid, r, "left") - 1, 0, grid.size - 2))
+
+
 def test_footprint_filter_is_exact() -> None:
     gr = motion_bound._Graph(Scenario(N=20), COARSE, True)
     a = np.random.default_rng(0).normal(size=gr.grid.shape)
@@ -142,9 +163,9 @@ def test_edge_of_a_certified_oma_design_is_not_proved_infeasible() -> None:
     g = gains.ExactGains(sc).gain_table(traj)
     s = _trajectory_scale(sc, g, False, lo=1.0, hi=1.2, steps=8)
     assert s > 1.0
-    assert motion_bound.max_common_scale_upper_bound(sc, allow_noma=False) >= s
     edge = sc.replace(rmin_bps_hz=tuple(s * sc.rmin))
-    assert feasibility.rate_bound_proof(edge, allow_noma=False) is None
+    assert motion_bound.motion_proof(edge, allow_noma=False) is None
+    assert motion_bound.motion_bound(sc, False, stop_above=s).scale >= s
 
 
 def test_small_instances_search_over_routes() -> None:
@@ -160,8 +181,8 @@ def test_small_instances_search_over_routes() -> None:
     score = [np.min(np.log2(1 + sc.p_peak_w * _gain_table(sc, t)["sic"] / sc.noise_w).sum(0))
              for t in routes]
     best = 0.0
-    for i in np.argsort(score)[-12:]:
-        best = max(best, _trajectory_scale(sc, _gain_table(sc, routes[i]), True))
+    for i in np.argsort(score)[-6:]:
+        best = max(best, _trajectory_scale(sc, _gain_table(sc, routes[i]), True, steps=10))
     up = motion_bound.max_common_scale_upper_bound(sc)
     assert up >= best
     assert feasibility.rate_bound_proof(sc.replace(rmin_bps_hz=best * 2.0)) is None

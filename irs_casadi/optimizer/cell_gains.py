@@ -43,9 +43,9 @@ POS_TOL_M = 1e-5
 G_RTOL = 1e-6
 _RHO_LO, _RHO_HI, _RHO_RATIO = 1e-9, 1e5, 1.002
 #: points of the geometric variance grid
-VAR_GRID = 12
+VAR_GRID = 24
 #: altitude layers: a column's bound is the largest of its layers' bounds
-Z_LAYERS = 8
+Z_LAYERS = 24
 
 
 @dataclass(frozen=True)
@@ -105,11 +105,17 @@ def _distance_ranges(grid: CellGrid, point_m: np.ndarray, zlo: float,
     return d_lo, d_hi, np.minimum.reduce(corners), np.maximum.reduce(corners)
 
 
+@lru_cache(maxsize=1)
+def _rho_grid() -> np.ndarray:
+    """The geometric grid of rho of the tables."""
+    n = math.ceil(math.log(_RHO_HI / _RHO_LO) / math.log(_RHO_RATIO)) + 1
+    return _RHO_LO * _RHO_RATIO ** np.arange(n)
+
+
 @lru_cache(maxsize=8)
 def _g_table(eps: float) -> tuple[np.ndarray, np.ndarray]:
     """(rho grid, g at the grid widened by G_RTOL); g(rho) = ncx2.ppf(eps, 2, 2 rho) / 2."""
-    n = math.ceil(math.log(_RHO_HI / _RHO_LO) / math.log(_RHO_RATIO)) + 1
-    rho = _RHO_LO * _RHO_RATIO ** np.arange(n)
+    rho = _rho_grid()
     g = 0.5 * stats.ncx2.ppf(eps, 2.0, 2.0 * rho)
     g = np.maximum.accumulate(g) * (1.0 + G_RTOL)      # monotone, widened
     return rho, g
@@ -133,12 +139,75 @@ def g_upper(rho: np.ndarray, eps: float) -> np.ndarray:
     return out
 
 
+@lru_cache(maxsize=8)
+def _psi_table(eps: float) -> list[np.ndarray]:
+    """Sparse table (range maxima over 2^level cells) of the per-cell bounds of
+    psi(rho) = g(rho) / rho: on the table cell [rho_j, rho_j+1], psi <= g(rho_j+1) / rho_j
+    (g increasing, 1 / rho decreasing), with g at its widened table values."""
+    grid, g = _g_table(float(eps))
+    levels = [g[1:] / grid[:-1]]
+    while 2 ** len(levels) <= levels[0].size:
+        prev, half = levels[-1], 2 ** (len(levels) - 1)
+        levels.append(np.maximum(prev[:-half], prev[half:]))
+    return levels
+
+
+def _cell_index(r: np.ndarray, up: bool) -> np.ndarray:
+    """Index j of the table cell [rho_j, rho_j+1] holding r (r inside the table), exact:
+    up=False: the largest j with rho_j <= r; up=True: the smallest j with rho_j+1 >= r."""
+    grid = _rho_grid()
+    n = grid.size
+    e = np.log(r / _RHO_LO) / math.log(_RHO_RATIO)
+    if up:
+        j = np.clip(np.ceil(e).astype(np.int64) - 1, 0, n - 2)
+        j = np.where(grid[j + 1] < r, j + 1, j)
+        j = np.where((j > 0) & (grid[np.maximum(j, 1)] >= r), j - 1, j)
+    else:
+        j = np.clip(np.floor(e).astype(np.int64), 0, n - 2)
+        j = np.where(grid[j] > r, j - 1, j)
+        j = np.where((j < n - 2) & (grid[np.minimum(j + 1, n - 1)] <= r), j + 1, j)
+    return np.clip(j, 0, n - 2)
+
+
 def gain_bound_from_stats(m: np.ndarray, v_lo: np.ndarray, v_hi: np.ndarray,
                           eps: float) -> np.ndarray:
-    """max of f(|mu|, s2) = s2 g(|mu|^2 / s2) over |mu| <= m, s2 in [v_lo, v_hi] (bound)."""
+    """max of f(|mu|, s2) over |mu| <= m, s2 in [v_lo, v_hi] (an upper bound).
+
+    f = s2 g(mu^2 / s2) increases with |mu|, and f(m, s2) = m^2 psi(rho) with
+    rho = m^2 / s2 in [m^2 / v_hi, m^2 / v_lo]: the bound is m^2 times the largest
+    per-cell bound of psi over the table cells that cover that interval (a range
+    maximum of a sparse table). Where the interval leaves the table, the geometric
+    variance grid bound of :func:`_grid_bound` is used instead.
+    """
     m, v_lo, v_hi = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (m, v_lo, v_hi)))
     lo = np.maximum(v_lo, 1e-300)
     hi = np.maximum(v_hi, lo)
+    m2 = m * m
+    ra, rb = m2 / hi, m2 / lo
+    grid = _rho_grid()
+    inside = (ra >= grid[0]) & (rb <= grid[-1]) & (m2 > 0)
+    out = np.empty(m.shape)
+    if np.any(inside):
+        ja = _cell_index(ra[inside], up=False)
+        jb = _cell_index(rb[inside], up=True)
+        levels = _psi_table(float(eps))
+        span = jb - ja + 1
+        lev = np.floor(np.log2(span)).astype(np.int64)
+        lev = np.where(2 ** (lev + 1) <= span, lev + 1, lev)      # 2^lev <= span < 2^(lev+1)
+        lev = np.where(2 ** lev > span, lev - 1, lev)
+        best = np.zeros(ja.size)
+        for L in np.unique(lev):
+            sel = lev == L
+            tab = levels[int(L)]
+            best[sel] = np.maximum(tab[ja[sel]], tab[jb[sel] - 2 ** int(L) + 1])
+        out[inside] = m2[inside] * best
+    if np.any(~inside):
+        out[~inside] = _grid_bound(m[~inside], lo[~inside], hi[~inside], eps)
+    return out
+
+
+def _grid_bound(m: np.ndarray, lo: np.ndarray, hi: np.ndarray, eps: float) -> np.ndarray:
+    """On each cell [v_i, v_i+1] of a geometric grid over [lo, hi]: f <= v_i+1 g(m^2 / v_i)."""
     ratio = np.linspace(0.0, 1.0, VAR_GRID + 1)
     grid = lo[..., None] * (hi / lo)[..., None] ** ratio             # (..., G + 1)
     grid[..., -1] = hi                                               # exact top end
