@@ -11,9 +11,10 @@ the targets (s R_min reachable by some design):
   lower bound on what that trajectory supports with time sharing; the binary rounding
   is within a slot or two at these N);
 - ``upper``: ``motion_bound.max_common_scale_upper_bound`` (the scale the cell-graph
-  bound proves unreachable), with its cost in seconds;
+  bound proves unreachable), with its cost (wall and process CPU seconds: the machine
+  is shared);
 - ``per-slot``: the same scale for the per-slot proof (``feasibility.rate_bound_proof``)
-  by bisection (N <= 100 only: it costs seconds per call at N = 500);
+  by bisection on its time-sharing part alone (N <= 100 only: seconds per call at N = 500);
 - ``gap``: upper / lower - 1.
 """
 
@@ -57,19 +58,21 @@ def tour_trajectory(sc: Scenario, order: list[int], dwell: np.ndarray) -> np.nda
     return np.column_stack([np.interp(t, kt, kp[:, d]) for d in range(3)])
 
 
-def trajectory_scale(sc: Scenario, traj: np.ndarray, allow_noma: bool = True) -> float:
-    """Largest common scale of the targets the time-sharing relaxation reaches on a
-    fixed trajectory (achievable margin >= 0), by bisection."""
+def trajectory_scale(sc: Scenario, traj: np.ndarray, allow_noma: bool = True,
+                     hi: float = 4.0, steps: int = 12) -> float:
+    """Largest common scale in [0, hi] of the targets that the time-sharing relaxation
+    reaches on a fixed trajectory (achievable margin >= 0), by bisection."""
     roles = ("sic", "nsic", "oma") if allow_noma else ("oma",)
     gains = {r: np.column_stack([outage.guaranteed_gain(sc, traj, k, r) for k in range(sc.K)])
              for r in roles}
-    lo, hi = 0.0, 1.0
     rmin = sc.rmin
-    ok = lambda s: timesharing.relax(sc.replace(rmin_bps_hz=tuple(s * rmin)), gains,  # noqa: E731
-                                     allow_noma).margin_bps_hz >= 0
-    while ok(hi):
-        lo, hi = hi, 2 * hi
-    for _ in range(30):
+
+    def ok(s: float) -> bool:
+        return timesharing.relax(sc.replace(rmin_bps_hz=tuple(s * rmin)), gains,
+                                 allow_noma).margin_bps_hz >= 0
+
+    lo = 0.0
+    for _ in range(steps):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if ok(mid) else (lo, mid)
     return lo
@@ -85,7 +88,8 @@ def nearest_order(sc: Scenario) -> list[int]:
     return order
 
 
-def tour_lower(sc: Scenario, allow_noma: bool = True, tries: int = 12, seed: int = 0) -> float:
+def tour_lower(sc: Scenario, allow_noma: bool = True, hi: float = 4.0, tries: int = 6,
+               seed: int = 0) -> float:
     """Best trajectory_scale over a few tours (nearest-neighbour order, random dwells)."""
     rng = np.random.default_rng(seed)
     order = nearest_order(sc)
@@ -96,19 +100,23 @@ def tour_lower(sc: Scenario, allow_noma: bool = True, tries: int = 12, seed: int
             traj = tour_trajectory(sc, order, dwell)
         except ValueError:
             return best
-        best = max(best, trajectory_scale(sc, traj, allow_noma))
+        best = max(best, trajectory_scale(sc, traj, allow_noma, hi))
     return best
 
 
 def per_slot_scale(sc: Scenario) -> float:
-    """Smallest scale the per-slot proof proves unreachable (bisection, 12 steps)."""
-    lo, hi = 0.0, 1.0
+    """Smallest scale the per-slot proof (time sharing at the per-slot gain bounds of
+    ``feasibility.gain_upper_bounds``) proves unreachable (bisection, 10 steps)."""
+    ub = feasibility.gain_upper_bounds(sc)
     rmin = sc.rmin
-    fires = lambda s: feasibility.rate_bound_proof(  # noqa: E731
-        sc.replace(rmin_bps_hz=tuple(s * rmin))) is not None
+
+    def fires(s: float) -> bool:
+        return timesharing.relax(sc.replace(rmin_bps_hz=tuple(s * rmin)), ub, True).infeasible
+
+    lo, hi = 0.0, 1.0
     while not fires(hi):
         lo, hi = hi, 2 * hi
-    for _ in range(12):
+    for _ in range(10):
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if fires(mid) else (mid, hi)
     return hi
@@ -135,15 +143,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 100 cases only")
     args = ap.parse_args()
-    print(f"{'case':28s} {'lower':>8s} {'upper':>8s} {'gap':>7s} {'time':>7s} "
+    print(f"{'case':28s} {'lower':>8s} {'upper':>8s} {'gap':>7s} {'wall':>7s} {'cpu':>7s} "
           f"{'per-slot':>9s}")
     for name, (sc, noma) in cases(args.quick).items():
-        low = tour_lower(sc, noma)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         up = motion_bound.max_common_scale_upper_bound(sc, noma)
-        el = time.perf_counter() - t
+        el, cpu = time.perf_counter() - t, time.process_time() - c
+        low = tour_lower(sc, noma, hi=up)
         ps = f"{per_slot_scale(sc):9.4f}" if sc.N <= 100 else f"{'-':>9s}"
-        print(f"{name:28s} {low:8.4f} {up:8.4f} {up / low - 1:7.1%} {el:6.2f}s {ps}")
+        print(f"{name:28s} {low:8.4f} {up:8.4f} {up / low - 1:7.1%} {el:6.2f}s {cpu:6.2f}s {ps}")
 
 
 if __name__ == "__main__":

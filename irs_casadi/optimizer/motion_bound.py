@@ -205,13 +205,12 @@ def _dp(gr: _Graph, phi: np.ndarray) -> tuple[float, list[np.ndarray]]:
 def _best_near(arr: np.ndarray, cell: tuple[int, int], foot: np.ndarray) -> tuple[int, int]:
     """The cell of largest arr within the footprint around ``cell``."""
     R = foot.shape[0] // 2
-    i, j = cell
-    best, arg = _NEG, cell
-    for di, dj in zip(*np.nonzero(foot), strict=True):
-        a, b = i + di - R, j + dj - R
-        if 0 <= a < arr.shape[0] and 0 <= b < arr.shape[1] and arr[a, b] > best:
-            best, arg = arr[a, b], (a, b)
-    return arg
+    i, j = int(cell[0]), int(cell[1])
+    a0, a1 = max(i - R, 0), min(i + R + 1, arr.shape[0])
+    b0, b1 = max(j - R, 0), min(j + R + 1, arr.shape[1])
+    win = np.where(foot[a0 - i + R:a1 - i + R, b0 - j + R:b1 - j + R], arr[a0:a1, b0:b1], _NEG)
+    k = int(np.argmax(win))
+    return a0 + k // win.shape[1], b0 + k % win.shape[1]
 
 
 def _path_rates(gr: _Graph, phi: np.ndarray, hist: list[np.ndarray], o: np.ndarray,
