@@ -32,8 +32,8 @@ _NAMES = {
     "straight_trajectory": "initial_trajectories",
     "visiting_order": "initial_trajectories",
 }
-_MODULES = ("alternating", "direct", "feasibility", "flight_constraints", "gains",
-            "initial_trajectories", "ipopt", "restoration", "scheduling", "stopping",
-            "trajectory")
+_MODULES = ("alternating", "cell_gains", "direct", "feasibility", "flight_constraints",
+            "gains", "initial_trajectories", "ipopt", "motion_bound", "restoration",
+            "scheduling", "stopping", "trajectory")
 
 __getattr__, __dir__, __all__ = lazy_surface(__name__, _NAMES, _MODULES)
