@@ -19,6 +19,7 @@ import argparse
 import shlex
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from irs_casadi.common import ExitStatus
 from irs_casadi.common import vocabulary as vocab
@@ -27,8 +28,11 @@ from irs_casadi.surrogate import (
     NETWORK_ROLES,
     TrainSettings,
     check,
+    load,
+    output_path,
     roles_to_train,
     train_role,
+    unfit_reason,
 )
 from irs_casadi.system import Scenario
 
@@ -50,8 +54,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--hidden", default=",".join(map(str, d.hidden)),
                    help="ReLU widths, comma separated (default 200,100)")
     p.add_argument("--out", default=None,
-                   help="models root (default: the repository's models/, or $IRS_CASADI_MODELS)"
-                        " or an explicit .npz path")
+                   help="models root or an explicit .npz path (default: $IRS_CASADI_MODELS, "
+                        "else the user folder, e.g. ~/.local/share/irs-casadi/models; never "
+                        "inside the installed package)")
     p.add_argument("--no-irs", action="store_true", help="the scenario without the IRS")
     p.add_argument("--config", default=None, help="scenario TOML file")
     p.add_argument("--quiet", action="store_true", help="no progress line")
@@ -100,6 +105,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise ValueError(f"role: must be one of {(*NETWORK_ROLES, 'all')}, got {r!r}")
         if len(roles) > 1 and args.out and str(args.out).endswith(".npz"):
             raise ValueError("out: an explicit .npz path takes a single role, not --role all")
+        for r in roles:       # every destination is checked before any training
+            output_path(scenario, r, args.out)
         command = "python -m irs_casadi.train " + shlex.join(args_list)
         for r in roles:
             npz, meta = train_role(scenario, r, settings, out=args.out,
@@ -107,10 +114,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{npz}: role {r} serves {','.join(meta['serves'])} test NMSE "
                   f"{meta['test_nmse']:.3e} max rel err {meta['max_rel_err']:.3f} "
                   f"train {meta['training_wall_s']:.1f}s")
+            _warn_if_refused(npz)
     except ValueError as exc:
-        print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        msg = str(exc).splitlines()[0]
+        print(f"error: {'--' + msg if msg.startswith('out:') else msg}", file=sys.stderr)
         return ExitStatus.BAD_INPUT
     return ExitStatus.OK
+
+
+def _warn_if_refused(npz: Path) -> None:
+    """Say so when the solver would refuse the model just written (``unfit_reason``)."""
+    why = unfit_reason(load(npz))
+    if why:
+        print(f"warning: {npz}: the solver will refuse this model: {why}")
 
 
 if __name__ == "__main__":

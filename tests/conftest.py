@@ -8,6 +8,15 @@ import pytest
 from irs_casadi.system.scenario import Scenario
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _private_user_models(tmp_path_factory: pytest.TempPathFactory):
+    """The user models folder (``surrogate.user_models_dir``) is an empty temporary folder:
+    no test reads or writes the real one in the home folder (subprocesses inherit it)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("IRS_CASADI_USER_MODELS", str(tmp_path_factory.mktemp("user-models")))
+        yield
+
+
 @pytest.fixture
 def paper_scenario() -> Scenario:
     """Table II defaults (K = 3, T = 50 s, N = 500, M = 10 x 10)."""

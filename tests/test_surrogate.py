@@ -86,9 +86,15 @@ def test_accuracy_metric() -> None:
 
 
 # ---------------------------------------------------------------------- save / load
+#: the measured errors a sidecar claims (those of a good model)
+GOOD_ERRORS = {"test_nmse": 2e-4, "max_rel_err": 0.1}
+
+
 def _write_tiny(tmp_path: Path, scenario: Scenario, role: str = "sic",
-                name: str | None = None) -> Path:
-    """A random (untrained) network written as an artefact for ``scenario``."""
+                name: str | None = None, out_offset: float = 1e14,
+                **meta_fields: object) -> Path:
+    """A random (untrained) network written as an artefact for ``scenario``, its sidecar
+    claiming ``GOOD_ERRORS`` unless ``meta_fields`` say otherwise."""
     rng = np.random.default_rng(11)
     net = random_network([6, 12, 6, 1], rng)
     lo, hi = sur.input_box(scenario)
@@ -98,10 +104,13 @@ def _write_tiny(tmp_path: Path, scenario: Scenario, role: str = "sic",
             "input_lo": lo.tolist(), "input_hi": hi.tolist(), "inv_gain_floor": 1e10,
             "probe": {"q_m": probe.tolist(),
                       "u": sur.inv_gain_labels(scenario, probe[:, :3], probe[:, 3:],
-                                               role).tolist()}}
+                                               role).tolist()},
+            **GOOD_ERRORS, **meta_fields}
+    meta = {k: v for k, v in meta.items() if v is not None}
     half = np.where(hi > lo, 0.5 * (hi - lo), 1.0)
     path = tmp_path / scenario.label_hash() / f"{name or role}.npz"
-    return sur.save(path, net.weights, net.biases, 0.5 * (hi + lo), half, 1e14, 1e13, meta)
+    return sur.save(path, net.weights, net.biases, 0.5 * (hi + lo), half, out_offset, 1e13,
+                    meta)
 
 
 def test_save_load_round_trip(tmp_path: Path) -> None:
@@ -214,6 +223,75 @@ def test_models_dir_env(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None
     assert sur.load_for_scenario(s, "sic").meta["inv_gain_floor"] == 1e10
     monkeypatch.delenv(sur.MODELS_ENV)
     assert sur.default_models_dir() == REPO / "models"
+
+
+def test_search_order_user_folder_then_shipped(tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    s = Scenario()
+    user = tmp_path / "user"
+    monkeypatch.setenv(sur.USER_MODELS_ENV, str(user))
+    monkeypatch.delenv(sur.MODELS_ENV, raising=False)
+    assert sur.user_models_dir() == user
+    assert sur.models_search_path() == (user, sur.shipped_models_dir())
+    # nothing in the user folder: the shipped models
+    assert sur.load_for_scenario(s, "sic").meta["inv_gain_floor"] > 1e10
+    # a model in the user folder is found without flags and comes first, per role
+    _write_tiny(user, s)
+    assert sur.load_for_scenario(s, "sic").meta["inv_gain_floor"] == 1e10
+    assert sur.load_for_scenario(s, "nsic").meta["label_hash"] == s.label_hash()
+    # an explicit folder or $IRS_CASADI_MODELS is the only folder searched
+    assert sur.models_search_path(tmp_path / "x") == (tmp_path / "x",)
+    monkeypatch.setenv(sur.MODELS_ENV, str(tmp_path / "env"))
+    assert sur.models_search_path() == (tmp_path / "env",)
+    with pytest.raises(ValueError, match="no surrogate serving role"):
+        sur.load_for_scenario(s, "sic")
+
+
+def test_user_models_dir_per_platform(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from irs_casadi.surrogate import folders
+
+    monkeypatch.delenv(sur.USER_MODELS_ENV)
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.setattr(folders.Path, "home", classmethod(lambda cls: tmp_path))
+    for platform, env, want in (
+            ("linux", {"XDG_DATA_HOME": str(tmp_path / "xdg")}, tmp_path / "xdg"),
+            ("linux", {"XDG_DATA_HOME": "relative"}, tmp_path / ".local" / "share"),
+            ("linux", {}, tmp_path / ".local" / "share"),
+            ("darwin", {}, tmp_path / "Library" / "Application Support"),
+            ("win32", {"LOCALAPPDATA": str(tmp_path / "local")}, tmp_path / "local"),
+            ("win32", {}, tmp_path / "AppData" / "Local")):
+        monkeypatch.setattr(folders.sys, "platform", platform)
+        for key in ("XDG_DATA_HOME", "LOCALAPPDATA"):
+            monkeypatch.delenv(key, raising=False)
+        for key, value in env.items():
+            monkeypatch.setenv(key, value)
+        assert sur.user_models_dir() == want / "irs-casadi" / "models", (platform, env)
+
+
+@pytest.mark.parametrize(("fields", "needle"), [
+    ({"test_nmse": 1.01}, "measured NMSE 1.01 is above the training target"),
+    ({"max_rel_err": 5.0}, "more than 10 x the shipped models'"),
+    ({"test_nmse": None, "max_rel_err": None}, "reports no measured error"),
+    ({"test_nmse": float("nan")}, "not a number"),
+    ({"metrics": {"fresh_uniform": {"nmse": 0.5, "max_rel_err": 0.1}}}, "NMSE 0.5"),
+    ({"out_offset": -1e16}, "is not a positive inverse gain"),
+], ids=["nmse", "rel-err", "no-error", "nan-error", "set-nmse", "non-positive"])
+def test_broken_model_refused_at_load(tmp_path: Path, fields: dict, needle: str) -> None:
+    s = Scenario()
+    path = _write_tiny(tmp_path, s, **fields)
+    sur.load(path)                        # the file itself reads (train --check measures it)
+    with pytest.raises(ValueError, match="broken model refused") as exc:
+        sur.load_for_scenario(s, "sic", models_dir=tmp_path)
+    msg = _one_line_value_error(exc)
+    assert str(path.with_suffix(".json")) in msg and needle in msg, msg
+    assert sur.unfit_reason(sur.load(path))
+
+
+def test_non_finite_scaling_refused(tmp_path: Path) -> None:
+    path = _write_tiny(tmp_path, Scenario(), out_offset=float("nan"))
+    with pytest.raises(ValueError, match="invalid input/output scaling") as exc:
+        sur.load(path)
+    assert str(path) in _one_line_value_error(exc)
 
 
 # ---------------------------------------------------------------------- shipped models

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -98,9 +99,11 @@ def test_cli_train_and_check(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "alpha_ag=3.5" in meta["command"] and meta["command"].startswith("python -m irs")
     for key in ("test_nmse", "max_rel_err", "training_wall_s", "input_lo", "scaling"):
         assert key in meta
-    m = sur.load_for_scenario(s, "nsic", models_dir=tmp_path)
-    assert m.meta["metrics"]["fresh"]["nmse"] == meta["metrics"]["fresh"]["nmse"]
-    capsys.readouterr()
+    assert sur.load(npz).meta["metrics"]["fresh"]["nmse"] == meta["metrics"]["fresh"]["nmse"]
+    # far from the target: training says the solver will refuse it, and the solver does
+    assert "the solver will refuse this model" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="broken model refused"):
+        sur.load_for_scenario(s, "nsic", models_dir=tmp_path)
     # a 3-epoch 8-4 network does not reach the target: --check fails with exit code 1
     assert train.main(["--check", str(npz), "--samples", "2000"]) == 1
     assert "FAIL" in capsys.readouterr().out
@@ -111,6 +114,64 @@ def test_cli_train_and_check(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert train.main(["--role", "pcsi", "--out", str(tmp_path)]) == 2
     assert train.main(["--hidden", "a,b", "--out", str(tmp_path)]) == 2
     assert train.main(["--bogus"]) == 2
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_default_output_is_the_user_folder_never_the_shipped_models(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from irs_casadi import solve
+
+    user = tmp_path / "user"
+    monkeypatch.setenv(sur.USER_MODELS_ENV, str(user))
+    monkeypatch.delenv(sur.MODELS_ENV, raising=False)
+    s = Scenario()
+    shipped = sur.model_dir_for(s, sur.shipped_models_dir()) / "sic.npz"
+    before = _sha(shipped)
+    # a 2-epoch run (the issue's): written to the user folder, the shipped model untouched
+    rc = train.main(["--role", "sic", "--samples", "2000", "--epochs", "2", "--hidden", "8,4",
+                     "--quiet"])
+    assert rc == 0
+    assert (user / s.label_hash() / "sic.npz").is_file()
+    assert _sha(shipped) == before
+    capsys.readouterr()
+    # solve finds it without flags and refuses it before any solve: exit 2, one line
+    out = tmp_path / "run"
+    assert solve.main(["--no-plot", "--quiet", "--out", str(out), "N=20"]) == 2
+    cap = capsys.readouterr()
+    err = cap.err.strip()
+    assert "\n" not in err and "broken model refused" in err, err
+    assert str(user / s.label_hash() / "sic.json") in err
+    assert "iter" not in cap.out and not (out / "result.json").exists()
+
+
+def test_protected_destinations_refused_before_training(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    def no_work(*a, **k):
+        raise AssertionError("trained although the destination was refused")
+
+    monkeypatch.setattr(train, "train_role", no_work)
+    package_models = Path(train.__file__).resolve().parent / "models"
+    for args, env in ((["--out", str(package_models)], None),
+                      (["--out", str(package_models / "x" / "sic.npz")], None),
+                      (["--role", "all"], str(sur.shipped_models_dir()))):
+        if env is None:
+            monkeypatch.delenv(sur.MODELS_ENV, raising=False)
+        else:
+            monkeypatch.setenv(sur.MODELS_ENV, env)
+        assert train.main(args) == 2, args
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: --out:") and "\n" not in err, err
+    # in a source checkout the shipped models are regenerated with an explicit --out
+    monkeypatch.delenv(sur.MODELS_ENV, raising=False)
+    if not sur.shipped_models_dir().resolve().is_relative_to(package_models.parent):
+        s = Scenario()
+        assert sur.output_path(s, "sic", REPO / "models") == \
+            REPO / "models" / s.label_hash() / "sic.npz"
 
 
 def test_check_passes_on_shipped_model(capsys: pytest.CaptureFixture[str]) -> None:

@@ -17,9 +17,7 @@ folded in and maps raw q (metres) to u in SI.
 from __future__ import annotations
 
 import hashlib
-import importlib.resources
 import json
-import os
 import warnings
 import zipfile
 from collections.abc import Mapping, Sequence
@@ -33,14 +31,14 @@ from numpy.typing import ArrayLike
 
 from irs_casadi.system import Scenario
 
+from . import quality
+from .folders import models_search_path
 from .network import ReluNetwork, stack_inputs
 from .roles import NETWORK_ROLES, check_role
 from .sampling import input_box, inv_gain_labels
 
 #: Version of the artefact format written by ``save``.
 FORMAT_VERSION = 1
-#: Environment variable that overrides the default models folder.
-MODELS_ENV = "IRS_CASADI_MODELS"
 #: Fixed probe points (fractions of the input box) whose exact labels are stored in the
 #: sidecar; ``load_for_scenario`` recomputes them to detect changed physics code.
 _PROBE_FRACTIONS = np.array([
@@ -130,34 +128,6 @@ class Surrogate:
         lo = self.input_lo if lo6 is None else np.asarray(lo6, dtype=float)
         hi = self.input_hi if hi6 is None else np.asarray(hi6, dtype=float)
         return self.network.interval_bounds(lo, hi)
-
-
-def default_models_dir() -> Path:
-    """The models folder: ``$IRS_CASADI_MODELS``, else ``shipped_models_dir()``."""
-    env = os.environ.get(MODELS_ENV)
-    if env:
-        return Path(env)
-    return shipped_models_dir()
-
-
-def shipped_models_dir() -> Path:
-    """The networks that ship with the package.
-
-    An installed package (``pip install .``) carries them as package data
-    ``irs_casadi/models/``, found through ``importlib.resources``; a source checkout
-    (editable install) reads the repository's top-level ``models/`` folder, which is
-    what the wheel maps into the package (``pyproject.toml``, ``package-dir``).
-    """
-    packaged = importlib.resources.files("irs_casadi").joinpath("models")
-    if isinstance(packaged, Path) and packaged.is_dir():
-        return packaged
-    return Path(__file__).resolve().parents[2] / "models"
-
-
-def model_dir_for(scenario: Scenario, models_dir: str | Path | None = None) -> Path:
-    """``<models_dir>/<scenario.label_hash()>``."""
-    root = default_models_dir() if models_dir is None else Path(models_dir)
-    return root / scenario.label_hash()
 
 
 def _file_sha256(path: Path) -> str:
@@ -269,8 +239,10 @@ def load(path: str | Path) -> Surrogate:
     except ValueError as exc:
         raise ValueError(f"{npz}: invalid network ({exc})") from None
     if in_offset.shape != (raw.n_inputs,) or in_scale.shape != (raw.n_inputs,) \
-            or not np.all(in_scale > 0) or not out_scale > 0:
-        raise ValueError(f"{npz}: invalid input/output scaling")
+            or not np.all(in_scale > 0) or not out_scale > 0 \
+            or not np.all(np.isfinite([*in_offset, *in_scale, out_offset, out_scale])):
+        raise ValueError(f"{npz}: invalid input/output scaling (non-finite or "
+                         f"non-positive scale)")
     role = str(meta["role"])
     srv = tuple(str(r) for r in meta["serves"])
     if role not in NETWORK_ROLES or role not in srv or any(r not in NETWORK_ROLES for r in srv):
@@ -312,27 +284,27 @@ def load_for_scenario(scenario: Scenario, role: str, models_dir: str | Path | No
                       allow_mismatch: bool = False) -> Surrogate:
     """Load the network that serves ``role`` for ``scenario``.
 
-    Looks in ``<models_dir>/<scenario.label_hash()>/`` (default models folder:
-    ``default_models_dir()``); ``models_dir`` may also be a folder that holds the model
-    files directly. The sidecar's label hash must equal the scenario's, and the exact
+    Looks in ``<folder>/<scenario.label_hash()>/`` (or the folder itself, which may hold
+    the model files directly) for each folder of ``folders.models_search_path``:
+    ``models_dir`` or ``$IRS_CASADI_MODELS`` alone, else the user folder, then the
+    shipped models. The sidecar's label hash must equal the scenario's, and the exact
     labels at the sidecar's probe points must still equal the stored ones (the physics
     code has not changed since training). ``allow_mismatch=True`` turns both checks
-    into warnings (e.g. to reuse eps = 0.01 networks for another outage level).
+    into warnings (e.g. to reuse eps = 0.01 networks for another outage level). A
+    broken model (``quality.problem``: output not positive at the probe points, no
+    measured error, an error above the training target or 10 x the shipped models')
+    is always refused.
 
     Raises
     ------
-    ValueError (one line): no model found, hash mismatch, stale labels, bad file.
+    ValueError (one line, naming the file): no model found, hash mismatch, stale
+    labels, bad file, broken model.
     """
     check_role(role)
     if scenario.perfect_csi:
         raise ValueError("perfect_csi: perfect-CSI gains are analytic; there is no surrogate")
-    root = default_models_dir() if models_dir is None else Path(models_dir)
     want = scenario.label_hash()
-    side = None
-    for directory in (root / want, root):
-        side = _find_file(directory, role)
-        if side is not None:
-            break
+    side, root = _search(models_search_path(models_dir), want, role)
     if side is None:
         have = sorted(d.name for d in root.iterdir() if d.is_dir()) if root.is_dir() else []
         raise ValueError(f"{root / want}: no surrogate serving role {role!r} for scenario hash "
@@ -357,7 +329,29 @@ def load_for_scenario(scenario: Scenario, role: str, models_dir: str | Path | No
         if not allow_mismatch:
             raise ValueError(problems[0] + " (retrain, or pass allow_mismatch=True)")
         warnings.warn(problems[0] + " (allow_mismatch=True)", stacklevel=2)
+    broken = unfit_reason(sur)
+    if broken:
+        raise ValueError(f"{side}: broken model refused: {broken} (retrain or remove it, or "
+                         f"solve with --gain exact)")
     return sur
+
+
+def unfit_reason(sur: Surrogate) -> str:
+    """Why ``sur`` must not drive the solver ("" when it may): ``quality.problem`` at the
+    probe points of its own input box."""
+    probe_q = sur.input_lo + _PROBE_FRACTIONS * (sur.input_hi - sur.input_lo)
+    return quality.problem(sur.network, sur.meta, probe_q)
+
+
+def _search(roots: Sequence[Path], want: str, role: str) -> tuple[Path | None, Path]:
+    """(the first sidecar serving ``role`` in ``<root>/<want>`` or ``<root>`` over
+    ``roots``, or None; the last root searched)."""
+    for root in roots:
+        for directory in (root / want, root):
+            side = _find_file(directory, role)
+            if side is not None:
+                return side, root
+    return None, roots[-1]
 
 
 def _stale_labels(scenario: Scenario, sur: Surrogate) -> str:

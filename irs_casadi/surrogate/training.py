@@ -36,7 +36,8 @@ import torch
 from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario
 
-from .artefact import load, model_dir_for, probe_points, save
+from .artefact import load, probe_points, save
+from .folders import output_path
 from .metrics import NMSE_TARGET, accuracy, evaluate
 from .network import ReluNetwork
 from .roles import NETWORK_ROLES, serves
@@ -308,7 +309,8 @@ def train_role(scenario: Scenario, role: str, settings: TrainSettings,
     Parameters
     ----------
     out : models root (the file goes to ``<out>/<label_hash>/<role>.npz``) or an explicit
-        ``.npz`` path; default ``artefact.default_models_dir()``.
+        ``.npz`` path; default ``$IRS_CASADI_MODELS``, else ``folders.user_models_dir()``
+        (never the shipped models: ``folders.output_path`` refuses a protected place).
     command : the command line recorded in the sidecar.
 
     Returns
@@ -317,6 +319,7 @@ def train_role(scenario: Scenario, role: str, settings: TrainSettings,
     """
     if role not in NETWORK_ROLES:
         raise ValueError(f"role: must be one of {NETWORK_ROLES}, got {role!r}")
+    output_path(scenario, role, out)      # a protected place is refused before any work
     seq = np.random.SeedSequence(settings.seed)
     rng_train, rng_fresh, rng_uniform = (np.random.default_rng(s) for s in seq.spawn(3))
     t0 = time.perf_counter()
@@ -363,14 +366,8 @@ def train_role(scenario: Scenario, role: str, settings: TrainSettings,
         "command": command or "",
         "probe": {"q_m": probe_q.tolist(), "u": probe_u.tolist()},
     }
-    if out is None:
-        path = model_dir_for(scenario) / f"{role}.npz"
-    elif str(out).endswith(".npz"):
-        path = Path(out)
-    else:
-        path = model_dir_for(scenario, out) / f"{role}.npz"
-    npz = save(path, res.weights, res.biases, res.in_offset, res.in_scale,
-                   res.out_offset, res.out_scale, meta)
+    npz = save(output_path(scenario, role, out), res.weights, res.biases, res.in_offset,
+               res.in_scale, res.out_offset, res.out_scale, meta)
     return npz, load(npz).meta
 
 
