@@ -134,3 +134,23 @@ def test_power_rate_and_power_vs_x():
     assert list(ps.get_xdata()) == [50.0, 100.0] and list(ps.get_ydata()) == [121.5, 120.0]
     with pytest.raises(ValueError, match="missing key"):
         plotting.plot_power_vs_x([{"x": 1}], ax)
+
+
+MAGIC = {"png": b"\x89PNG", "pdf": b"%PDF", "svg": b"<?xml"}
+
+
+@pytest.mark.parametrize(("name", "written"), [
+    ("a.svg", {"a.svg": "svg"}),
+    ("b.pdf", {"b.pdf": "pdf"}),
+    ("c.png", {"c.png": "png"}),
+    ("D.PDF", {"D.PDF": "pdf"}),
+    ("traj_rmin3.5", {"traj_rmin3.5.png": "png", "traj_rmin3.5.pdf": "pdf"}),
+    ("plain", {"plain.png": "png", "plain.pdf": "pdf"}),
+])
+def test_result_plot_writes_exactly_the_path_given(tmp_path, name, written):
+    fig = make().plot(tmp_path / "sub" / name)
+    assert isinstance(fig, Figure)
+    files = {p.name: p.read_bytes() for p in (tmp_path / "sub").iterdir()}
+    assert sorted(files) == sorted(written)
+    for fname, fmt in written.items():
+        assert files[fname].startswith(MAGIC[fmt]), fname

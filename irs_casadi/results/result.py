@@ -265,14 +265,22 @@ class Result:
     def plot(self, path: str | os.PathLike[str] | None = None) -> Any:
         """Bird's-eye view and altitude of the trajectory (``figures.plotting.trajectory_figure``).
 
-        Returns the Matplotlib Figure; with ``path`` it is also saved there (PNG, PDF...
-        by the suffix).
+        Returns the Matplotlib Figure. With ``path`` it is also saved: exactly at ``path``
+        in the format its suffix names when that is a Matplotlib format (``a.svg``,
+        ``b.pdf``, ``c.png``); otherwise (no suffix, or one that is not a format:
+        ``traj_rmin3.5``) the name is kept whole and both ``<path>.png`` and
+        ``<path>.pdf`` are written.
         """
         from irs_casadi.figures import plotting
 
         fig = plotting.trajectory_figure(self)
         if path is not None:
-            plotting.save_figure(fig, path)
+            p = Path(path)
+            fmt = p.suffix[1:]
+            if fmt and fmt.lower() in fig.canvas.get_supported_filetypes():
+                plotting.save_figure(fig, p, formats=(fmt,))
+            else:    # save_figure replaces the last suffix: give it one to replace
+                plotting.save_figure(fig, p.with_name(p.name + ".png"))
         return fig
 
     def to_mat(self, path: str | os.PathLike[str]) -> Path:
