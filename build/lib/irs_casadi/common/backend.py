@@ -1,0 +1,47 @@
+"""Elementary functions that serve NumPy arrays and CasADi symbols alike.
+
+A formula written with these helpers (and plain arithmetic) evaluates to a NumPy
+array for array input and to a CasADi expression for ``MX``/``SX``/``DM`` input, so
+the Monte-Carlo evaluator, the label generator and the optimizer share one source.
+No global CasADi option is touched.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+_CASADI_TYPES = (ca.MX, ca.SX, ca.DM)
+LN2 = float(np.log(2.0))
+
+
+def is_symbolic(x: Any) -> bool:
+    """True when ``x`` is a CasADi matrix (MX, SX or DM)."""
+    return isinstance(x, _CASADI_TYPES)
+
+
+def sqrt(x: Any) -> Any:
+    """Square root, dispatched on type."""
+    return ca.sqrt(x) if is_symbolic(x) else np.sqrt(x)
+
+
+def log(x: Any) -> Any:
+    """Natural logarithm, dispatched on type."""
+    return ca.log(x) if is_symbolic(x) else np.log(x)
+
+
+def log2(x: Any) -> Any:
+    """Base-2 logarithm, dispatched on type."""
+    return ca.log(x) / LN2 if is_symbolic(x) else np.log2(x)
+
+
+def exp(x: Any) -> Any:
+    """Exponential, dispatched on type."""
+    return ca.exp(x) if is_symbolic(x) else np.exp(x)
+
+
+def fmax(x: Any, y: Any) -> Any:
+    """Element-wise maximum, dispatched on type."""
+    return ca.fmax(x, y) if (is_symbolic(x) or is_symbolic(y)) else np.maximum(x, y)

@@ -1,0 +1,72 @@
+"""Ctrl-C (and SIGTERM) that survives IPOPT.
+
+CasADi turns a SIGINT that arrives inside IPOPT into a solver error
+("KeyboardInterruptException"), so the KeyboardInterrupt never reaches Python and a
+caller would take the run for a solver failure. ``catching_sigint`` installs a handler
+for SIGINT and SIGTERM that sets a flag and raises ``KeyboardInterrupt``; ``check``
+(called after every solve) re-raises the interrupt if a solver swallowed it. A SIGTERM
+(e.g. ``kill``, a batch scheduler's time limit) is handled exactly like Ctrl-C, so the
+same clean-up runs (no staging folder, no half-written result). Python runs the handler
+only between bytecodes, so a signal that arrives inside a long IPOPT solve takes effect
+when that solve returns; a second signal stops the process at once (the default action:
+the clean-up is then skipped).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+_FLAG = threading.Event()
+#: the signals handled like Ctrl-C
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _handler(signum: int, frame: Any) -> None:
+    if _FLAG.is_set():   # a second signal: the user insists, stop at once (default action)
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+        return
+    _FLAG.set()
+    raise KeyboardInterrupt
+
+
+@contextmanager
+def catching_sigint() -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM set the interrupt flag and raise
+    KeyboardInterrupt (main thread only; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, _handler) for s in SIGNALS}
+    _FLAG.clear()
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        _FLAG.clear()
+
+
+def interrupted() -> bool:
+    """True once SIGINT or SIGTERM arrived inside ``catching_sigint``."""
+    return _FLAG.is_set()
+
+
+def request() -> None:
+    """Set the interrupt flag as a swallowed signal would (``check`` then raises).
+
+    Lets a test interrupt a run deterministically from inside, e.g. from a progress
+    callback after the k-th iteration, without timing a real signal.
+    """
+    _FLAG.set()
+
+
+def check() -> None:
+    """Raise KeyboardInterrupt if SIGINT/SIGTERM arrived (even if a solver swallowed it)."""
+    if _FLAG.is_set():
+        raise KeyboardInterrupt

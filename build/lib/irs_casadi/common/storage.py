@@ -1,0 +1,102 @@
+"""Writing files that cannot tear, and plain-JSON conversion: one home for both.
+
+``atomic_write`` writes bytes to a temporary file in the target's folder, flushes and
+fsyncs it, then renames it over the target (``os.replace``), so a reader sees either the
+old file or the complete new one, never a half-written file; an interrupt (Ctrl-C,
+SIGTERM) removes the temporary file. ``jsonable`` turns nested NumPy / dataclass data
+into plain JSON types (non-finite floats become ``null``). Used by ``result``,
+``sweep``, ``solve`` and the studies.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: permission bits of written files (mkstemp makes 0600; results are meant to be shared)
+FILE_MODE = 0o644
+
+
+def atomic_write(path: str | os.PathLike[str], data: bytes | str) -> Path:
+    """Write ``data`` to ``path`` atomically (temporary file + fsync + ``os.replace``).
+
+    Parameters
+    ----------
+    path : target file; its folder must exist.
+    data : bytes, or str (written as UTF-8).
+
+    Returns
+    -------
+    Path of the written file.
+    """
+    path = Path(path)
+    raw = data.encode() if isinstance(data, str) else bytes(data)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.chmod(tmp, FILE_MODE)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(raw)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def atomic_write_json(path: str | os.PathLike[str], data: Any, *, indent: int | None = 1,
+                      compact: bool = False, lenient: bool = False) -> Path:
+    """``atomic_write`` of ``jsonable(data)`` as strict JSON (no NaN / infinity).
+
+    ``compact`` drops the whitespace (``separators=(",", ":")``); ``lenient`` as in
+    ``jsonable``.
+    """
+    doc = jsonable(data, lenient=lenient)
+    if compact:
+        text = json.dumps(doc, separators=(",", ":"), allow_nan=False)
+    else:
+        text = json.dumps(doc, indent=indent, allow_nan=False)
+    return atomic_write(path, text)
+
+
+def jsonable(obj: Any, *, lenient: bool = False) -> Any:
+    """Convert nested data to plain JSON types.
+
+    NumPy scalars and arrays become Python numbers and lists, tuples become lists,
+    dataclass instances dicts, and non-finite floats ``None`` (strict JSON has no NaN
+    or infinity). Other objects raise ValueError, or become their ``repr`` when
+    ``lenient`` (used for free metadata dicts: history, solver, settings).
+    """
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v, lenient=lenient) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v, lenient=lenient) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist(), lenient=lenient)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return jsonable({f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)},
+                        lenient=lenient)
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if obj is None or isinstance(obj, str):
+        return str(obj) if isinstance(obj, np.str_) else obj
+    if lenient:
+        return repr(obj)
+    raise ValueError(f"cannot store {type(obj).__name__} value {obj!r} in JSON")

@@ -1,0 +1,127 @@
+"""Initial trajectories of Algorithm 3 and the projection onto the flight constraints.
+
+- :func:`initial_trajectory`: the paper's start, a constant-speed polyline through every
+  user (visiting order of the shortest tour, :func:`visiting_order`) at 100 m, blended
+  towards the straight line when T is too short, then projected;
+- :func:`straight_trajectory`: the straight line t0 -> tF (baseline ST);
+- :func:`project_flight_constraints`: the closest trajectory (least squares) meeting
+  C9-C14 (``flight_constraints.add_flight_constraints``, one IPOPT solve).
+
+``alternating`` re-exports these names; ``multistart`` names starts built from them.
+Positions are (N, 3) arrays in metres.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+
+import casadi as ca
+import numpy as np
+
+from irs_casadi.system import Scenario, flight
+
+from . import ipopt
+from .flight_constraints import add_flight_constraints, flight_violation, is_flyable
+
+
+def visiting_order(scenario: Scenario) -> list[int]:
+    """Order in which the initial trajectory passes the users: shortest horizontal path
+    t0 -> users -> tF (exhaustive for K <= 7, nearest neighbour beyond)."""
+    t0 = np.asarray(scenario.t0_m)[:2]
+    tf = np.asarray(scenario.tF_m)[:2]
+    xy = scenario.users[:, :2]
+
+    def length(order: Sequence[int]) -> float:
+        pts = np.vstack([t0, xy[list(order)], tf])
+        return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+
+    if scenario.K <= 7:
+        return list(min(itertools.permutations(range(scenario.K)), key=length))
+    order: list[int] = []
+    here = t0
+    left = set(range(scenario.K))
+    while left:
+        k = min(left, key=lambda j: float(np.linalg.norm(xy[j] - here)))
+        order.append(k)
+        left.remove(k)
+        here = xy[k]
+    return order
+
+
+def polyline_trajectory(scenario: Scenario, waypoints_m: np.ndarray) -> np.ndarray:
+    """N positions at constant speed along a polyline through ``waypoints_m`` (W, 3)."""
+    seg = np.linalg.norm(np.diff(waypoints_m, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    target = np.linspace(0.0, s[-1], scenario.N)
+    return np.column_stack([np.interp(target, s, waypoints_m[:, i]) for i in range(3)])
+
+
+def straight_trajectory(scenario: Scenario) -> np.ndarray:
+    """Straight line t0 -> tF at the constant speed D / ((N-1) tau) (baseline ST)."""
+    return polyline_trajectory(scenario, np.vstack([scenario.t0_m, scenario.tF_m]))
+
+
+def project_flight_constraints(scenario: Scenario, trajectory_m: np.ndarray,
+                               fixed_altitude_m: float | None = None) -> np.ndarray:
+    """Closest trajectory (least squares) that satisfies C9-C14.
+
+    Endpoints (C10, C11), box (C12), acceleration (C13) and speed (C14), built by
+    ``flight_constraints.add_flight_constraints`` and solved once with IPOPT. Raises
+    RuntimeError if IPOPT fails (or, for N = 2, if the endpoints are not flyable).
+    """
+    ref_np = np.asarray(trajectory_m, dtype=float)
+    if scenario.N < 3:             # no free position: the endpoints are the trajectory
+        traj = np.vstack([scenario.t0_m, scenario.tF_m]).astype(float)
+        if not is_flyable(scenario, traj, fixed_altitude_m):
+            raise RuntimeError("initial trajectory projection failed: the endpoints "
+                               f"violate C12-C14: {flight_violation(scenario, traj)}")
+        return traj
+    opti = ca.Opti()
+    fv = add_flight_constraints(opti, scenario, fixed_altitude_m=fixed_altitude_m)
+    scale = max(float(np.max(scenario.tmax - scenario.tmin)), 1.0)
+    ref = ca.DM(fv.interior(ref_np))
+    opti.minimize(ca.sumsqr((fv.x - ref) / scale) / scenario.N)
+    rows = fv.rows
+    fv.set_bounds(opti, np.repeat(np.asarray(scenario.tmin)[:rows, None], scenario.N - 2, 1),
+                  np.repeat(np.asarray(scenario.tmax)[:rows, None], scenario.N - 2, 1))
+    fv.set_initial(opti, scenario, ref_np)
+    ipopt.use_ipopt(opti, ipopt.PROJECTION_SETTINGS.options())
+    out = ipopt.solve_opti(opti)
+    if not out.ok:
+        raise RuntimeError(f"initial trajectory projection failed: {out.status}")
+    return fv.trajectory(scenario, out.sol.value(fv.x))
+
+
+def initial_trajectory(scenario: Scenario, altitude_m: float = 100.0,
+                       fixed_altitude_m: float | None = None) -> np.ndarray:
+    """The paper's initial trajectory: piecewise linear at ``altitude_m`` through all users
+    between the start and the final point, constant speed, then projected onto the
+    flight constraints (so the first SP2 starts from a flyable trajectory).
+
+    If the tour is too long to fly within T at 90 % of V_max, it is blended towards the
+    straight start-to-end line until it is not (docs/deviations.md).
+    """
+    alt = min(max(altitude_m, scenario.tmin[2]), scenario.tmax[2])
+    order = visiting_order(scenario)
+    pts = [np.asarray(scenario.t0_m)]
+    for k in order:
+        pts.append(np.array([scenario.users[k, 0], scenario.users[k, 1], alt]))
+    pts.append(np.asarray(scenario.tF_m))
+    poly = polyline_trajectory(scenario, np.vstack(pts))
+    if fixed_altitude_m is not None:
+        poly[:, 2] = fixed_altitude_m
+    # When T is too short to fly through every user, pull the polyline towards the
+    # straight line (which is flyable whenever the endpoints are reachable at all).
+    straight = straight_trajectory(scenario)
+    if fixed_altitude_m is not None:
+        straight[:, 2] = fixed_altitude_m
+    for lam in np.linspace(1.0, 0.0, 11):
+        cand = straight + lam * (poly - straight)
+        speed = np.linalg.norm(flight.segment_velocities_mps(scenario, cand), axis=1)
+        if np.max(speed) <= 0.9 * scenario.vmax_mps:
+            poly = cand
+            break
+    else:
+        poly = straight
+    return project_flight_constraints(scenario, poly, fixed_altitude_m)

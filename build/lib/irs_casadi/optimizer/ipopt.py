@@ -1,0 +1,238 @@
+"""One home for IPOPT: settings, options, return statuses, a solve with the interrupt check,
+and an explicit cache of built Opti models.
+
+- ``IpoptSettings`` holds the IPOPT fields every optimizer settings class shares
+  (``SchedulingSettings``, ``TrajectorySettings`` and ``DirectSettings`` extend it);
+  ``PROJECTION_SETTINGS`` are those of the projection onto the flight constraints.
+- ``ipopt_options`` builds the IPOPT option dict (the warm-start set of CASADI-NOTES
+  when ``warm``); ``use_ipopt`` attaches IPOPT to an Opti with the CasADi plugin options
+  every model here uses.
+- ``solve_opti`` solves an Opti, never raises for a solver failure, reports the status,
+  iteration count and wall time, and calls ``interrupt.check()`` after the solve (a
+  Ctrl-C that IPOPT swallowed surfaces as KeyboardInterrupt, not as a failure).
+- ``ModelCache`` is a small LRU of built models keyed on the problem structure. It
+  holds models only: no warm-start state is carried between calls by the cache; a
+  caller that re-uses a model for an unrelated problem resets its initial values and
+  duals itself.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Hashable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+
+from irs_casadi.common import interrupt, validation
+
+#: IPOPT return statuses counted as solved.
+OK_STATUSES: frozenset[str] = frozenset({"Solve_Succeeded", "Solved_To_Acceptable_Level"})
+
+#: Warm-start options (CASADI-NOTES: one re-solve went from 157 to 16 iterations).
+#: ``warm_start_same_structure`` is left out on purpose (casadi issue 3666).
+WARM_START_OPTIONS: Mapping[str, Any] = {
+    "warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
+    "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-6}
+
+
+def ipopt_options(*, max_iter: int, tol: float, print_level: int = 0,
+                  linear_solver: str = "mumps", hsllib: str | None = None,
+                  warm: bool = False, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """IPOPT options (the ``ipopt.*`` dict of ``Opti.solver``).
+
+    Parameters
+    ----------
+    max_iter, tol : IPOPT ``max_iter`` and ``tol``.
+    print_level : IPOPT ``print_level`` (0 silent); the banner is always suppressed.
+    linear_solver : "mumps" (shipped), or an HSL solver ("ma27", "ma57") with ``hsllib``.
+    hsllib : path of a user's HSL library, optional.
+    warm : add ``WARM_START_OPTIONS``.
+    extra : further options, applied last (they override the ones above).
+
+    Raises
+    ------
+    ValueError naming the argument when ``max_iter`` < 1, ``tol`` <= 0 or
+    ``print_level`` is outside 0..12.
+    """
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
+        raise ValueError(f"max_iter: must be an integer >= 1, got {max_iter!r}")
+    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not tol > 0:
+        raise ValueError(f"tol: must be a number > 0, got {tol!r}")
+    if isinstance(print_level, bool) or print_level not in range(13):
+        raise ValueError(f"print_level: must be an integer in 0..12, got {print_level!r}")
+    opts: dict[str, Any] = {"print_level": int(print_level), "sb": "yes",
+                            "max_iter": int(max_iter), "tol": float(tol),
+                            "linear_solver": linear_solver}
+    if hsllib:
+        opts["hsllib"] = hsllib
+    if warm:
+        opts.update(WARM_START_OPTIONS)
+    if extra:
+        opts.update(dict(extra))
+    return opts
+
+
+@dataclass(frozen=True)
+class IpoptSettings:
+    """IPOPT settings shared by the optimizer's settings classes (validated).
+
+    A settings class extends it and may change the defaults of ``ipopt_max_iter`` and
+    ``ipopt_tol``; errors start with the field name.
+
+    Attributes
+    ----------
+    ipopt_max_iter : IPOPT ``max_iter`` (integer >= 1).
+    ipopt_tol : IPOPT ``tol`` (> 0).
+    linear_solver : IPOPT linear solver ("mumps"; "ma27"/"ma57" need ``hsllib``).
+    hsllib : path of a user's HSL library, optional.
+    """
+
+    ipopt_max_iter: int = 500
+    ipopt_tol: float = 1e-6
+    linear_solver: str = "mumps"
+    hsllib: str | None = None
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "ipopt_max_iter", validation.integer("ipopt_max_iter", self.ipopt_max_iter))
+        set_(self, "ipopt_tol", validation.positive("ipopt_tol", self.ipopt_tol))
+        if not isinstance(self.linear_solver, str) or not self.linear_solver:
+            raise ValueError(f"linear_solver: expected a solver name, got {self.linear_solver!r}")
+        if self.hsllib is not None and not isinstance(self.hsllib, str):
+            raise ValueError(f"hsllib: expected None or a path, got {self.hsllib!r}")
+
+    def options(self, *, print_level: int = 0, warm: bool = False,
+                extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """The IPOPT option dict of these settings (:func:`ipopt_options`)."""
+        return ipopt_options(max_iter=self.ipopt_max_iter, tol=self.ipopt_tol,
+                             print_level=print_level, linear_solver=self.linear_solver,
+                             hsllib=self.hsllib, warm=warm, extra=extra)
+
+
+#: IPOPT settings of the least-squares projection onto the flight constraints C9-C14
+#: (``initial_trajectories.project_flight_constraints``).
+PROJECTION_SETTINGS = IpoptSettings(ipopt_max_iter=3000, ipopt_tol=1e-9)
+
+
+def use_ipopt(opti: ca.Opti, options: Mapping[str, Any], *, expand: bool = False,
+              plugin: Mapping[str, Any] | None = None) -> None:
+    """Attach IPOPT with ``options`` (from ``ipopt_options``) to ``opti``.
+
+    Plugin options: no timing print, simple bounds detected, ``expand`` (never for a
+    model that contains a network, CASADI-NOTES), then ``plugin`` applied last.
+    Calling it again rebuilds the solver.
+    """
+    opts: dict[str, Any] = {"print_time": False, "detect_simple_bounds": True}
+    if expand:
+        opts["expand"] = True
+    if plugin:
+        opts.update(dict(plugin))
+    opti.solver("ipopt", opts, dict(options))
+
+
+@dataclass
+class SolveOutcome:
+    """Outcome of one IPOPT solve.
+
+    Attributes
+    ----------
+    sol : the solution (``OptiSol``) when ``ok``, else None.
+    last : the solution when ``ok``, else ``opti.debug`` (the last iterate, for
+        diagnostics and for reading a rejected candidate); None if even that is missing.
+    status : IPOPT return status ("unknown" when the solver gave none).
+    iterations : IPOPT iteration count (0 when unknown).
+    wall_time_s : wall time of the solve (s).
+    ok : ``status`` is in ``OK_STATUSES``.
+    """
+
+    sol: Any
+    last: Any
+    status: str
+    iterations: int
+    wall_time_s: float
+    ok: bool
+
+
+def solve_opti(opti: ca.Opti, *, limited: bool = False) -> SolveOutcome:
+    """Solve ``opti`` with its attached solver; a solver failure is a status, never hidden.
+
+    Parameters
+    ----------
+    opti : an Opti with IPOPT attached (``use_ipopt``).
+    limited : use ``solve_limited`` (returns at iteration or time limits instead of
+        raising); other failures are caught either way.
+
+    Returns
+    -------
+    SolveOutcome; ``ok`` only for a status in ``OK_STATUSES``.
+
+    Raises
+    ------
+    KeyboardInterrupt when SIGINT arrived during the solve (``interrupt.check``).
+    """
+    t0 = time.perf_counter()
+    try:
+        sol = opti.solve_limited() if limited else opti.solve()
+    except RuntimeError:
+        sol = None
+    wall = time.perf_counter() - t0
+    interrupt.check()   # a Ctrl-C inside IPOPT surfaces here, not as a solver failure
+    try:
+        stats = opti.stats()
+    except RuntimeError:
+        stats = {}
+    status = str(stats.get("return_status", "unknown"))
+    ok = sol is not None and status in OK_STATUSES
+    last = sol
+    if sol is None:
+        try:
+            last = opti.debug
+        except RuntimeError:
+            last = None
+    return SolveOutcome(sol=sol if ok else None, last=last, status=status,
+                        iterations=int(stats.get("iter_count", 0)), wall_time_s=wall, ok=ok)
+
+
+class ModelCache:
+    """Explicit LRU cache of built models (e.g. Opti models keyed on their structure).
+
+    Holds models only. A cached model keeps whatever initial values and duals its last
+    user set: a caller solving an unrelated problem sets them again before solving.
+
+    Parameters
+    ----------
+    maxsize : number of models kept (>= 1).
+    """
+
+    def __init__(self, maxsize: int = 4) -> None:
+        if isinstance(maxsize, bool) or not isinstance(maxsize, int) or maxsize < 1:
+            raise ValueError(f"maxsize: must be an integer >= 1, got {maxsize!r}")
+        self.maxsize = maxsize
+        self._models: OrderedDict[Hashable, Any] = OrderedDict()
+        self.builds = 0      # number of models built (for tests and benchmarks)
+
+    def get(self, key: Hashable, build: Callable[[], Any]) -> Any:
+        """The model under ``key``, built with ``build()`` on a miss (evicting the least
+        recently used model beyond ``maxsize``)."""
+        if key in self._models:
+            self._models.move_to_end(key)
+            return self._models[key]
+        model = build()
+        self.builds += 1
+        self._models[key] = model
+        while len(self._models) > self.maxsize:
+            self._models.popitem(last=False)
+        return model
+
+    def clear(self) -> None:
+        """Drop every cached model."""
+        self._models.clear()
+
+    def __len__(self) -> int:
+        return len(self._models)
+
+    def __contains__(self, key: Hashable) -> bool:
+        return key in self._models

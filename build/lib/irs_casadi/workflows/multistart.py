@@ -1,0 +1,143 @@
+"""Initial trajectories and multi-start runs of a scheme (issue 9 item 5).
+
+A start is named by a string:
+
+- ``"paper"``: the paper's initial trajectory (through every user, visiting order of
+  the shortest tour, at 100 m; ``initial_trajectories.initial_trajectory``);
+- ``"paper@Z"``: the same at altitude Z (m), e.g. ``"paper@200"``;
+- ``"reverse"``: the paper's tour visited in the reverse order;
+- ``"straight"``: the straight line t0 -> tF at constant speed;
+- a path to a saved result (``result.json`` or its folder): its trajectory, projected
+  onto the flight constraints of this scenario (a warm start from a saved result).
+
+:func:`run_starts` runs one scheme from several starts (``executor.run_calls``: the local
+process pool, or Dask) and returns the best solved result; every start's outcome is recorded in
+``result.solver["starts"]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from irs_casadi.common import vocabulary
+from irs_casadi.optimizer import initial_trajectories as initial
+from irs_casadi.system import Scenario
+
+from .executor import check_executor, run_calls
+
+#: runs one start: ``runner(scenario, scheme_name, options) -> Result``
+Runner = Callable[[Scenario, str, Any], Any]
+#: the named starts (besides ``paper@Z`` and a saved result)
+PAPER, REVERSE, STRAIGHT = "paper", "reverse", "straight"
+
+
+def default_starts(k: int, first: str | None = None) -> list[str]:
+    """The first k of [first or "paper", "straight", "paper@200", "reverse", "paper@150",
+    "paper@300"] (distinct)."""
+    order = [first or PAPER, PAPER, STRAIGHT, "paper@200", REVERSE, "paper@150",
+             "paper@300"]
+    out: list[str] = []
+    for s in order:
+        if s not in out:
+            out.append(s)
+    if not 1 <= k <= len(out):
+        raise ValueError(f"starts: must lie in 1..{len(out)}, got {k}")
+    return out[:k]
+
+
+def check_start(name: str) -> None:
+    """ValueError naming the problem if ``name`` is not a start (checked before solving)."""
+    if name in (PAPER, REVERSE, STRAIGHT):
+        return
+    if name.startswith("paper@"):
+        try:
+            float(name.split("@", 1)[1])
+        except ValueError:
+            raise ValueError(f"init: expected paper@ALTITUDE_M, got {name!r}") from None
+        return
+    p = Path(name)
+    if not (p.is_file() or (p / "result.json").is_file()):
+        raise ValueError(f"init: {name!r} is neither paper, paper@Z, reverse, straight nor a "
+                         f"saved result (result.json or its folder)")
+
+
+def start_trajectory(scenario: Scenario, name: str,
+                     fixed_altitude_m: float | None = None) -> np.ndarray:
+    """The flyable (N, 3) start trajectory (m) named ``name`` (module docstring)."""
+    check_start(name)
+    if name == STRAIGHT:
+        traj = initial.straight_trajectory(scenario)
+        if fixed_altitude_m is not None:
+            traj[:, 2] = fixed_altitude_m
+        return traj
+    if name == PAPER:
+        return initial.initial_trajectory(scenario, fixed_altitude_m=fixed_altitude_m)
+    if name.startswith("paper@"):
+        return initial.initial_trajectory(scenario, float(name.split("@", 1)[1]),
+                                              fixed_altitude_m=fixed_altitude_m)
+    if name == REVERSE:
+        rev = scenario.replace(t0_m=scenario.tF_m, tF_m=scenario.t0_m)
+        traj = initial.initial_trajectory(rev, fixed_altitude_m=fixed_altitude_m)[::-1]
+        return initial.project_flight_constraints(scenario, np.ascontiguousarray(traj),
+                                                      fixed_altitude_m)
+    from irs_casadi.results import load_result
+
+    res = load_result(name if Path(name).is_file() else Path(name) / "result.json")
+    traj = np.asarray(res.trajectory_m, dtype=float)
+    if traj.shape != (scenario.N, 3):
+        from irs_casadi.optimizer import direct
+
+        traj = direct.resample_trajectory(traj, scenario.N)
+    return initial.project_flight_constraints(scenario, traj, fixed_altitude_m)
+
+
+def _run_one(runner: Runner, base: dict[str, Any], scheme_name: str, options: Any,
+             start: str) -> Any:
+    opts = dataclasses.replace(options, init=start, starts=1)
+    return runner(Scenario.from_dict(base), scheme_name, opts)
+
+
+def run_starts(base: Scenario, scheme_name: str, options: Any, starts: list[str],
+               runner: Runner, executor: str = vocabulary.EXECUTOR_PROCESS,
+               dask_address: str | None = None) -> Any:
+    """Run a scheme from each start; the best solved Result, with every start's outcome.
+
+    Parameters
+    ----------
+    base : the scenario (before the scheme's changes).
+    options : ``schemes.RunOptions`` (its ``init`` and ``starts`` are replaced per start).
+    starts : start names (:func:`check_start`).
+    runner : runs one start, ``runner(scenario, scheme_name, options) -> Result``
+        (``schemes.run_scheme``; a module-level function, pickled by name).
+    executor : "process" (local pool, one process per start up to the CPU count),
+        "serial" or "dask" (``dask_address``: "local" or a scheduler address).
+
+    Returns
+    -------
+    The Result with the lowest total power among the solved ones (else the first), its
+    ``solver["starts"]`` listing start, status, total power and wall time of each.
+    """
+    check_executor(executor)
+    for s in starts:
+        check_start(s)
+    data = base.to_dict()
+    kind = vocabulary.EXECUTOR_SERIAL if len(starts) == 1 else executor
+    results = run_calls(_run_one, [(runner, data, scheme_name, options, s) for s in starts],
+                        kind, workers=max(1, min(len(starts), os.cpu_count() or 1)),
+                        dask_workers=min(len(starts), 2), dask_address=dask_address)
+    table = [{"start": s, "status": r.solver.get("status"),
+              "total_w": float(r.objective.get("total_w", float("nan"))),
+              "wall_time_s": float(r.solver.get("wall_time_s", float("nan")))}
+             for s, r in zip(starts, results, strict=True)]
+    solved = [i for i, r in enumerate(results) if r.solver.get("status") == vocabulary.SOLVED]
+    best = min(solved, key=lambda i: results[i].objective["total_w"]) if solved else 0
+    out = results[best]
+    out.solver["starts"] = table
+    out.solver["best_start"] = starts[best]
+    return out
