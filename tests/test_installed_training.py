@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -26,9 +27,14 @@ def _run(args: list[str], env: dict[str, str], cwd: Path) -> subprocess.Complete
 
 
 def test_train_in_installed_package_never_touches_shipped_models(tmp_path: Path) -> None:
-    site = tmp_path / "site"
+    src, site = tmp_path / "src", tmp_path / "site"   # built from a copy: no build/ here
+    junk = shutil.ignore_patterns("__pycache__", "*.egg-info")
+    for name in ("irs_casadi", "models"):
+        shutil.copytree(REPO / name, src / name, ignore=junk)
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(REPO / name, src / name)
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
-                    "--no-build-isolation", "--target", str(site), str(REPO)],
+                    "--no-build-isolation", "--target", str(site), str(src)],
                    check=True, capture_output=True, timeout=300, cwd=tmp_path)
     user = tmp_path / "user"
     env = {**os.environ, "PYTHONPATH": str(site), "OMP_NUM_THREADS": "1",

@@ -32,7 +32,13 @@ from numpy.typing import ArrayLike
 from irs_casadi.system import Scenario
 
 from . import quality
-from .folders import models_search_path
+from .folders import (  # noqa: F401 (the folder names stay importable from here)
+    MODELS_ENV,
+    default_models_dir,
+    model_dir_for,
+    models_search_path,
+    shipped_models_dir,
+)
 from .network import ReluNetwork, stack_inputs
 from .roles import NETWORK_ROLES, check_role
 from .sampling import input_box, inv_gain_labels
