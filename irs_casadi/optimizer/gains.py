@@ -190,7 +190,7 @@ class ExactGains(_AnalyticGains):
     step_m : central-difference step of the gradient (m).
     """
 
-    name = "exact"
+    name = vocab.GAIN_EXACT
 
     def __init__(self, scenario: Scenario, step_m: float = 1e-2) -> None:
         super().__init__(scenario, step_m)
@@ -260,7 +260,7 @@ class SurrogateGains(_TableMixin):
     box) raises ValueError rather than returning a meaningless gain.
     """
 
-    name = "surrogate"
+    name = vocab.GAIN_SURROGATE
 
     def __init__(self, scenario: Scenario, surrogates: Mapping[str, Any]) -> None:
         self.scenario = scenario

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import casadi as ca
 import numpy as np
 
+from irs_casadi.common import vocabulary as vocab
 from irs_casadi.surrogate import ReluNetwork, stack_inputs
 from irs_casadi.system import Scenario
 
@@ -93,7 +94,7 @@ class GainModel:
 class AffineGainModel(GainModel):
     """u~ = 1 + g~ . (t - t_j) + 0.5 kappa~ |t - t_j|^2 (normalized by u_j)."""
 
-    name = "affine"
+    name = vocab.FORMULATION_AFFINE
     uses_gradients = True
 
     def __init__(self, opti: ca.Opti, scenario: Scenario, terms: Terms,
@@ -184,7 +185,7 @@ class BigMGainModel(GainModel):
     variable tied to the network value by an equality (sparse Hessian of the rates).
     """
 
-    name = "bigm"
+    name = vocab.FORMULATION_BIGM
 
     def __init__(self, opti: ca.Opti, scenario: Scenario, terms: Terms,
                  groups: dict[str, np.ndarray], provider: GainProvider,

@@ -83,7 +83,7 @@ class TrajectorySettings(IpoptSettings):
         sorted tuple of pairs).
     """
 
-    formulation: str = "affine"
+    formulation: str = vocab.FORMULATION_AFFINE
     max_sca_iter: int = 10
     tol: float = 1e-4
     trust_radius_m: float = 50.0
@@ -158,7 +158,7 @@ class TrajectorySettings(IpoptSettings):
                 raise ValueError(f"fixed_altitude_m: expected None or a finite number, got {v!r}")
             set_(self, "fixed_altitude_m", float(v))
         set_(self, "expand", validation.flag("expand", self.expand))
-        if self.expand and self.formulation == "bigm":
+        if self.expand and self.formulation == vocab.FORMULATION_BIGM:
             raise ValueError("expand: must be false with formulation 'bigm' (CASADI-NOTES)")
         for name in ("flight_majorize", "curvature", "warm_start", "velocity_variables",
                      "optimize_power"):
