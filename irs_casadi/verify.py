@@ -11,7 +11,8 @@ Prints the certificate table and exits with the same statuses as ``solve``:
 By default the result is checked against the scenario stored in it. ``--scenario
 FILE.toml`` or ``--preset NAME`` checks it against the scenario it claims to solve
 instead: every check uses that scenario, and a stored scenario that differs from it
-fails the check "scenario = claimed" (naming the fields). For the baselines that change
+fails the check "scenario = claimed" (naming the fields; exit 4), also when its N or K
+differ so that no other check applies. For the baselines that change
 the scenario (ni: no IRS, pcsi: perfect CSI, cfa: endpoints at 100 m) pass the
 variant's scenario.
 
@@ -85,14 +86,19 @@ def certify_against(result: Result, claimed: Scenario | None, **kwargs: Any) -> 
     if claimed is None:
         return certify(result, **kwargs)
     diff = scenario_differences(result.scenario, claimed)
-    try:
-        as_claimed = result.replace(scenario=claimed.to_dict())
-    except ValueError as exc:   # e.g. N or K differ: the arrays do not fit
-        raise ValueError(f"result does not fit the claimed scenario: {exc}") from None
-    cert = certify(as_claimed, **kwargs)
     detail = ("stored scenario differs in " + ", ".join(diff)) if diff else ""
     check = Check(SCENARIO_CHECK, float(len(diff)), 0.0, float(len(diff)),
                   float(len(diff)), not diff, "fields", detail)
+    try:
+        as_claimed = result.replace(scenario=claimed.to_dict())
+    except ValueError as exc:   # e.g. N or K differ: the arrays do not fit, nothing to check
+        fit = dataclasses.replace(check, detail=f"{detail}; the result's arrays do not fit "
+                                                f"the claimed scenario ({exc})")
+        return Certificate(checks=(fit,), objective_recomputed={}, outage=None,
+                           analytic_outage=None, n_real=int(kwargs.get("n_real", 0)),
+                           seed=int(kwargs.get("seed", 0)),
+                           rel_tol=float(kwargs.get("rel_tol", 0.0)), wall_time_s=0.0)
+    cert = certify(as_claimed, **kwargs)
     return dataclasses.replace(cert, checks=(check, *cert.checks))
 
 

@@ -127,9 +127,14 @@ def test_scenario_option_checks_the_claimed_scenario(saved, capsys):
     # the untampered result passes against the same claimed scenario
     assert verify.main([str(saved / "good"), "--realizations", "100", "--scenario",
                         str(claimed)]) == 0
-    # a preset with other N cannot fit the arrays: bad input naming the problem
-    assert verify.main([str(saved / "good"), "--preset", "paper"]) == 2
-    assert "claimed scenario" in capsys.readouterr().err
+    # a preset with other N (and K, users) cannot fit the arrays: a failed check naming
+    # the fields, exit 4 as for any other mismatch (issue 18 item 10)
+    capsys.readouterr()
+    assert verify.main([str(saved / "good"), "--preset", "paper"]) == 4
+    line = next(ln for ln in capsys.readouterr().out.splitlines()
+                if ln.startswith(verify.SCENARIO_CHECK))
+    differing = line.split("differs in ", 1)[1].split(";", 1)[0].split(", ")
+    assert "FAIL" in line and {"N", "users_m"} <= set(differing), line
     assert verify.main([str(saved / "good"), "--preset", "nope"]) == 2
     assert "preset" in capsys.readouterr().err
 
