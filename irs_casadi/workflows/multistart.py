@@ -18,6 +18,7 @@ process pool, or Dask) and returns the best solved result; every start's outcome
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -37,22 +38,57 @@ Runner = Callable[[Scenario, str, Any], Any]
 PAPER, REVERSE, STRAIGHT = "paper", "reverse", "straight"
 
 
-def default_starts(k: int, first: str | None = None) -> list[str]:
+def default_starts(k: int, first: Any = None) -> list[Any]:
     """The first k of [first or "paper", "straight", "paper@200", "reverse", "paper@150",
-    "paper@300"] (distinct)."""
-    order = [first or PAPER, PAPER, STRAIGHT, "paper@200", REVERSE, "paper@150",
-             "paper@300"]
-    out: list[str] = []
+    "paper@300"] (distinct; ``first`` may be a ``Result``)."""
+    order = [PAPER if first is None else first, PAPER, STRAIGHT, "paper@200", REVERSE,
+             "paper@150", "paper@300"]
+    out: list[Any] = []
     for s in order:
-        if s not in out:
+        if not any(s is o or (isinstance(s, str) and s == o) for o in out):
             out.append(s)
     if not 1 <= k <= len(out):
         raise ValueError(f"starts: must lie in 1..{len(out)}, got {k}")
     return out[:k]
 
 
-def check_start(name: str) -> None:
+def _is_result(start: Any) -> bool:
+    from irs_casadi.results import Result
+
+    return isinstance(start, Result)
+
+
+def start_label(start: Any) -> str:
+    """A start as text: its name, the saved result's path, or "Result" for an object."""
+    return "Result" if _is_result(start) else str(start)
+
+
+def start_record(start: Any) -> dict[str, Any]:
+    """What a result records of its start (``settings["start"]``): the start's name; for
+    a warm start also the source (the saved result's path, or "Result" for an object)
+    and the SHA-256 of its content (the file's bytes, or the object's trajectory)."""
+    if start is None or (isinstance(start, str) and _named(start)):
+        return {"name": PAPER if start is None else start}
+    if _is_result(start):
+        traj = np.ascontiguousarray(np.asarray(start.trajectory_m, dtype=float))
+        digest = hashlib.sha256(str(traj.shape).encode() + traj.tobytes()).hexdigest()
+        return {"name": "result", "source": "Result", "trajectory_sha256": digest}
+    p = Path(start)
+    p = p if p.is_file() else p / "result.json"
+    return {"name": "result", "source": str(p.resolve()),
+            "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
+
+
+def _named(name: str) -> bool:
+    return name in (PAPER, REVERSE, STRAIGHT) or name.startswith("paper@")
+
+
+def check_start(name: Any) -> None:
     """ValueError naming the problem if ``name`` is not a start (checked before solving)."""
+    if _is_result(name):
+        if np.asarray(name.trajectory_m).ndim != 2 or np.asarray(name.trajectory_m).shape[1] != 3:
+            raise ValueError("init: the Result's trajectory_m is not an (N, 3) array")
+        return
     if name in (PAPER, REVERSE, STRAIGHT):
         return
     if name.startswith("paper@"):
@@ -67,7 +103,7 @@ def check_start(name: str) -> None:
                          f"saved result (result.json or its folder)")
 
 
-def start_trajectory(scenario: Scenario, name: str,
+def start_trajectory(scenario: Scenario, name: Any,
                      fixed_altitude_m: float | None = None) -> np.ndarray:
     """The flyable (N, 3) start trajectory (m) named ``name`` (module docstring)."""
     check_start(name)
@@ -78,7 +114,7 @@ def start_trajectory(scenario: Scenario, name: str,
         return traj
     if name == PAPER:
         return initial.initial_trajectory(scenario, fixed_altitude_m=fixed_altitude_m)
-    if name.startswith("paper@"):
+    if isinstance(name, str) and name.startswith("paper@"):
         return initial.initial_trajectory(scenario, float(name.split("@", 1)[1]),
                                               fixed_altitude_m=fixed_altitude_m)
     if name == REVERSE:
@@ -88,7 +124,8 @@ def start_trajectory(scenario: Scenario, name: str,
                                                       fixed_altitude_m)
     from irs_casadi.results import load_result
 
-    res = load_result(name if Path(name).is_file() else Path(name) / "result.json")
+    res = name if _is_result(name) else load_result(
+        name if Path(name).is_file() else Path(name) / "result.json")
     traj = np.asarray(res.trajectory_m, dtype=float)
     if traj.shape != (scenario.N, 3):
         from irs_casadi.optimizer import direct
@@ -105,7 +142,8 @@ def _run_one(runner: Runner, base: dict[str, Any], scheme_name: str, options: An
 
 def run_starts(base: Scenario, scheme_name: str, options: Any, starts: list[str],
                runner: Runner, executor: str = vocabulary.EXECUTOR_PROCESS,
-               dask_address: str | None = None) -> Any:
+               dask_address: str | None = None,
+               progress: Callable[[dict[str, Any]], None] | None = None) -> Any:
     """Run a scheme from each start; the best solved Result, with every start's outcome.
 
     Parameters
@@ -117,6 +155,9 @@ def run_starts(base: Scenario, scheme_name: str, options: Any, starts: list[str]
         (``schemes.run_scheme``; a module-level function, pickled by name).
     executor : "process" (local pool, one process per start up to the CPU count),
         "serial" or "dask" (``dask_address``: "local" or a scheduler address).
+    progress : called as each start finishes with ``{"stage": "start", "start", "index",
+        "starts", "status", "total_w", "wall_time_s"}`` and once at the end with
+        ``{"stage": "best start", "start", "total_w"}``.
 
     Returns
     -------
@@ -128,16 +169,26 @@ def run_starts(base: Scenario, scheme_name: str, options: Any, starts: list[str]
         check_start(s)
     data = base.to_dict()
     kind = vocabulary.EXECUTOR_SERIAL if len(starts) == 1 else executor
+    def row(i: int, r: Any) -> dict[str, Any]:
+        return {"start": start_label(starts[i]), "status": r.solver.get("status"),
+                "total_w": float(r.objective.get("total_w", float("nan"))),
+                "wall_time_s": float(r.solver.get("wall_time_s", float("nan")))}
+
+    def done(i: int, r: Any) -> None:
+        if progress is not None:
+            progress({"stage": "start", "index": i + 1, "starts": len(starts), **row(i, r)})
+
     results = run_calls(_run_one, [(runner, data, scheme_name, options, s) for s in starts],
                         kind, workers=max(1, min(len(starts), os.cpu_count() or 1)),
-                        dask_workers=min(len(starts), 2), dask_address=dask_address)
-    table = [{"start": s, "status": r.solver.get("status"),
-              "total_w": float(r.objective.get("total_w", float("nan"))),
-              "wall_time_s": float(r.solver.get("wall_time_s", float("nan")))}
-             for s, r in zip(starts, results, strict=True)]
+                        dask_workers=min(len(starts), 2), dask_address=dask_address,
+                        ordered=False, on_result=done)
+    table = [row(i, r) for i, r in enumerate(results)]
     solved = [i for i, r in enumerate(results) if r.solver.get("status") == vocabulary.SOLVED]
     best = min(solved, key=lambda i: results[i].objective["total_w"]) if solved else 0
     out = results[best]
     out.solver["starts"] = table
-    out.solver["best_start"] = starts[best]
+    out.solver["best_start"] = start_label(starts[best])
+    if progress is not None:
+        progress({"stage": "best start", "start": table[best]["start"],
+                  "status": table[best]["status"], "total_w": table[best]["total_w"]})
     return out

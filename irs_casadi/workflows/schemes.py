@@ -110,8 +110,8 @@ class RunOptions:
     sp2_power: str = vocabulary.SP2_POWER_JOINT
     #: start trajectory (``multistart.start_trajectory``): None (the scheme's own: the
     #: paper's, or the straight line for ST), "paper", "paper@Z", "reverse", "straight",
-    #: or a saved result to warm-start from
-    init: str | None = None
+    #: or a saved result (its path, or a ``Result``) to warm-start from
+    init: Any = None
     #: number of starts (``multistart.default_starts``), run by ``executor``
     starts: int = 1
     executor: str = vocabulary.EXECUTOR_PROCESS
@@ -180,7 +180,8 @@ def run_scheme(base: Scenario, scheme_name: str = vocabulary.SCHEME_PS,
     if options.starts > 1 and scheme.optimize_trajectory:
         return multistart.run_starts(base, scheme_name, options,
                                      multistart.default_starts(options.starts, options.init),
-                                     run_scheme, options.executor, options.dask_address)
+                                     run_scheme, options.executor, options.dask_address,
+                                     progress)
     if options.init is not None and scheme.optimize_trajectory:
         init = multistart.start_trajectory(scenario, options.init, scheme.fixed_altitude_m)
     elif scheme.straight:
@@ -235,6 +236,8 @@ def build_result(scheme: Scheme, scenario: Scenario, options: RunOptions,
             if scheme.optimize_trajectory else None,
             "sp1_gain": vocabulary.ROLE_PCSI if scheme.perfect_csi else vocabulary.GAIN_EXACT,
             "alternating": _settings_dict(options.alternating),
+            "start": multistart.start_record(options.init) if scheme.optimize_trajectory
+            else {"name": multistart.STRAIGHT},
         },
     )
 
