@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi.common import ExitStatus, InfeasibleError, vocabulary
-from irs_casadi.workflows import options
+from irs_casadi.workflows import options, with_prefix
 
 DEFAULTS = options.DEFAULTS
 
@@ -100,7 +100,18 @@ def _scenario(args: argparse.Namespace) -> Any:
         base = sc.preset(args.preset)
     else:
         base = sc.Scenario()
+    check_overrides(args.overrides)
     return base.with_overrides(args.overrides)
+
+
+def check_overrides(overrides: list[str]) -> None:
+    """ValueError naming a key given twice (``N=40 N=50``: which one was meant?)."""
+    seen: dict[str, str] = {}
+    for item in overrides:
+        key = item.split("=", 1)[0].strip()
+        if "=" in item and key in seen:
+            raise ValueError(f"{key}: given twice ({seen[key]} and {item}); give it once")
+        seen[key] = item
 
 
 def _fmt_progress(entry: dict[str, Any], t0: float) -> str:
@@ -111,6 +122,13 @@ def _fmt_progress(entry: dict[str, Any], t0: float) -> str:
         return (f"[{time.perf_counter() - t0:7.1f} s] phase 1 step "
                 f"{entry.get('phase1_iteration')}: binary rate margin "
                 f"{entry.get('binary_margin_bps_hz', float('nan')):.4g} bit/s/Hz")
+    if stage == "start":
+        return (f"[{time.perf_counter() - t0:7.1f} s] start {entry['index']}/"
+                f"{entry['starts']} ({entry['start']}): {entry['status']}, total "
+                f"{entry['total_w']:.6f} W in {entry['wall_time_s']:.1f} s")
+    if stage == "best start":
+        return (f"[{time.perf_counter() - t0:7.1f} s] best start: {entry['start']} "
+                f"(total {entry['total_w']:.6f} W)")
     if stage in ("direct start", "phase 1 result"):
         it = f"0 ({stage})"
     if "rejection" in entry:
@@ -132,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_intermixed_args(argv)   # KEY=VALUE overrides on both sides of a flag
     from irs_casadi.common import interrupt
 
     try:
@@ -149,6 +167,7 @@ def _run_options(args: argparse.Namespace) -> Any:
     try:
         options.check_option("realizations", args.realizations)
         options.check_option("seed", args.seed)
+        options.check_for_scheme(args.scheme, args.init, args.starts)
         return options.run_options(
             formulation=args.formulation, gain=args.gain, sp2_power=args.sp2_power,
             max_iter=args.max_iter, rel_tol=args.rel_tol, time_budget_s=args.time_budget,
@@ -208,6 +227,21 @@ def _run(args: argparse.Namespace) -> int:
         print(f"infeasible: {proof}", file=sys.stderr)
         return ExitStatus.INFEASIBLE
 
+    from irs_casadi.workflows import out_lock
+
+    try:
+        with out_lock.hold(out):   # two solves never write one folder
+            return _solve_locked(args, scenario, options, out, t0)
+    except out_lock.FolderInUseError as exc:
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        return ExitStatus.BAD_INPUT
+
+
+def _solve_locked(args: argparse.Namespace, scenario: Any, options: Any, out: Path,
+                  t0: float) -> int:
+    """Solve, certify and write, the output folder locked (``_run``)."""
+    from irs_casadi.workflows import schemes
+
     if not args.quiet:
         print(f"scheme {args.scheme}, formulation {args.formulation}, gain {args.gain}, "
               f"SP2 power {args.sp2_power}: "
@@ -241,7 +275,8 @@ def _unsolved_status(result: Any) -> ExitStatus | None:
         print(f"infeasible: {result.solver.get('message')}", file=sys.stderr)
         return ExitStatus.INFEASIBLE
     if status == vocabulary.NO_FEASIBLE_DESIGN:
-        print(f"no feasible design found: {result.solver.get('message')}", file=sys.stderr)
+        print(with_prefix("no feasible design found", str(result.solver.get("message"))),
+              file=sys.stderr)
         return ExitStatus.NO_DESIGN
     if status != vocabulary.SOLVED:
         print(f"solver failure: {result.solver.get('message')}", file=sys.stderr)

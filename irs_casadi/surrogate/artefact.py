@@ -337,7 +337,8 @@ def load_for_scenario(scenario: Scenario, role: str, models_dir: str | Path | No
         have = sorted(d.name for d in root.iterdir() if d.is_dir()) if root.is_dir() else []
         raise ValueError(f"{root / want}: no surrogate serving role {role!r} for scenario hash "
                          f"{want} (have: {', '.join(have) or 'none'}); train one with "
-                         f"'python -m irs_casadi.train --role {role} ...'")
+                         f"'python -m irs_casadi.train --role {role} ...', or solve with "
+                         f"the exact gains (--gain exact; gain=\"exact\")")
     sur = load(side)
     problems = []
     if sur.label_hash != want:

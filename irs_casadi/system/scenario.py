@@ -159,7 +159,7 @@ def _check_placement(s: Scenario, users: np.ndarray) -> None:
                              f"tmin_m={s.tmin_m}, tmax_m={s.tmax_m}")
     for k, u in enumerate(users):
         if u[0] < lo[0] or u[0] > hi[0] or u[1] < lo[1] or u[1] > hi[1]:
-            raise ValueError(f"users_m: user {k} at {tuple(u)} lies outside the service area "
+            raise ValueError(f"users_m: user {k} at {show(u)} lies outside the service area "
                              f"x in [{lo[0]}, {hi[0]}], y in [{lo[1]}, {hi[1]}]")
         if u[2] < 0 or u[2] >= lo[2]:
             raise ValueError(f"users_m: user {k} height {u[2]} must be in [0, tmin_m[z])")
@@ -167,7 +167,7 @@ def _check_placement(s: Scenario, users: np.ndarray) -> None:
         raise ValueError(f"irs_m: IRS height must be > 0, got {s.irs_m[2]}")
     for k, u in enumerate(users):
         if np.array_equal(u, np.asarray(s.irs_m)):
-            raise ValueError(f"irs_m: coincides with user {k} at {tuple(u)}")
+            raise ValueError(f"irs_m: coincides with user {k} at {show(u)}")
 
 
 @dataclass(frozen=True)

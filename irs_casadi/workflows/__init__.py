@@ -15,6 +15,7 @@ _NAMES = {
     "CertificateError": "api",
     "ExitStatus": "api",
     "optimize": "api",
+    "with_prefix": "api",
     "run_options": "options",
     "round_robin_oma": "schemes",
     "RunSpec": "sweep_spec",
@@ -29,7 +30,7 @@ _NAMES = {
     "run_sweep": "sweeps",
     "code_fingerprint": "fingerprint",
 }
-_MODULES = ("executor", "fingerprint", "multistart", "options", "regression", "resources",
-            "schemes", "sweep_spec", "sweeps")
+_MODULES = ("executor", "fingerprint", "multistart", "options", "out_lock", "regression",
+            "resources", "schemes", "sweep_spec", "sweeps")
 
 __getattr__, __dir__, __all__ = lazy_surface(__name__, _NAMES, _MODULES)

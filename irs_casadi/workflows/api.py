@@ -26,12 +26,13 @@ from irs_casadi.common import (
     NoFeasibleDesignError,
     OptimizationError,
     SolverFailureError,
+    validation,
     vocabulary,
 )
 from irs_casadi.results import Result
 from irs_casadi.system import Scenario, preset
 
-from .options import DEFAULTS, check_option, run_options
+from .options import DEFAULTS, check_for_scheme, check_option, run_options
 
 #: ``optimize`` and what it raises (the errors of ``common.errors``; ``ExitStatus``
 #: maps each to the command lines' exit status)
@@ -57,7 +58,8 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = vocabulary.SC
              rel_tol: float = DEFAULTS["rel_tol"], time_budget_s: float | None = None,
              models_dir: str | os.PathLike[str] | None = None,
              allow_model_mismatch: bool = False, save_phases: bool = False,
-             init: str | os.PathLike[str] | None = None, starts: int = DEFAULTS["starts"],
+             init: str | os.PathLike[str] | Result | None = None,
+             starts: int = DEFAULTS["starts"],
              dask: str | None = None, realizations: int = DEFAULTS["realizations"],
              seed: int = DEFAULTS["seed"],
              progress: Callable[[dict[str, Any]], None] | None = None,
@@ -72,7 +74,8 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = vocabulary.SC
     formulation, gain, sp2_power, max_iter, rel_tol, time_budget_s : see
         ``options.run_options``.
     models_dir, allow_model_mismatch, save_phases, init, starts, dask : see
-        ``options.run_options`` (these are the options of ``python -m irs_casadi.solve``).
+        ``options.run_options`` (these are the options of ``python -m irs_casadi.solve``;
+        ``init`` may also be a ``Result``, e.g. of an earlier ``optimize``).
     realizations : Monte-Carlo realizations per served (slot, user) of the certificate.
     seed : seed of the certificate's Monte-Carlo.
     progress : called with each outer-iteration history entry (dict), e.g. ``print``.
@@ -89,8 +92,8 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = vocabulary.SC
 
     Raises
     ------
-    ValueError : bad input (unknown scheme or option value, no surrogate for the
-        scenario), before any solve.
+    ValueError : bad input (unknown scheme or option value naming the option, no surrogate
+        for the scenario), before any solve.
     InfeasibleError, NoFeasibleDesignError, SolverFailureError, CertificateError : with
         ``strict=True`` (all ``OptimizationError``); also with ``strict=False`` when no
         Result exists (infeasibility proved before solving, with its ``proof``; a failed
@@ -103,6 +106,11 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = vocabulary.SC
     schemes.get_scheme(scheme)
     check_option("realizations", realizations)
     check_option("seed", seed)
+    validation.flag("strict", strict)
+    if progress is not None and not callable(progress):
+        raise ValueError(f"progress: expected a callable taking a dict (e.g. print) or None, "
+                         f"got {progress!r}")
+    check_for_scheme(scheme, init, starts)
     options = run_options(formulation=formulation, gain=gain, sp2_power=sp2_power,
                           max_iter=max_iter, rel_tol=rel_tol, time_budget_s=time_budget_s,
                           models_dir=models_dir, allow_model_mismatch=allow_model_mismatch,
@@ -147,10 +155,15 @@ def _raise_unless_certified(result: Result) -> None:
     if status == vocabulary.INFEASIBLE:
         raise InfeasibleError(f"infeasible: {message}", result)
     if status == vocabulary.NO_FEASIBLE_DESIGN:
-        raise NoFeasibleDesignError(f"no feasible design found: {message}", result)
+        raise NoFeasibleDesignError(with_prefix("no feasible design found", message), result)
     if status != vocabulary.SOLVED:
         raise SolverFailureError(f"solver failure ({status}): {message}", result)
     cert = result.certificate or {}
     if not cert.get("ok"):
         failed = ", ".join(cert.get("failed", []))
         raise CertificateError(f"certificate failed: {failed}", result)
+
+
+def with_prefix(prefix: str, message: str) -> str:
+    """``"<prefix>: <message>"``, the prefix once (a message may already start with it)."""
+    return message if message.startswith(prefix) else f"{prefix}: {message}"

@@ -58,9 +58,14 @@ def check_option(name: str, value: Any) -> None:
             raise ValueError(f"{name}: expected a folder path, got {value!r}")
         if not Path(value).is_dir():
             raise ValueError(f"{name}: folder {os.fspath(value)!r} not found")
-    elif name in ("init", "dask") and value is not None \
-            and not isinstance(value, (str, os.PathLike)):
-        raise ValueError(f"{name}: expected a string, got {value!r}")
+    elif name == "init" and value is not None and not isinstance(value, (str, os.PathLike)):
+        from irs_casadi.results import Result
+
+        if not isinstance(value, Result):
+            raise ValueError(f"{name}: expected a start name, a saved result's path or a "
+                             f"Result, got {value!r}")
+    elif name == "dask" and value is not None and not isinstance(value, str):
+        raise ValueError(f"{name}: expected a scheduler address or 'local', got {value!r}")
 
 
 def resolve(options: Mapping[str, Any]) -> dict[str, Any]:
@@ -94,7 +99,7 @@ def run_options(*, formulation: str = DEFAULTS["formulation"],
                 time_budget_s: float | None = None,
                 models_dir: str | os.PathLike[str] | None = None,
                 allow_model_mismatch: bool = False, save_phases: bool = False,
-                init: str | os.PathLike[str] | None = None, starts: int = DEFAULTS["starts"],
+                init: str | os.PathLike[str] | Any = None, starts: int = DEFAULTS["starts"],
                 dask: str | None = None, ipopt_tol_factor: float = 1.0
                 ) -> schemes.RunOptions:
     """``schemes.RunOptions`` from the flat options (the CLI's, the API's and the sweep's
@@ -112,12 +117,12 @@ def run_options(*, formulation: str = DEFAULTS["formulation"],
     allow_model_mismatch : use a surrogate trained for another scenario hash.
     save_phases : keep the IRS phases (N, M) rad in the Result.
     init : start trajectory: "paper", "paper@Z" (Z in m), "reverse", "straight", or a
-        saved ``result.json`` (or its folder) to warm-start from; None for the scheme's
-        own (CLI ``--init``).
+        saved ``result.json`` (or its folder) or a ``Result`` to warm-start from; None for
+        the scheme's own (CLI ``--init``).
     starts : number of starts (1..6) run in parallel, best certified design kept
         (CLI ``--starts``).
     dask : run the starts on Dask: a scheduler address or "local" (CLI ``--dask``);
-        None for the process pool.
+        None for the process pool. Needs starts > 1 (one start runs in this process).
     ipopt_tol_factor : scales the IPOPT tolerance of both subproblems (1: as they are;
         the regression's ``--spread`` uses 0.1).
 
@@ -145,10 +150,33 @@ def run_options(*, formulation: str = DEFAULTS["formulation"],
             trajectory=dataclasses.replace(
                 settings.trajectory,
                 ipopt_tol=settings.trajectory.ipopt_tol * ipopt_tol_factor))
+    if dask is not None and starts == 1:
+        raise ValueError(f"dask: runs the starts of a multistart on Dask ({dask!r}); with "
+                         f"starts = 1 there is nothing to run there (give starts > 1 or "
+                         f"drop dask)")
     executor = vocabulary.EXECUTOR_PROCESS if dask is None else vocabulary.EXECUTOR_DASK
+    if init is not None and not isinstance(init, (str, os.PathLike)):
+        start: Any = init   # a Result (``check_option``)
+    else:
+        start = None if init is None else os.fspath(init)
     return schemes.RunOptions(
         formulation=formulation, gain=gain, sp2_power=sp2_power,
         models_dir=None if models_dir is None else os.fspath(models_dir),
         allow_model_mismatch=allow_model_mismatch, save_phases=save_phases,
-        alternating=settings, init=None if init is None else os.fspath(init),
+        alternating=settings, init=start,
         starts=starts, executor=executor, dask_address=dask)
+
+
+def check_for_scheme(scheme_name: str, init: Any, starts: int) -> None:
+    """ValueError naming ``init`` or ``starts`` when the scheme has no start to set: a
+    scheme with a fixed trajectory (ST flies the straight line) would ignore them."""
+    from . import schemes
+
+    if schemes.get_scheme(scheme_name).optimize_trajectory:
+        return
+    if init is not None:
+        raise ValueError(f"init: the {scheme_name} scheme flies a fixed trajectory and has "
+                         f"no start to set; drop init")
+    if starts != 1:
+        raise ValueError(f"starts: the {scheme_name} scheme flies a fixed trajectory; it has "
+                         f"one start only, got {starts}")
