@@ -174,10 +174,14 @@ def _run_options(args: argparse.Namespace) -> Any:
             models_dir=args.models, allow_model_mismatch=args.allow_model_mismatch,
             save_phases=args.phases, init=args.init, starts=args.starts, dask=args.dask)
     except ValueError as exc:
-        name, sep, rest = str(exc).partition(":")
-        if sep and name in FLAGS:
-            raise ValueError(f"{FLAGS[name]}:{rest}") from None
-        raise
+        raise _flagged(exc) from None
+
+
+def _flagged(exc: ValueError) -> ValueError:
+    """The error with the option's name replaced by its flag (``dask: ...`` ->
+    ``--dask: ...``)."""
+    name, sep, rest = str(exc).partition(":")
+    return ValueError(f"{FLAGS[name]}:{rest}") if sep and name in FLAGS else exc
 
 
 def check_out_dir(out: Path) -> None:
@@ -256,8 +260,8 @@ def _solve_locked(args: argparse.Namespace, scenario: Any, options: Any, out: Pa
     except InfeasibleError as exc:
         print(f"infeasible: {exc}", file=sys.stderr)
         return ExitStatus.INFEASIBLE
-    except ValueError as exc:  # e.g. no surrogate for this scenario
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
+    except ValueError as exc:  # e.g. no surrogate for this scenario, no Dask scheduler
+        print(f"error: {_one_line(_flagged(exc))}", file=sys.stderr)
         return ExitStatus.BAD_INPUT
     except RuntimeError as exc:  # e.g. the initial-trajectory projection failed
         print(f"solver failure: {exc}", file=sys.stderr)

@@ -25,7 +25,8 @@ def _parser() -> argparse.ArgumentParser:
                     "validated before any run starts.",
         epilog="exit status: 0 every run solved or proved infeasible; 1 some run failed "
                "(errors and solver failures are not cached: a rerun retries them); 2 bad "
-               "spec (one line naming the key); 130 interrupted (finished runs stay "
+               "spec or an unreachable --dask scheduler (one line naming the key); 130 "
+               "interrupted by Ctrl-C or SIGTERM (workers stopped; finished runs stay "
                "cached)")
     p.add_argument("spec", type=Path, help="sweep TOML file")
     p.add_argument("--cache", type=Path, default=Path("out/sweep-cache"))
@@ -42,6 +43,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point; returns the exit status (``ExitStatus``)."""
+    from irs_casadi.common import interrupt
     from irs_casadi.workflows import sweep_spec, sweeps
 
     args = _parser().parse_args(argv)
@@ -54,8 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     executor = (vocabulary.EXECUTOR_DASK if args.dask else
                 vocabulary.EXECUTOR_SERIAL if args.serial else vocabulary.EXECUTOR_PROCESS)
     try:
-        records = sweeps.run_sweep(specs, args.cache, executor=executor, workers=args.workers,
-                                   dask_address=args.dask)
+        with interrupt.catching_sigint():   # SIGTERM as Ctrl-C: workers stopped, exit 130
+            records = sweeps.run_sweep(specs, args.cache, executor=executor,
+                                       workers=args.workers, dask_address=args.dask)
     except KeyboardInterrupt:
         print("\ninterrupted: finished runs are cached; rerun to resume", file=sys.stderr)
         return ExitStatus.INTERRUPTED
@@ -66,6 +69,9 @@ def main(argv: list[str] | None = None) -> int:
         obj = r.objective["total_w"] if r.objective else float("nan")
         print(f"{r.key}  {r.status:<15} total {obj:12.6f} W  certified {r.certified}  "
               f"{json.dumps(r.tags)}")
+        if r.status not in sweeps.CACHED_STATUSES:   # why it failed, not only in the cache
+            print(f"  {r.status}: {' '.join(r.message.split()) or '(no message)'}",
+                  file=sys.stderr)
     ok = all(r.status in sweeps.CACHED_STATUSES for r in records)
     return ExitStatus.OK if ok else ExitStatus.RUN_FAILED
 

@@ -14,6 +14,10 @@ from irs_casadi.common import vocabulary
 
 #: the local Dask cluster (instead of a scheduler address)
 LOCAL = "local"
+#: how long to try reaching a Dask scheduler before giving up (s)
+DASK_CONNECT_TIMEOUT_S = 10.0
+#: how long a stopped pool worker may take to end before it is killed (s)
+WORKER_STOP_GRACE_S = 2.0
 
 
 def check_executor(kind: str) -> None:
@@ -36,15 +40,22 @@ def run_calls(fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]], kind: st
         processes) or "dask" (``dask_address``: a scheduler address, or None / "local"
         for a ``LocalCluster`` of ``dask_workers`` single-threaded processes, closed
         with its client at the end).
-    ordered : True: wait for the results in call order (Dask: ``map`` and ``gather``;
-        a Ctrl-C leaves the pool as its ``with`` block does, waiting for the running
-        calls). False: take each result as it completes (Dask: ``submit`` and
-        ``as_completed``); a Ctrl-C cancels the pending calls and does not wait.
+    ordered : True: wait for the results in call order (Dask: ``map`` and ``gather``).
+        False: take each result as it completes (Dask: ``submit`` and ``as_completed``).
     on_result : called with (call index, result) as each result arrives.
 
     Returns
     -------
-    The results in call order. An exception of a call propagates.
+    The results in call order. An exception of a call propagates. An interrupt
+    (KeyboardInterrupt: Ctrl-C, or SIGTERM inside ``interrupt.catching_sigint``) or any
+    other exception stops the work first: the pending calls are cancelled and the pool's
+    running workers stopped (SIGTERM, then SIGKILL after ``WORKER_STOP_GRACE_S``), the
+    Dask futures cancelled and a local cluster closed; nothing keeps running.
+
+    Raises
+    ------
+    ValueError : ``"dask: ..."`` naming the address when no scheduler answers there
+        within ``DASK_CONNECT_TIMEOUT_S`` (before any call runs), or Dask is missing.
     """
     check_executor(kind)
     results: list[Any] = [None] * len(calls)
@@ -66,20 +77,30 @@ def run_calls(fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]], kind: st
 
 def _run_pool(fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]], workers: int,
               ordered: bool, take: Callable[[int, Any], None]) -> None:
-    with cf.ProcessPoolExecutor(max_workers=workers) as pool:
+    pool = cf.ProcessPoolExecutor(max_workers=workers)
+    try:
         futures = {pool.submit(fn, *args): i for i, args in enumerate(calls)}
-        if ordered:
-            for fut, i in futures.items():
-                take(i, fut.result())
-            return
-        try:
-            for fut in cf.as_completed(futures):
-                take(futures[fut], fut.result())
-        except KeyboardInterrupt:
-            for fut in futures:
-                fut.cancel()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+        done = futures if ordered else cf.as_completed(futures)
+        for fut in done:
+            take(futures[fut], fut.result())
+    except BaseException:
+        _stop_pool(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
+    """Cancel the pending calls and stop the running workers (none is left solving)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(WORKER_STOP_GRACE_S)
+        if p.is_alive():
+            p.kill()
+            p.join(WORKER_STOP_GRACE_S)
 
 
 def _run_dask(fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]], workers: int,
@@ -94,18 +115,33 @@ def _run_dask(fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]], workers:
                                dashboard_address=None)
         client = Client(cluster)
     else:
-        client = Client(address)
+        client = _connect(Client, address)
+    futures: list[Any] = []
     try:
         if ordered:
             columns = [list(c) for c in zip(*calls, strict=True)]
-            for i, value in enumerate(client.gather(client.map(fn, *columns, pure=False))):
+            futures = client.map(fn, *columns, pure=False)
+            for i, value in enumerate(client.gather(futures)):
                 take(i, value)
         else:
-            futures = {client.submit(fn, *args, pure=False): i
-                       for i, args in enumerate(calls)}
-            for fut in as_completed(list(futures)):
-                take(futures[fut], fut.result())
+            index = {client.submit(fn, *args, pure=False): i for i, args in enumerate(calls)}
+            futures = list(index)
+            for fut in as_completed(futures):
+                take(index[fut], fut.result())
+    except BaseException:
+        client.cancel(futures)   # a scheduler elsewhere stops the calls too
+        raise
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _connect(client_cls: Any, address: str) -> Any:
+    """A Dask client of the scheduler at ``address``; ValueError naming it otherwise."""
+    try:
+        return client_cls(address, timeout=DASK_CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as exc:
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise ValueError(f"dask: no Dask scheduler answers at {address!r} within "
+                         f"{DASK_CONNECT_TIMEOUT_S:g} s ({reason})") from None
