@@ -214,7 +214,8 @@ def specs_from_dict(data: Mapping[str, Any], preset: str | None = None,
 
 
 def validate_specs(specs: Sequence[RunSpec]) -> None:
-    """Check every run before any starts: scheme, option values, scenario, memory.
+    """Check every run before any starts: scheme, option values, scenario, memory, a
+    surrogate for every run it drives.
 
     Raises ValueError naming the key (``options.<name>``, ``scheme``, a scenario field).
     An impossible flight geometry is not an error: the run is recorded as infeasible.
@@ -224,6 +225,7 @@ def validate_specs(specs: Sequence[RunSpec]) -> None:
     from . import resources, schemes
 
     checked: dict[str, Any] = {}
+    surrogates: set[tuple[Any, ...]] = set()
     for spec in specs:
         schemes.get_scheme(spec.scheme)
         try:
@@ -239,3 +241,30 @@ def validate_specs(specs: Sequence[RunSpec]) -> None:
         if opts["formulation"] == vocabulary.FORMULATION_BIGM and scen.N > schemes.BIGM_MAX_N:
             raise ValueError(f"options.formulation: bigm is limited to N <= "
                              f"{schemes.BIGM_MAX_N} (a run has N = {scen.N})")
+        _check_surrogate(spec, scen, opts, surrogates)
+
+
+def _check_surrogate(spec: RunSpec, scen: Any, opts: Mapping[str, Any],
+                     seen: set[tuple[Any, ...]]) -> None:
+    """ValueError naming the grid point when a run driven by the surrogate has none (its
+    scenario's hash has no trained network): refused before anything runs."""
+    from . import schemes
+
+    scheme = schemes.get_scheme(spec.scheme)
+    if opts["gain"] != vocabulary.GAIN_SURROGATE or not scheme.optimize_trajectory \
+            or scheme.perfect_csi:
+        return
+    variant = scheme.scenario(scen)
+    key = (variant.label_hash(), str(opts["models_dir"]), opts["allow_model_mismatch"])
+    if key in seen:
+        return
+    try:
+        schemes.sp2_provider(scheme, variant, schemes.RunOptions(
+            models_dir=None if opts["models_dir"] is None else str(opts["models_dir"]),
+            allow_model_mismatch=opts["allow_model_mismatch"]))
+    except ValueError as exc:
+        point = ", ".join(f"{k} = {v!r}" for k, v in spec.tags.items()) or "the base"
+        raise ValueError(f"options.gain: the run at {point} has no surrogate for its "
+                         f"scenario ({' '.join(str(exc).split())}); set gain = \"exact\" "
+                         f"in [options] (or train one)") from None
+    seen.add(key)

@@ -72,7 +72,8 @@ class RunRecord:
 
 def load_record(cache_dir: str | Path, key: str) -> RunRecord | None:
     """The cached record of a run, or None if it has not finished (or did not end
-    solved or infeasible: such runs are retried)."""
+    solved or infeasible: such runs are retried; or its entry is incomplete: a record
+    naming a result whose ``result.json`` is gone is recomputed)."""
     path = Path(cache_dir) / key / RECORD
     if not path.is_file():
         return None
@@ -81,7 +82,11 @@ def load_record(cache_dir: str | Path, key: str) -> RunRecord | None:
     except (ValueError, TypeError):
         return None
     # an error or failure record (written by an older version) is retried, not reused
-    return rec if rec.status in CACHED_STATUSES else None
+    if rec.status not in CACHED_STATUSES:
+        return None
+    if rec.result_path is not None and not (path.parent / "result.json").is_file():
+        return None   # incomplete: its result.json was deleted; recomputed
+    return rec
 
 
 def run_spec(spec: RunSpec, cache_dir: str | Path, key: str | None = None) -> RunRecord:
