@@ -226,7 +226,9 @@ def test_sigterm_while_writing_leaves_no_staging_folder(tmp_path, monkeypatch, c
     rc = solve.main([*SMALL, "--gain", "exact", "--out", str(out), "--quiet", "--max-iter",
                      "1", "--realizations", "100", "--phases"])
     assert rc == 130 and "nothing written" in capsys.readouterr().err
-    assert list(out.iterdir()) == []      # no staging folder, no npz, no result.json
+    # no staging folder, no npz, no result.json, no lock (the folder the run created and
+    # left empty is removed with its lock)
+    assert not out.exists() or list(out.iterdir()) == []
 
 
 from irs_casadi.certificate import evaluation as _evaluation  # noqa: E402
