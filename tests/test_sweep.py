@@ -3,7 +3,6 @@ process pool vs Dask, spec validation, errors retried, narrow code fingerprint."
 
 from __future__ import annotations
 
-import shutil
 from dataclasses import replace
 from pathlib import Path
 
@@ -120,21 +119,26 @@ def test_a_run_interrupted_inside_is_never_recorded(tmp_path, monkeypatch):
     assert not interrupt.interrupted()    # the flag is cleared on leaving the sweep
 
 
-def test_errors_are_retried_not_cached(tmp_path, executions):
-    models = tmp_path / "models"
-    models.mkdir()
+def test_errors_are_retried_not_cached(tmp_path, executions, monkeypatch):
+    # (a missing surrogate is refused by the spec check now: plant the error instead)
+    broken = [True]
+    real = schemes.run_scheme
+
+    def flaky(*args, **kwargs):
+        if broken[0]:
+            raise ValueError("gain: the surrogate could not be read")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(schemes, "run_scheme", flaky)
     spec = sweep_spec.RunSpec(scenario=BASE, scheme="ps",
-                              options={"max_iter": 1, "realizations": 100,
-                                       "models_dir": str(models)})
+                              options={"max_iter": 1, "realizations": 100})
     (rec,) = sweeps.run_sweep([spec], tmp_path / "cache", executor="serial", progress=False)
     assert rec.status == "error" and "surrogate" in rec.message
     run_dir = tmp_path / "cache" / rec.key
     assert not (run_dir / sweeps.RECORD).exists()
     assert (run_dir / sweeps.FAILURE_RECORD).is_file()
-    # fix the cause (ship the models) and rerun: the run is executed again and solves
-    for d in (REPO / "models").iterdir():
-        if d.is_dir():
-            shutil.copytree(d, models / d.name)
+    # fix the cause and rerun: the run is executed again and solves
+    broken[0] = False
     (rec2,) = sweeps.run_sweep([spec], tmp_path / "cache", executor="serial", progress=False)
     assert executions == [rec.key, rec.key]
     assert rec2.status == "solved"
