@@ -18,21 +18,14 @@ so a change is measured on the same cases as the code before it.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import os
 import statistics
-import subprocess
-import sys
-import tempfile
-import time
-from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from _cli import checkout, run_solve
 
-REPO = Path(__file__).resolve().parents[1]
 SIDE_M = 500.0
 OUTCOMES = {0: "certified", 3: "proved infeasible", 5: "undecided"}
 
@@ -60,34 +53,9 @@ def overrides(case: dict) -> list[str]:
     return [f"{k}={json.dumps(v)}" for k, v in case.items() if k != "case"]
 
 
-@contextlib.contextmanager
-def code_tree(rev: str | None) -> Iterator[Path]:
-    """The repository itself, or a temporary git worktree of ``rev``."""
-    if rev is None:
-        yield REPO
-        return
-    with tempfile.TemporaryDirectory(prefix="bench-edge-") as tmp:
-        tree = Path(tmp) / "tree"
-        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-q", str(tree),
-                        rev], check=True)
-        try:
-            yield tree
-        finally:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)],
-                           check=False)
-
-
 def solve(tree: Path, case: dict) -> dict:
     """One whole CLI run: exit status, wall time, objective, bracket (if any)."""
-    with tempfile.TemporaryDirectory(prefix="bench-edge-out-") as out:
-        env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(tree)}
-        cmd = [sys.executable, "-m", "irs_casadi.solve", "--no-plot", "--quiet", "--out", out,
-               *overrides(case)]
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-        path = Path(out) / "result.json"
-        doc = json.loads(path.read_text()) if path.is_file() else {}
+    proc, wall, doc = run_solve(tree, overrides(case))
     bracket = doc.get("feasibility_bracket") or {}
     last = (proc.stderr.strip().splitlines() or [""])[-1]
     return {**case, "exit": proc.returncode, "wall_s": wall,
@@ -113,7 +81,7 @@ def main() -> None:
     p.add_argument("--json", type=Path, default=None, help="write every row here")
     args = p.parse_args()
     cases = make_cases(args.cases, args.seed)
-    with code_tree(args.rev) as tree, ThreadPoolExecutor(args.workers) as pool:
+    with checkout(args.rev) as tree, ThreadPoolExecutor(args.workers) as pool:
         rows = list(pool.map(lambda c: solve(tree, c), cases))
     print("| case | K | T [s] | B [Hz] | R_min | exit | outcome | wall [s] | total [W] | "
           "bracket width / R_min |")

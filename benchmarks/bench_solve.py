@@ -25,22 +25,18 @@ Targets (issue 4): default <= 60 s, N = 1000 <= 120 s, close to linear growth,
 from __future__ import annotations
 
 import argparse
-import contextlib
-import json
 import os
 import statistics
-import subprocess
-import sys
-import tempfile
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+from _cli import REPO, checkout, run_solve
+
 from irs_casadi.certificate import evaluation
 from irs_casadi.optimizer import alternating
-from irs_casadi.system.scenario import Scenario
+from irs_casadi.system import Scenario
 from irs_casadi.workflows import schemes
 
 
@@ -73,36 +69,10 @@ def fmt(label: str, r: dict) -> str:
             f"{r['comm_w']:.3g} | {r['fly_w']:.4f} | {r['bound_w']:.4f} | {r['status']}{extra} |")
 
 
-REPO = Path(__file__).resolve().parents[1]
-
-
-@contextlib.contextmanager
-def checkout(rev: str) -> Iterator[Path]:
-    """A temporary git worktree of ``rev`` (removed afterwards)."""
-    with tempfile.TemporaryDirectory(prefix="bench-against-") as tmp:
-        tree = Path(tmp) / "tree"
-        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-q", str(tree),
-                        rev], check=True)
-        try:
-            yield tree
-        finally:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)],
-                           check=False)
-
-
 def cli_run(tree: Path, overrides: list[str]) -> dict:
     """One whole ``python -m irs_casadi.solve`` process from ``tree``: wall time, status,
     objective and outer iterations (read from its result.json)."""
-    with tempfile.TemporaryDirectory(prefix="bench-out-") as out:
-        env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(tree)}
-        cmd = [sys.executable, "-m", "irs_casadi.solve", "--no-plot", "--quiet", "--out", out,
-               *overrides]
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-        doc = {}
-        if (Path(out) / "result.json").is_file():
-            doc = json.loads((Path(out) / "result.json").read_text())
+    proc, wall, doc = run_solve(tree, overrides)
     hist = doc.get("history", [])
     return {"wall_s": wall, "exit": proc.returncode,
             "total_w": doc.get("objective", {}).get("total_w", float("nan")),

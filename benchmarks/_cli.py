@@ -1,0 +1,48 @@
+"""Shared by the benchmarks that time whole command-line runs: a checkout of a commit in
+a temporary git worktree, and one timed ``python -m irs_casadi.solve`` process."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@contextlib.contextmanager
+def checkout(rev: str | None) -> Iterator[Path]:
+    """The repository itself (``rev`` None), or a temporary git worktree of ``rev``."""
+    if rev is None:
+        yield REPO
+        return
+    with tempfile.TemporaryDirectory(prefix="bench-checkout-") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-q", str(tree),
+                        rev], check=True)
+        try:
+            yield tree
+        finally:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)],
+                           check=False)
+
+
+def run_solve(tree: Path, args: list[str]) -> tuple[subprocess.CompletedProcess, float, dict]:
+    """One whole ``python -m irs_casadi.solve --no-plot --quiet`` process with the code of
+    ``tree``: (the finished process, its wall time in s, its result.json or {})."""
+    with tempfile.TemporaryDirectory(prefix="bench-out-") as out:
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(tree)}
+        cmd = [sys.executable, "-m", "irs_casadi.solve", "--no-plot", "--quiet", "--out",
+               str(Path(out) / "run"), *args]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        path = Path(out) / "run" / "result.json"
+        doc = json.loads(path.read_text()) if path.is_file() else {}
+    return proc, wall, doc
