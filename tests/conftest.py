@@ -1,4 +1,5 @@
-"""Shared fixtures of the physics tests: scenarios and UAV positions spread over the box."""
+"""Shared fixtures: scenarios and UAV positions spread over the box (physics tests), a
+private user models folder (every test), the runs a sweep executes (sweep tests)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import numpy as np
 import pytest
 
 from irs_casadi.system.scenario import Scenario
+from irs_casadi.workflows import sweeps
 
 
 @pytest.fixture(autouse=True, scope="session")
@@ -45,3 +47,17 @@ def box_positions_m() -> np.ndarray:
         [100.0, 450.0, 200.0],   # right above user 2
     ])
 
+
+
+@pytest.fixture
+def executions(monkeypatch) -> list[str]:
+    """Keys of the sweep runs actually executed (not read from the cache), in order."""
+    calls: list[str] = []
+    real = sweeps._execute
+
+    def counting(spec, opts, run_dir, record):
+        calls.append(record.key)
+        return real(spec, opts, run_dir, record)
+
+    monkeypatch.setattr(sweeps, "_execute", counting)
+    return calls

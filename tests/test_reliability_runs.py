@@ -23,20 +23,6 @@ REPO = Path(__file__).resolve().parents[1]
 BAD_SCHEDULER = "tcp://127.0.0.1:9"   # the discard port: nothing listens there
 
 
-@pytest.fixture
-def executions(monkeypatch) -> list[str]:
-    """Keys of the runs actually executed (not read from the cache), in order."""
-    calls: list[str] = []
-    real = sweeps._execute
-
-    def counting(spec, opts, run_dir, record):
-        calls.append(record.key)
-        return real(spec, opts, run_dir, record)
-
-    monkeypatch.setattr(sweeps, "_execute", counting)
-    return calls
-
-
 def test_unreachable_dask_scheduler_is_bad_input_naming_it(tmp_path, capsys, monkeypatch):
     pytest.importorskip("dask.distributed")
     monkeypatch.setattr(executor, "DASK_CONNECT_TIMEOUT_S", 1.0)

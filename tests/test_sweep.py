@@ -26,20 +26,6 @@ def six_specs() -> list[sweep_spec.RunSpec]:
     return sweep_spec.grid_specs(BASE, {"rmin_bps_hz": RATES}, ["st"], OPTS)
 
 
-@pytest.fixture
-def executions(monkeypatch) -> list[str]:
-    """Keys of the runs actually executed (not read from the cache), in order."""
-    calls: list[str] = []
-    real = sweeps._execute
-
-    def counting(spec, opts, run_dir, record):
-        calls.append(record.key)
-        return real(spec, opts, run_dir, record)
-
-    monkeypatch.setattr(sweeps, "_execute", counting)
-    return calls
-
-
 def test_keys_depend_on_inputs_not_tags():
     a = sweep_spec.RunSpec(scenario={"N": 16}, scheme="st", options=OPTS, tags={"x": 1})
     b = sweep_spec.RunSpec(scenario={"N": 16}, scheme="st", options=OPTS, tags={"x": 2})
