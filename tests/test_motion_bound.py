@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 from scipy import ndimage, stats
 
-from irs_casadi import regression
 from irs_casadi.optimizer import cell_gains, feasibility, flight_constraints, gains, motion_bound
 from irs_casadi.optimizer.scheduling import timesharing
 from irs_casadi.system import Scenario, outage
+from irs_casadi.workflows import regression
 
 DATA = Path(__file__).parent / "data"
 USERS7 = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0), (100.0, 450.0, 0.0), (200.0, 100.0, 0.0),
