@@ -46,6 +46,8 @@ LAYERS = ("common", "system", "surrogate", "optimizer", "figures", "results",
 #: top-level name -> the layer whose surface defines it (imported on first use)
 _NAMES = {
     "optimize": "workflows",
+    "feasibility_bracket": "workflows",
+    "FeasibilityBracket": "workflows",
     "OptimizationError": "common",
     "InfeasibleError": "common",
     "NoFeasibleDesignError": "common",

@@ -15,6 +15,8 @@ _NAMES = {
     "CertificateError": "api",
     "ExitStatus": "api",
     "optimize": "api",
+    "feasibility_bracket": "frontier",
+    "FeasibilityBracket": "frontier",
     "run_options": "options",
     "round_robin_oma": "schemes",
     "RunSpec": "sweep_spec",
@@ -29,7 +31,7 @@ _NAMES = {
     "run_sweep": "sweeps",
     "code_fingerprint": "fingerprint",
 }
-_MODULES = ("executor", "fingerprint", "multistart", "options", "regression", "resources",
+_MODULES = ("executor", "fingerprint", "frontier", "multistart", "options", "regression", "resources",
             "schemes", "sweep_spec", "sweeps")
 
 __getattr__, __dir__, __all__ = lazy_surface(__name__, _NAMES, _MODULES)

@@ -1,0 +1,294 @@
+"""The feasibility bracket (issue 20): how far the rate targets can be pushed.
+
+For a scenario and a scheme, :func:`feasibility_bracket` brackets the largest common
+scale s of the rate targets (s R_min for every user) that some design meets:
+
+- the lower end, ``certified_scale``: the largest scale probed at which a full run of
+  the scheme (``schemes.run_scheme``) is solved *and* certified (``certify``); a
+  bisection on s, each probe a whole run on the scenario with ``rmin_bps_hz`` scaled;
+- the upper end, ``unreachable_scale``: the smallest scale proved unreachable for every
+  trajectory: the cell-graph bound (``motion_bound.max_common_scale_upper_bound``), the
+  per-slot time-sharing bound (``feasibility.gain_upper_bounds``) if it is lower, or a
+  probe whose run ends "infeasible" (a proof).
+
+A probe that finds no design is not a proof: it only narrows the bisection
+(``failed_scale``). The bisection stops when the gap between the certified end and the
+smallest scale not reached is at most ``rel_tol`` of it, or at the time budget.
+
+>>> b = feasibility_bracket(Scenario(N=40, bandwidth_hz=1e3))   # doctest: +SKIP
+>>> print(b.message())                                           # doctest: +SKIP
+R_min = 3 bit/s/Hz lies between 2.43 (certified design) and 2.61 (proved unreachable ...)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from irs_casadi.common import InfeasibleError, interrupt, validation, vocabulary
+from irs_casadi.system import Scenario
+
+from .options import DEFAULTS, check_option, run_options
+
+#: outcomes of a probe
+REACHED, UNREACHABLE, NOT_REACHED = "reached", "unreachable", "not reached"
+#: bisection steps of the per-slot (time-sharing) bound
+_TS_STEPS = 12
+#: scale probed first when there is no upper end and no start
+_FIRST_SCALE = 1.0
+#: at most this many doublings above a reached scale without an upper end
+_MAX_DOUBLINGS = 20
+#: the bisection gives up below this scale without a certified design
+_MIN_SCALE = 1e-3
+
+
+@dataclasses.dataclass(frozen=True)
+class FeasibilityBracket:
+    """Both ends of the feasibility bracket of the common scale of the rate targets.
+
+    Attributes
+    ----------
+    scheme : the scheme probed.
+    rmin_bps_hz : list (K,), the scenario's targets (bit/s/Hz), scale 1.
+    certified_scale : largest scale reached by a certified design, None if none.
+    unreachable_scale : smallest scale proved unreachable for every trajectory (inf:
+        no proof).
+    certified_rmin_bps_hz, unreachable_rmin_bps_hz : list (K,) of the targets at both
+        ends (None when that end is missing).
+    failed_scale : smallest scale whose probe found no design (no proof; inf if none).
+    proof : which bound gives the upper end ("cell-graph bound", "time-sharing bound",
+        "probe: ..." or None).
+    solves : number of probes (full runs); wall_time_s : total wall time (s).
+    stop_reason : "rel_tol", "time budget", "no upper end" or "no certified design".
+    """
+
+    scheme: str
+    rmin_bps_hz: list[float]
+    certified_scale: float | None
+    unreachable_scale: float
+    certified_rmin_bps_hz: list[float] | None
+    unreachable_rmin_bps_hz: list[float] | None
+    failed_scale: float
+    proof: str | None
+    solves: int
+    wall_time_s: float
+    stop_reason: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (inf becomes None), with ``message``."""
+        out = dataclasses.asdict(self)
+        for key in ("unreachable_scale", "failed_scale"):
+            if not math.isfinite(out[key]):
+                out[key] = None
+        out["message"] = self.message()
+        return out
+
+    def message(self) -> str:
+        """One sentence: where R_min lies between both ends of the bracket."""
+        return bracket_message(dataclasses.asdict(self))
+
+
+def _fmt(values: Any) -> str:
+    vals = [float(v) for v in values]
+    if len(set(vals)) == 1:
+        return f"{vals[0]:.4g}"
+    return "[" + ", ".join(f"{v:.4g}" for v in vals) + "]"
+
+
+def bracket_message(d: dict[str, Any]) -> str:
+    """The sentence of a bracket's dict (``FeasibilityBracket.to_dict``, also as read
+    back from ``result.json``)."""
+    rmin = d["rmin_bps_hz"]
+    lo, hi = d.get("certified_scale"), d.get("unreachable_scale")
+    hi = math.inf if hi is None else float(hi)
+    low = ("no certified design found" if lo is None
+           else f"{_fmt(np.multiply(rmin, lo))} (certified design)")
+    high = ("no proof of unreachability" if not math.isfinite(hi)
+            else f"{_fmt(np.multiply(rmin, hi))} (proved unreachable for every trajectory)")
+    where = "lies between" if lo is not None and lo <= 1.0 <= hi else "bracket:"
+    return (f"R_min = {_fmt(rmin)} bit/s/Hz {where} {low} and {high} "
+            f"({d.get('solves', 0)} solves, {float(d.get('wall_time_s', 0.0)):.0f} s)")
+
+
+def scaled(scenario: Scenario, scale: float) -> Scenario:
+    """The scenario with every rate target multiplied by ``scale``."""
+    return scenario.replace(rmin_bps_hz=tuple(float(scale * r) for r in scenario.rmin))
+
+
+def upper_end(scenario: Scenario, scheme: str) -> tuple[float, str | None]:
+    """(smallest scale proved unreachable for every trajectory, name of the bound)."""
+    from irs_casadi.optimizer import feasibility, motion_bound
+
+    from . import schemes
+
+    sch = schemes.get_scheme(scheme)
+    scen = sch.scenario(scenario)
+    if not np.any(scen.rmin > 0) or feasibility.flight_geometry_proof(scen) is not None:
+        return math.inf, None
+    hi = motion_bound.max_common_scale_upper_bound(scen, allow_noma=sch.allow_noma)
+    name = "cell-graph bound" if math.isfinite(hi) else None
+    ts = _timesharing_end(scen, hi)
+    if ts < hi:
+        return ts, "time-sharing bound"
+    return hi, name
+
+
+def _timesharing_end(scenario: Scenario, hi: float) -> float:
+    """Smallest scale (to ``_TS_STEPS`` bisection steps) at which the per-slot
+    time-sharing bound proves the targets unreachable, if below ``hi``; else inf."""
+    from irs_casadi.optimizer import feasibility
+    from irs_casadi.optimizer.scheduling import timesharing
+
+    bounds = feasibility.gain_upper_bounds(scenario)
+
+    def proves(s: float) -> bool:
+        return bool(timesharing.relax(scaled(scenario, s), bounds, allow_noma=True).infeasible)
+
+    top = hi if math.isfinite(hi) else 1.0
+    if not proves(top):
+        return math.inf
+    lo = 0.0
+    for _ in range(_TS_STEPS):
+        mid = 0.5 * (lo + top)
+        if proves(mid):
+            top = mid
+        else:
+            lo = mid
+    return top
+
+
+def probe(scenario: Scenario, scheme: str, options: Any, realizations: int,
+          seed: int) -> tuple[str, str]:
+    """(outcome, detail) of one full run at ``scenario``'s targets: REACHED (solved and
+    certified), UNREACHABLE (a proof for every trajectory) or NOT_REACHED."""
+    from irs_casadi.certificate import evaluation
+
+    from . import schemes
+
+    try:
+        result = schemes.run_scheme(scenario, scheme, options)
+    except InfeasibleError as exc:
+        return UNREACHABLE, str(exc)
+    except RuntimeError as exc:
+        interrupt.check()
+        return NOT_REACHED, f"solver failure: {exc}"
+    interrupt.check()
+    status = result.solver.get("status")
+    if status == vocabulary.INFEASIBLE and schemes.get_scheme(scheme).optimize_trajectory:
+        return UNREACHABLE, str(result.solver.get("message"))
+    if status != vocabulary.SOLVED:
+        return NOT_REACHED, str(status)
+    cert = evaluation.certify(result, n_real=realizations, seed=seed)
+    return (REACHED, "certified") if cert.ok else (NOT_REACHED, "certificate failed")
+
+
+def _check(scenario: Any, scheme: str, time_budget_s: float, rel_tol: float,
+           start_scale: float | None, failed_scale: float | None) -> Scenario:
+    from . import api, schemes
+
+    scen = api._as_scenario(scenario)
+    schemes.get_scheme(scheme)
+    validation.positive("time_budget_s", time_budget_s)
+    validation.positive("rel_tol", rel_tol)
+    if not rel_tol < 1.0:
+        raise ValueError(f"rel_tol: must be < 1, got {rel_tol!r}")
+    for name, value in (("start_scale", start_scale), ("failed_scale", failed_scale)):
+        if value is not None:
+            validation.positive(name, value)
+    if not np.any(scen.rmin > 0):
+        raise ValueError("rmin_bps_hz: no user has a rate target; there is nothing to bracket")
+    return scen
+
+
+def feasibility_bracket(scenario: Scenario | str | None = None,
+                        scheme: str = vocabulary.SCHEME_PS, *, time_budget_s: float = 300.0,
+                        rel_tol: float = 0.01, start_scale: float | None = None,
+                        failed_scale: float | None = None,
+                        realizations: int = DEFAULTS["realizations"], seed: int = DEFAULTS["seed"],
+                        **options: Any) -> FeasibilityBracket:
+    """Bracket the largest common scale of the rate targets a certified design reaches.
+
+    Parameters
+    ----------
+    scenario : a ``Scenario``, a preset name or None (Table II).
+    scheme : the scheme probed ("ps", "oma", ...).
+    time_budget_s : wall-time budget (s) of the whole bracket (> 0); each probe's outer
+        loop gets what remains.
+    rel_tol : stop when (smallest scale not reached - certified scale) <= rel_tol times
+        the former (0 < rel_tol < 1).
+    start_scale : a scale where the caller already found a design: probed first.
+    failed_scale : a scale where the caller's run found no design (not probed again).
+    realizations, seed : the certificate of each probe.
+    options : the run options of every probe (``options.run_options``).
+
+    Raises
+    ------
+    ValueError naming the argument, before any solve.
+    """
+    t0 = time.perf_counter()
+    scen = _check(scenario, scheme, time_budget_s, rel_tol, start_scale, failed_scale)
+    check_option("realizations", realizations)
+    check_option("seed", seed)
+    if "time_budget_s" in options:
+        raise ValueError("time_budget_s: the bracket's budget; not a probe option here")
+    run_options(**options)   # checks every option before any work
+    hi, proof = upper_end(scen, scheme)
+    state = {"lo": None, "hi": hi, "fail": math.inf if failed_scale is None
+             else float(failed_scale), "proof": proof, "solves": 0}
+
+    def run(s: float) -> bool:
+        left = time_budget_s - (time.perf_counter() - t0)
+        opts = run_options(**options, time_budget_s=max(left, 1.0))
+        outcome, detail = probe(scaled(scen, s), scheme, opts, realizations, seed)
+        state["solves"] += 1
+        if outcome == REACHED:
+            state["lo"] = s if state["lo"] is None else max(state["lo"], s)
+        elif outcome == UNREACHABLE and s < state["hi"]:
+            state["hi"], state["proof"] = s, f"probe: {detail}"
+        else:
+            state["fail"] = min(state["fail"], s)
+        return outcome == REACHED
+
+    reason = _bisect(run, state, rel_tol, start_scale,
+                     lambda: time.perf_counter() - t0 >= time_budget_s)
+    lo, hi = state["lo"], state["hi"]
+    return FeasibilityBracket(
+        scheme=scheme, rmin_bps_hz=[float(r) for r in scen.rmin], certified_scale=lo,
+        unreachable_scale=hi,
+        certified_rmin_bps_hz=None if lo is None else [float(lo * r) for r in scen.rmin],
+        unreachable_rmin_bps_hz=None if not math.isfinite(hi)
+        else [float(hi * r) for r in scen.rmin],
+        failed_scale=state["fail"], proof=state["proof"], solves=state["solves"],
+        wall_time_s=time.perf_counter() - t0, stop_reason=reason)
+
+
+def _bisect(run: Any, state: dict[str, Any], rel_tol: float, start: float | None,
+            out_of_time: Any) -> str:
+    """Probe scales (``run(s) -> reached``) until the gap between the certified end
+    ``state["lo"]`` and the smallest scale not reached is within ``rel_tol``."""
+    if not math.isfinite(state["hi"]) and start is None and not math.isfinite(state["fail"]):
+        start = _FIRST_SCALE
+    top = min(state["hi"], state["fail"])
+    if start is not None and start < top and not out_of_time():
+        run(float(start))
+    doublings = 0
+    while not out_of_time():
+        top = min(state["hi"], state["fail"])
+        lo = state["lo"]
+        if not math.isfinite(top):   # reached everything so far, no upper end
+            if doublings >= _MAX_DOUBLINGS:
+                return "no upper end"
+            doublings += 1
+            run(2.0 * (lo or _FIRST_SCALE))
+            continue
+        if lo is not None and top - lo <= rel_tol * top:
+            return "rel_tol"
+        if lo is None and top <= _MIN_SCALE:
+            return "no certified design"
+        base = 0.0 if lo is None else lo
+        run(0.5 * (base + top))
+    return "time budget"
