@@ -140,13 +140,13 @@ def upper_end(scenario: Scenario, scheme: str) -> tuple[float, str | None]:
 def _timesharing_end(scenario: Scenario, hi: float) -> float:
     """Smallest scale (to ``_TS_STEPS`` bisection steps) at which the per-slot
     time-sharing bound proves the targets unreachable, if below ``hi``; else inf."""
-    from irs_casadi.optimizer import feasibility
-    from irs_casadi.optimizer.scheduling import timesharing
+    from irs_casadi.optimizer import feasibility, scheduling
 
     bounds = feasibility.gain_upper_bounds(scenario)
 
     def proves(s: float) -> bool:
-        return bool(timesharing.relax(scaled(scenario, s), bounds, allow_noma=True).infeasible)
+        relaxed = scheduling.timesharing.relax(scaled(scenario, s), bounds, allow_noma=True)
+        return bool(relaxed.infeasible)
 
     top = hi if math.isfinite(hi) else 1.0
     if not proves(top):
