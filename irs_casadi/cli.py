@@ -1,4 +1,4 @@
-"""The ``irs-casadi`` console script: ``irs-casadi {solve,verify,train,sweep} [options]``.
+"""The ``irs-casadi`` console script: ``irs-casadi {solve,verify,train,sweep,frontier} [options]``.
 
 Each subcommand is the ``main(argv)`` of the module of the same name, with the same
 options, output and exit status as its ``python -m irs_casadi.<name>`` form (which
@@ -8,6 +8,7 @@ stays the documented way to run them from a checkout):
 - ``irs-casadi verify`` = ``python -m irs_casadi.verify`` (certify a saved result)
 - ``irs-casadi train``  = ``python -m irs_casadi.train``  (needs the ``train`` extra)
 - ``irs-casadi sweep``  = ``python -m irs_casadi.sweep``  (cached sweeps from a TOML spec)
+- ``irs-casadi frontier`` = ``python -m irs_casadi.frontier`` (the feasibility bracket)
 
 ``irs-casadi SUBCOMMAND --help`` shows the options of a subcommand. A subcommand's
 module is imported only when it runs, so ``irs-casadi --help`` is instant.
@@ -30,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "verify": ("irs_casadi.verify", "certify a saved result.json"),
     "train": ("irs_casadi.train", "train or check a gain surrogate (needs the train extra)"),
     "sweep": ("irs_casadi.sweep", "run a cached sweep from a TOML spec"),
+    "frontier": ("irs_casadi.frontier", "feasibility bracket of the rate targets"),
 }
 
 

@@ -109,8 +109,11 @@ def bracket_message(d: dict[str, Any]) -> str:
            else f"{_fmt(np.multiply(rmin, lo))} (certified design)")
     high = ("no proof of unreachability" if not math.isfinite(hi)
             else f"{_fmt(np.multiply(rmin, hi))} (proved unreachable for every trajectory)")
-    where = "lies between" if lo is not None and lo <= 1.0 <= hi else "bracket:"
-    return (f"R_min = {_fmt(rmin)} bit/s/Hz {where} {low} and {high} "
+    if lo is not None and lo <= 1.0 <= hi:
+        text = f"lies between {low} and {high}"
+    else:
+        text = f"is outside the bracket: largest reached {low}, smallest {high}"
+    return (f"R_min = {_fmt(rmin)} bit/s/Hz {text} "
             f"({d.get('solves', 0)} solves, {float(d.get('wall_time_s', 0.0)):.0f} s)")
 
 
