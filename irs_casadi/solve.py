@@ -3,8 +3,9 @@
 Exit status: 0 solved and certified; 3 infeasible (a proof, e.g. the start-to-end
 distance against vmax and T, checked before any solve); 4 solver failure or certificate
 failed; 5 no feasible design found (the best rate margin reached is named; not a proof
-of infeasibility); 2 bad input (every option and the output folder are checked before
-any heavy work); 130 interrupted by Ctrl-C or SIGTERM (nothing written).
+of infeasibility; the feasibility bracket of R_min is printed and saved with the
+uncertified result, ``--bracket-budget``); 2 bad input (every option and the output
+folder are checked before any heavy work); 130 interrupted by Ctrl-C or SIGTERM (nothing written).
 
 The output folder receives ``result.npz`` (if any), ``trajectory.png`` and, last,
 ``result.json``: its presence marks a complete result.
@@ -21,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from irs_casadi.common import ExitStatus, InfeasibleError, vocabulary
+from irs_casadi.common import ExitStatus, InfeasibleError, validation, vocabulary
 from irs_casadi.workflows import options
 
 DEFAULTS = options.DEFAULTS
@@ -80,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "reverse, paper@150, paper@300) in parallel, keep the best")
     p.add_argument("--dask", default=None, metavar="ADDRESS|local",
                    help="run the starts on Dask (a scheduler address or local)")
+    p.add_argument("--bracket-budget", type=float, default=180.0, metavar="S",
+                   help="on exit 5, compute the feasibility bracket of R_min within S "
+                        "seconds (default 180; 0: off), saved in result.json")
     p.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
                    help="scenario overrides, e.g. N=200 rmin_bps_hz=2 users_m=[[300,150,0]]")
     p.epilog = ("exit status: 0 solved and certified; 2 bad input (checked before solving); "
@@ -200,6 +204,8 @@ def _run(args: argparse.Namespace) -> int:
         scheme = schemes.get_scheme(args.scheme)
         resources.check_size(scheme.scenario(scenario))
         check_out_dir(out)
+        if args.bracket_budget != 0:
+            validation.positive("--bracket-budget", args.bracket_budget)
     except ValueError as exc:
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         return ExitStatus.BAD_INPUT
@@ -228,6 +234,8 @@ def _run(args: argparse.Namespace) -> int:
     except RuntimeError as exc:  # e.g. the initial-trajectory projection failed
         print(f"solver failure: {exc}", file=sys.stderr)
         return ExitStatus.FAILURE
+    if args.bracket_budget and result.solver.get("status") == vocabulary.NO_FEASIBLE_DESIGN:
+        _bracket_and_write(args, scenario, result, out)
     status = _unsolved_status(result)
     if status is not None:
         return status
@@ -242,11 +250,29 @@ def _unsolved_status(result: Any) -> ExitStatus | None:
         return ExitStatus.INFEASIBLE
     if status == vocabulary.NO_FEASIBLE_DESIGN:
         print(f"no feasible design found: {result.solver.get('message')}", file=sys.stderr)
+        if result.solver.get("feasibility_bracket"):
+            print(result.solver["feasibility_bracket"]["message"], file=sys.stderr)
         return ExitStatus.NO_DESIGN
     if status != vocabulary.SOLVED:
         print(f"solver failure: {result.solver.get('message')}", file=sys.stderr)
         return ExitStatus.FAILURE
     return None
+
+
+def _bracket_and_write(args: argparse.Namespace, scenario: Any, result: Any,
+                       out: Path) -> None:
+    """Exit 5: the feasibility bracket (``--bracket-budget``), saved with the result."""
+    from irs_casadi.workflows import frontier
+
+    if not args.quiet:
+        print(f"no design: computing the feasibility bracket (<= {args.bracket_budget:g} s)",
+              flush=True)
+    frontier.attach_bracket(result, scenario, args.scheme, args.bracket_budget,
+                            formulation=args.formulation, gain=args.gain,
+                            sp2_power=args.sp2_power, max_iter=args.max_iter,
+                            models_dir=args.models,
+                            allow_model_mismatch=args.allow_model_mismatch)
+    _write_outputs(result, out, plot=False)
 
 
 def _certify_and_write(args: argparse.Namespace, result: Any, out: Path,

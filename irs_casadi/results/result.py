@@ -333,6 +333,8 @@ class Result:
         out["solver"] = self.solver
         out["settings"] = self.settings
         out["certificate"] = self.certificate
+        if self.solver.get("feasibility_bracket"):   # a copy at the top (benchmarks read it)
+            out["feasibility_bracket"] = self.solver["feasibility_bracket"]
         return out
 
     def save(self, path: str | os.PathLike[str], *, arrays_to_npz: bool = False) -> Path:
@@ -403,7 +405,7 @@ class Result:
             if key not in doc:
                 raise ValueError(f"{key}: missing key")
         known = {"schema", *required, "phases_rad", "history", "solver", "settings",
-                 "certificate"}
+                 "certificate", "feasibility_bracket"}
         unknown = sorted(set(doc) - known)
         if unknown:
             raise ValueError(f"{unknown[0]}: unknown key")

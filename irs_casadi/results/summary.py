@@ -78,6 +78,9 @@ def _rows(result: Result) -> list[tuple[str, str]]:
         rows.append(("solver message", str(solver["message"])))
     for w in solver.get("warnings") or []:
         rows.append(("warning", str(w)))
+    bracket = solver.get("feasibility_bracket")
+    if isinstance(bracket, dict) and bracket.get("message"):
+        rows.append(("feasibility bracket", str(bracket["message"])))
     cert = result.certificate
     verdict = certificate_verdict(result)
     if cert:

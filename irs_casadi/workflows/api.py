@@ -26,6 +26,7 @@ from irs_casadi.common import (
     NoFeasibleDesignError,
     OptimizationError,
     SolverFailureError,
+    validation,
     vocabulary,
 )
 from irs_casadi.results import Result
@@ -61,7 +62,7 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = vocabulary.SC
              dask: str | None = None, realizations: int = DEFAULTS["realizations"],
              seed: int = DEFAULTS["seed"],
              progress: Callable[[dict[str, Any]], None] | None = None,
-             strict: bool = True) -> Result:
+             strict: bool = True, bracket_budget_s: float = 180.0) -> Result:
     """Solve a scheme on a scenario and certify it: one call from Scenario to Result.
 
     Parameters
@@ -76,6 +77,9 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = vocabulary.SC
     realizations : Monte-Carlo realizations per served (slot, user) of the certificate.
     seed : seed of the certificate's Monte-Carlo.
     progress : called with each outer-iteration history entry (dict), e.g. ``print``.
+    bracket_budget_s : after a run that finds no design, compute its feasibility
+        bracket (``frontier.feasibility_bracket``) within this many seconds, stored in
+        ``result.solver["feasibility_bracket"]`` and named in the error; 0 turns it off.
     strict : raise ``OptimizationError`` unless the run is solved and certified
         (default); False returns the Result whatever its status (``result.solver``
         says it; the certificate is attached whenever the run was solved).
@@ -103,11 +107,18 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = vocabulary.SC
     schemes.get_scheme(scheme)
     check_option("realizations", realizations)
     check_option("seed", seed)
+    if bracket_budget_s != 0:
+        validation.positive("bracket_budget_s", bracket_budget_s)
     options = run_options(formulation=formulation, gain=gain, sp2_power=sp2_power,
                           max_iter=max_iter, rel_tol=rel_tol, time_budget_s=time_budget_s,
                           models_dir=models_dir, allow_model_mismatch=allow_model_mismatch,
                           save_phases=save_phases, init=init, starts=starts, dask=dask)
     result = _solve_and_certify(scenario, scheme, options, progress, realizations, seed)
+    from .frontier import attach_bracket
+
+    attach_bracket(result, scenario, scheme, bracket_budget_s, formulation=formulation,
+                   gain=gain, sp2_power=sp2_power, max_iter=max_iter, models_dir=models_dir,
+                   allow_model_mismatch=allow_model_mismatch)
     if strict:
         _raise_unless_certified(result)
     return result
@@ -147,6 +158,9 @@ def _raise_unless_certified(result: Result) -> None:
     if status == vocabulary.INFEASIBLE:
         raise InfeasibleError(f"infeasible: {message}", result)
     if status == vocabulary.NO_FEASIBLE_DESIGN:
+        bracket = result.solver.get("feasibility_bracket")
+        if bracket:
+            message += f"; {bracket['message']}"
         raise NoFeasibleDesignError(f"no feasible design found: {message}", result)
     if status != vocabulary.SOLVED:
         raise SolverFailureError(f"solver failure ({status}): {message}", result)

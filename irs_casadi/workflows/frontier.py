@@ -191,9 +191,15 @@ def probe(scenario: Scenario, scheme: str, options: Any, realizations: int,
 
 def _check(scenario: Any, scheme: str, time_budget_s: float, rel_tol: float,
            start_scale: float | None, failed_scale: float | None) -> Scenario:
-    from . import api, schemes
+    from irs_casadi.system import preset
 
-    scen = api._as_scenario(scenario)
+    from . import schemes
+
+    scen = Scenario() if scenario is None else preset(scenario) \
+        if isinstance(scenario, str) else scenario
+    if not isinstance(scen, Scenario):
+        raise ValueError(f"scenario: expected a Scenario, a preset name or None, got "
+                         f"{type(scenario).__name__}")
     schemes.get_scheme(scheme)
     validation.positive("time_budget_s", time_budget_s)
     validation.positive("rel_tol", rel_tol)
@@ -295,3 +301,24 @@ def _bisect(run: Any, state: dict[str, Any], rel_tol: float, start: float | None
         base = 0.0 if lo is None else lo
         run(0.5 * (base + top))
     return "time budget"
+
+
+#: default budget (s) of the bracket computed after a run that found no design
+EXIT5_BUDGET_S = 180.0
+#: the run options a probe of the exit-5 bracket inherits from the failed run
+INHERITED = ("formulation", "gain", "sp2_power", "max_iter", "models_dir",
+             "allow_model_mismatch")
+
+
+def attach_bracket(result: Any, scenario: Scenario, scheme: str, budget_s: float | None,
+                   **options: Any) -> FeasibilityBracket | None:
+    """After a run that ended "no_feasible_design": compute the bracket within
+    ``budget_s`` seconds (None or 0: off), the failed run's scale 1 not probed again,
+    and store it in ``result.solver["feasibility_bracket"]``."""
+    if not budget_s or result.solver.get("status") != vocabulary.NO_FEASIBLE_DESIGN:
+        return None
+    kept = {k: v for k, v in options.items() if k in INHERITED}
+    bracket = feasibility_bracket(scenario, scheme, time_budget_s=float(budget_s),
+                                  failed_scale=1.0, **kept)
+    result.solver["feasibility_bracket"] = bracket.to_dict()
+    return bracket
