@@ -1,0 +1,141 @@
+"""The feasibility bracket (issue 20 item 3): bisection logic, validation, CLI, a real case."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import irs_casadi as ic
+from irs_casadi import frontier as cli
+from irs_casadi.workflows import frontier
+
+SMALL = dict(N=20, bandwidth_hz=3e4, users_m=((300.0, 150.0, 0.0), (50.0, 400.0, 0.0)))
+
+
+def _fake(monkeypatch, threshold, hi=1.2, proof_from=math.inf):
+    """Probes reached iff scale <= threshold, proved unreachable from ``proof_from``."""
+    probed = []
+
+    def probe(scenario, scheme, options, realizations, seed):
+        s = float(scenario.rmin[0] / 3.0)
+        probed.append(s)
+        if s >= proof_from:
+            return frontier.UNREACHABLE, "proof"
+        return (frontier.REACHED, "") if s <= threshold else (frontier.NOT_REACHED, "")
+
+    monkeypatch.setattr(frontier, "upper_end",
+                        lambda scen, scheme: (hi, "cell-graph bound" if hi < math.inf else None))
+    monkeypatch.setattr(frontier, "probe", probe)
+    return probed
+
+
+def _expected(threshold, lo, top, rel_tol):
+    """The bisection by hand: (probes, certified end)."""
+    probes, best = [], None
+    while best is None or top - best > rel_tol * top:
+        mid = 0.5 * ((best or lo) + top)
+        probes.append(mid)
+        if mid <= threshold:
+            best = mid
+        else:
+            top = mid
+    return probes, best
+
+
+def test_bisection_between_zero_and_the_upper_end(monkeypatch):
+    probed = _fake(monkeypatch, 0.8)
+    b = ic.feasibility_bracket(ic.Scenario(**SMALL), rel_tol=0.01)
+    probes, best = _expected(0.8, 0.0, 1.2, 0.01)
+    assert probed == pytest.approx(probes)
+    assert b.certified_scale == pytest.approx(best) and best <= 0.8
+    assert b.unreachable_scale == 1.2 and b.proof == "cell-graph bound"
+    assert b.solves == len(probes) and b.stop_reason == "rel_tol"
+    assert b.certified_rmin_bps_hz == pytest.approx([3 * best] * 2)
+    assert "lies between" in b.message() and "(certified design)" in b.message()
+    assert b.to_dict()["certified_scale"] == b.certified_scale
+
+
+def test_start_scale_is_probed_first_and_failed_scale_bounds_the_search(monkeypatch):
+    probed = _fake(monkeypatch, 0.8)
+    b = ic.feasibility_bracket(ic.Scenario(**SMALL), rel_tol=0.01, start_scale=0.7,
+                               failed_scale=1.0)
+    assert probed[:2] == pytest.approx([0.7, 0.85])
+    assert 0.8 - 0.01 <= b.certified_scale <= 0.8 and b.unreachable_scale == 1.2
+    assert b.failed_scale <= 1.0
+
+
+def test_without_an_upper_end_the_scale_doubles(monkeypatch):
+    probed = _fake(monkeypatch, 5.0, hi=math.inf)
+    b = ic.feasibility_bracket(ic.Scenario(**SMALL), rel_tol=0.05)
+    assert probed[:4] == [1.0, 2.0, 4.0, 8.0]
+    assert 5.0 * 0.95 <= b.certified_scale <= 5.0
+    assert b.unreachable_scale == math.inf and b.to_dict()["unreachable_scale"] is None
+    assert "no proof of unreachability" in b.message()
+
+
+def test_a_probe_with_a_proof_lowers_the_upper_end(monkeypatch):
+    _fake(monkeypatch, 0.5, hi=math.inf, proof_from=0.7)
+    b = ic.feasibility_bracket(ic.Scenario(**SMALL), rel_tol=0.05, start_scale=0.4)
+    assert b.unreachable_scale < 1.0 and b.proof.startswith("probe:")
+    assert b.certified_scale <= 0.5 <= b.unreachable_scale
+
+
+def test_time_budget_stops_the_bisection(monkeypatch):
+    _fake(monkeypatch, 0.8)
+    b = ic.feasibility_bracket(ic.Scenario(**SMALL), time_budget_s=1e-9)
+    assert b.solves == 0 and b.certified_scale is None and b.stop_reason == "time budget"
+    assert "no certified design found" in b.message()
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"time_budget_s": 0}, "time_budget_s"), ({"rel_tol": 1.5}, "rel_tol"),
+    ({"start_scale": -1.0}, "start_scale"), ({"scheme": "nope"}, "scheme"),
+    ({"max_iter": 0}, "max_iter"), ({"realizations": 0}, "realizations"),
+    ({"time_budget_s": float("inf")}, "time_budget_s")])
+def test_bad_arguments_name_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=f"^{field}:"):
+        ic.feasibility_bracket(ic.Scenario(**SMALL), **kwargs)
+
+
+def test_no_target_is_bad_input():
+    with pytest.raises(ValueError, match=r"^rmin_bps_hz:"):
+        ic.feasibility_bracket(ic.Scenario(**SMALL, rmin_bps_hz=0.0))
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["--time-budget", "-1"], "--time-budget"), (["--bracket-tol", "2"], "--bracket-tol"),
+    (["--scheme", "xx"], "--scheme"), (["--json", "/nonexistent-dir/x.json"], "--json"),
+    (["--start-scale", "0"], "--start-scale"), (["N=abc"], "N"),
+    (["--preset", "paper", "--config", "x.toml"], "--config")])
+def test_cli_bad_input_exits_2(argv, flag, capsys):
+    assert cli.main([*argv]) == 2
+    assert flag in capsys.readouterr().err
+
+
+def test_cli_prints_and_writes_the_bracket(monkeypatch, tmp_path, capsys):
+    _fake(monkeypatch, 0.8)
+    out = tmp_path / "b.json"
+    assert cli.main(["N=20", "--json", str(out)]) == 0
+    assert "lies between" in capsys.readouterr().out
+    assert '"unreachable_scale": 1.2' in out.read_text()
+
+
+@pytest.mark.slow
+def test_real_bracket_is_consistent():
+    """K = 2, N = 20 at a bandwidth where R_min binds: both ends hold."""
+    from irs_casadi.certificate import evaluation
+    from irs_casadi.optimizer import motion_bound
+    from irs_casadi.workflows import schemes
+
+    scen = ic.Scenario(**SMALL)
+    b = ic.feasibility_bracket(scen, time_budget_s=120, rel_tol=0.05, realizations=200)
+    assert b.certified_scale is not None and b.certified_scale <= b.unreachable_scale < 2.0
+    res = schemes.run_scheme(frontier.scaled(scen, b.certified_scale), "ps")
+    assert res.solver["status"] == "solved"
+    assert evaluation.certify(res, n_real=200).ok
+    assert b.proof == "cell-graph bound"
+    hi = frontier.scaled(scen, b.unreachable_scale * (1 + 1e-9))
+    assert motion_bound.motion_proof(hi) is not None
+    assert np.all(hi.rmin > scen.rmin)
