@@ -16,6 +16,8 @@ _NAMES = {
     "ExitStatus": "api",
     "optimize": "api",
     "with_prefix": "api",
+    "feasibility_bracket": "frontier",
+    "FeasibilityBracket": "frontier",
     "run_options": "options",
     "round_robin_oma": "schemes",
     "RunSpec": "sweep_spec",
@@ -30,7 +32,7 @@ _NAMES = {
     "run_sweep": "sweeps",
     "code_fingerprint": "fingerprint",
 }
-_MODULES = ("executor", "fingerprint", "multistart", "options", "out_lock", "regression",
-            "resources", "schemes", "sweep_spec", "sweeps")
+_MODULES = ("executor", "fingerprint", "frontier", "multistart", "options", "out_lock",
+            "regression", "resources", "schemes", "sweep_spec", "sweeps")
 
 __getattr__, __dir__, __all__ = lazy_surface(__name__, _NAMES, _MODULES)
