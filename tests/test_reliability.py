@@ -77,7 +77,7 @@ def test_no_design_message_says_it_once(tmp_path, capsys, monkeypatch):
     msg = "no feasible design found: the best binary margin reached is -0.1 bit/s/Hz"
     monkeypatch.setattr(schemes, "run_scheme",
                         lambda *a, **k: _fake_result(vocabulary.NO_FEASIBLE_DESIGN, msg))
-    rc = solve.main([*SMALL, "--quiet", "--out", str(tmp_path / "o")])
+    rc = solve.main([*SMALL, "--quiet", "--bracket-budget", "0", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert rc == 5 and err.count("no feasible design found") == 1, err
     assert api.with_prefix("no feasible design found", "margin -1") == \
@@ -174,7 +174,7 @@ def test_a_folder_in_use_is_refused_and_a_stale_lock_taken_over(tmp_path, capsys
     monkeypatch.setattr(schemes, "run_scheme",
                         lambda *a, **k: _fake_result(vocabulary.NO_FEASIBLE_DESIGN, "m"))
     with out_lock.hold(out):   # a live holder (this process)
-        rc = solve.main([*SMALL, "--quiet", "--out", str(out)])
+        rc = solve.main([*SMALL, "--quiet", "--bracket-budget", "0", "--out", str(out)])
         line = _one_line_error(capsys)
         assert rc == 2 and "--out" in line and "in use" in line and str(os.getpid()) in line
     assert not out.exists()   # created by the lock, left empty: removed
@@ -182,5 +182,6 @@ def test_a_folder_in_use_is_refused_and_a_stale_lock_taken_over(tmp_path, capsys
     dead.wait()
     out.mkdir()
     (out / out_lock.LOCK_NAME).write_text(f"{dead.pid}\n")
-    assert solve.main([*SMALL, "--quiet", "--out", str(out)]) == 5   # taken over
+    # taken over
+    assert solve.main([*SMALL, "--quiet", "--bracket-budget", "0", "--out", str(out)]) == 5
     assert not (out / out_lock.LOCK_NAME).exists()   # released at exit
