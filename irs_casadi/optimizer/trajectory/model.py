@@ -92,6 +92,10 @@ class SP2Model:
         st = self.settings
         extra: dict[str, Any] = {"constr_viol_tol": 1e-8, "acceptable_tol": 1e-4,
                                  "acceptable_iter": 5}
+        # inertia correction (not a tolerance): the Hessian perturbation decays 10x per
+        # iteration (IPOPT's default 3x); the first SP2 solve spends most of its
+        # iterations regularized (docs/performance.md, "SP2 IPOPT iterations")
+        extra.update({"perturb_dec_fact": 0.1})
         if st.linear_solver == "mumps":
             extra["mumps_pivot_order"] = 2       # AMF: fastest ordering measured here
         extra.update(dict(st.ipopt_options))
