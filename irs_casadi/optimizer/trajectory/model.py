@@ -87,6 +87,7 @@ class SP2Model:
         opti.minimize((n - 1) / p_scale * (self.merit + self.gain.penalty))
         self._attach_solver(warm=False)
         self.solved_once = False
+        self.last_sol: tuple[Any, Any] | None = None
 
     def _attach_solver(self, warm: bool) -> None:
         st = self.settings
@@ -128,16 +129,27 @@ class SP2Model:
         if self.omega is not None:
             opti.set_initial(self.omega, np.ones((1, len(terms.i_ev_nsic))))
 
-    def solve(self) -> dict[str, Any]:
+    def solve(self, warm: bool = False) -> dict[str, Any]:
         """One IPOPT solve; the candidate is read from the last iterate even on failure
-        (reported as not ok)."""
-        opti = self.opti
-        if self.settings.warm_start and self.solved_once and not self.warm:
-            self._attach_solver(warm=True)
+        (reported as not ok). ``warm`` (with ``settings.warm_start_steady``): start from
+        the last successful solve's primal and dual values with IPOPT's warm-start
+        options; otherwise cold."""
+        opti, st = self.opti, self.settings
+        if st.warm_start:
+            if self.solved_once and not self.warm:
+                self._attach_solver(warm=True)
+        elif st.warm_start_steady:
+            warm = warm and self.last_sol is not None
+            if warm != self.warm:
+                self._attach_solver(warm=warm)
+            if warm:
+                opti.set_initial(opti.x, self.last_sol[0])
+                opti.set_initial(opti.lam_g, self.last_sol[1])
         res = ipopt.solve_opti(opti)
         sol = res.last
         out: dict[str, Any] = {"ipopt_status": res.status, "ipopt_iterations": res.iterations,
-                               "ipopt_wall_time_s": res.wall_time_s, "ok": res.ok}
+                               "ipopt_wall_time_s": res.wall_time_s, "ok": res.ok,
+                               "warm": bool(self.warm)}
         out["trajectory_m"] = self.flight.trajectory(self.scenario, sol.value(self.flight.x))
         out["model_merit_w"] = float(sol.value(self.merit))
         if self.joint:
@@ -146,7 +158,9 @@ class SP2Model:
                 0.0)
         out["model_shortfall_bps_hz"] = float(np.sum(sol.value(self.s)))
         out.update(self.gain.read_solution(sol))
-        if self.settings.warm_start and res.ok:
+        if st.warm_start and res.ok:
             opti.set_initial(opti.lam_g, sol.value(opti.lam_g))
             self.solved_once = True
+        if st.warm_start_steady:
+            self.last_sol = (sol.value(opti.x), sol.value(opti.lam_g)) if res.ok else None
         return out

@@ -87,6 +87,7 @@ class _Loop:
     a_model: Any = None
     fails: int = 0
     first_kappa: bool = True
+    warm_next: bool = False      # the next solve may start from the last one
     status: str = vocab.SOLVED
     message: str = ""
     bigm_last: dict[str, Any] | None = None       # report of the last big-M solve
@@ -129,7 +130,8 @@ class _Loop:
         model.set_point(self.traj, cur, du_dt, self.kappa if st.curvature else None,
                         self.delta, elastic, w)
         rho_it = model.gain.start_iteration(it, self.traj, self.a_model)
-        out = model.solve()
+        out = model.solve(warm=self.warm_next)
+        self.warm_next = False
         entry: dict[str, Any] = {
             "iteration": it, "trust_radius_m": self.delta, "elastic": elastic,
             "ipopt_status": out["ipopt_status"], "ipopt_iterations": out["ipopt_iterations"],
@@ -215,10 +217,14 @@ class _Loop:
             self.traj, self.cur = trial, ev
             if alpha == 1.0:
                 self.a_model = out.get("a_model")
+                delta_before = self.delta
                 if has_report:
                     self.bigm_returned = dict(self.bigm_last)
                 if ratio > 0.5 and not inside:
                     self.delta = min(st.trust_radius_max_m, self.delta * st.trust_expand)
+                # the next model is centred at this solution in a trust region
+                # that did not grow: a warm start pays there (not after a growth)
+                self.warm_next = self.delta <= delta_before
             else:
                 self.a_model = None
                 self.bigm_returned = None          # the result is not a model solution

@@ -70,6 +70,12 @@ class TrajectorySettings(IpoptSettings):
     warm_start : warm-start IPOPT re-solves (dual values, small mu_init). Off by default:
         each re-solve starts at the centre of a new trust region, and the measured
         warm re-solves took more iterations than cold ones.
+    warm_start_steady : warm-start (primal and dual values of the last solve,
+        ``ipopt.WARM_START_OPTIONS``) only the re-solves that follow a full accepted step
+        whose trust region did not grow (the new model is centred at the last solution
+        in a region no larger); the others start cold. On by default: the default run's
+        SP2 IPOPT iterations 416 -> 275 with the total unchanged to 1e-5 W
+        (docs/performance.md). Ignored when ``warm_start`` is on.
     optimize_power : also optimize the transmit powers of the fixed schedule (C3, C4,
         C5 with concave rate bounds in (t, p)); the objective adds ``comm_weight`` times
         the average communication power (the paper's P_comm term). Off by default (the
@@ -108,6 +114,7 @@ class TrajectorySettings(IpoptSettings):
     comm_weight: float = 1.0
     expand: bool = False
     warm_start: bool = False
+    warm_start_steady: bool = True
     ipopt_max_iter: int = 300
     ipopt_options: Any = field(default=())
 
@@ -160,7 +167,8 @@ class TrajectorySettings(IpoptSettings):
         set_(self, "expand", validation.flag("expand", self.expand))
         if self.expand and self.formulation == vocab.FORMULATION_BIGM:
             raise ValueError("expand: must be false with formulation 'bigm' (CASADI-NOTES)")
-        for name in ("flight_majorize", "curvature", "warm_start", "velocity_variables",
+        for name in ("flight_majorize", "curvature", "warm_start", "warm_start_steady",
+                     "velocity_variables",
                      "optimize_power"):
             set_(self, name, validation.flag(name, getattr(self, name)))
         opts = self.ipopt_options
