@@ -75,10 +75,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--init", default=None, metavar="START",
                    help="start trajectory: paper (the scheme's default), paper@Z (altitude Z "
-                        "m), reverse, straight, or a saved result.json / folder (warm start)")
+                        "m), reverse, straight, a tour in another visiting order (tour2, "
+                        "nearest, nearest-end, 2opt), or a saved result.json / folder "
+                        "(warm start)")
     p.add_argument("--starts", type=int, default=DEFAULTS["starts"],
-                   help="run this many starts (1..6: --init or paper, straight, paper@200, "
-                        "reverse, paper@150, paper@300) in parallel, keep the best")
+                   help="run this many starts (1..10: --init or paper, straight, paper@200, "
+                        "reverse, paper@150, paper@300, tour2, nearest-end, nearest, 2opt) "
+                        "in parallel, keep the best")
     p.add_argument("--dask", default=None, metavar="ADDRESS|local",
                    help="run the starts on Dask (a scheduler address or local)")
     p.add_argument("--bracket-budget", type=float, default=180.0, metavar="S",
@@ -273,7 +276,7 @@ def _solve_locked(args: argparse.Namespace, scenario: Any, options: Any, out: Pa
         print(f"solver failure: {exc}", file=sys.stderr)
         return ExitStatus.FAILURE
     if args.bracket_budget and result.solver.get("status") == vocabulary.NO_FEASIBLE_DESIGN:
-        _bracket_and_write(args, scenario, result, out)
+        result = _bracket_and_write(args, scenario, result, out)
     status = _unsolved_status(result)
     if status is not None:
         return status
@@ -299,19 +302,28 @@ def _unsolved_status(result: Any) -> ExitStatus | None:
 
 
 def _bracket_and_write(args: argparse.Namespace, scenario: Any, result: Any,
-                       out: Path) -> None:
-    """Exit 5: the feasibility bracket (``--bracket-budget``), saved with the result."""
-    from irs_casadi.workflows import frontier
+                       out: Path) -> Any:
+    """Exit 5: the feasibility bracket (``--bracket-budget``), saved with the result, then
+    the continuation in R_min from its certified design; returns the certified design
+    at the full targets the continuation reached (solved: certified and written by the
+    caller), else the failed run's result."""
+    from irs_casadi.workflows import continuation
 
     if not args.quiet:
         print(f"no design: computing the feasibility bracket (<= {args.bracket_budget:g} s)",
               flush=True)
-    frontier.attach_bracket(result, scenario, args.scheme, args.bracket_budget,
-                            formulation=args.formulation, gain=args.gain,
-                            sp2_power=args.sp2_power, max_iter=args.max_iter,
-                            models_dir=args.models,
-                            allow_model_mismatch=args.allow_model_mismatch)
+    final = continuation.bracket_and_continue(
+        result, scenario, args.scheme, args.bracket_budget, realizations=args.realizations,
+        seed=args.seed, formulation=args.formulation, gain=args.gain,
+        sp2_power=args.sp2_power, max_iter=args.max_iter, models_dir=args.models,
+        allow_model_mismatch=args.allow_model_mismatch)
+    if final is not result:
+        cont = final.solver["continuation"]
+        print(f"continuation in R_min from scale {cont['from_scale']:.4g} reached the full "
+              f"targets ({len(cont['steps'])} steps, {cont['wall_time_s']:.0f} s)", flush=True)
+        return final
     _write_outputs(result, out, plot=False)
+    return result
 
 
 def _certify_and_write(args: argparse.Namespace, result: Any, out: Path,

@@ -153,7 +153,7 @@ def test_start_options_reach_the_pipeline(monkeypatch: pytest.MonkeyPatch) -> No
         ic.optimize(ic.Scenario(**SMALL))
     assert (seen[1].init, seen[1].starts, seen[1].executor) == (None, 1, "process")
     with pytest.raises(ValueError, match=r"^starts"):
-        ic.optimize(ic.Scenario(**SMALL), starts=7)
+        ic.optimize(ic.Scenario(**SMALL), starts=11)
     assert len(seen) == 2
 
 

@@ -22,12 +22,13 @@ def _fake(monkeypatch, threshold, hi=1.2, proof_from=math.inf):
         s = float(scenario.rmin[0] / 3.0)
         probed.append(s)
         if s >= proof_from:
-            return frontier.UNREACHABLE, "proof"
-        return (frontier.REACHED, "") if s <= threshold else (frontier.NOT_REACHED, "")
+            return frontier.UNREACHABLE, "proof", None
+        return (frontier.REACHED, "", ("design", s)) if s <= threshold \
+            else (frontier.NOT_REACHED, "", None)
 
     monkeypatch.setattr(frontier, "upper_end",
                         lambda scen, scheme: (hi, "cell-graph bound" if hi < math.inf else None))
-    monkeypatch.setattr(frontier, "probe", probe)
+    monkeypatch.setattr(frontier, "probe_result", probe)
     return probed
 
 

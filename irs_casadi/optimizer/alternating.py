@@ -259,9 +259,10 @@ def _initial_design(scenario: Scenario, sp2_provider: GainProvider,
                                   progress)
     if sp1.status not in (vocab.SOLVED, vocab.SOLVER_FAILURE) and settings.optimize_trajectory \
             and settings.phase1 is not None:
-        rest = restoration.restore(scenario, sp2_provider, sp1_provider, traj,
-                                   settings.scheduling.allow_noma, settings.trajectory,
-                                   settings.phase1, _phase1_progress(history, progress))
+        rest = restoration.restore_or_exact(scenario, sp2_provider, sp1_provider, traj,
+                                            settings.scheduling.allow_noma,
+                                            settings.trajectory, settings.phase1,
+                                            _phase1_progress(history, progress))
         if not rest.ok:
             proof = feasibility.rate_bound_proof(scenario)
             if proof is not None:

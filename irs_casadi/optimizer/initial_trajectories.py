@@ -3,6 +3,8 @@
 - :func:`initial_trajectory`: the paper's start, a constant-speed polyline through every
   user (visiting order of the shortest tour, :func:`visiting_order`) at 100 m, blended
   towards the straight line when T is too short, then projected;
+- :func:`tour_order`: other visiting orders (second shortest, nearest neighbour from
+  either end, 2-opt), starts of ``initial_trajectory(order=...)``;
 - :func:`straight_trajectory`: the straight line t0 -> tF (baseline ST);
 - :func:`project_flight_constraints`: the closest trajectory (least squares) meeting
   C9-C14 (``flight_constraints.add_flight_constraints``, one IPOPT solve).
@@ -47,6 +49,64 @@ def visiting_order(scenario: Scenario) -> list[int]:
         left.remove(k)
         here = xy[k]
     return order
+
+
+def _path_length(scenario: Scenario, order: Sequence[int]) -> float:
+    """Horizontal length of the path t0 -> users in ``order`` -> tF (m)."""
+    pts = np.vstack([np.asarray(scenario.t0_m)[:2], scenario.users[list(order), :2],
+                     np.asarray(scenario.tF_m)[:2]])
+    return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+
+
+def _nearest_neighbour(scenario: Scenario, start_xy: np.ndarray) -> list[int]:
+    xy = scenario.users[:, :2]
+    order: list[int] = []
+    here, left = np.asarray(start_xy, dtype=float)[:2], set(range(scenario.K))
+    while left:
+        k = min(left, key=lambda j: (float(np.linalg.norm(xy[j] - here)), j))
+        order.append(k)
+        left.remove(k)
+        here = xy[k]
+    return order
+
+
+def two_opt(scenario: Scenario, order: Sequence[int]) -> list[int]:
+    """``order`` improved by 2-opt moves (segment reversals) on the open path t0 -> tF
+    until none shortens it."""
+    best, improved = list(order), True
+    while improved:
+        improved = False
+        for i, j in itertools.combinations(range(len(best)), 2):
+            cand = best[:i] + best[i:j + 1][::-1] + best[j + 1:]
+            if _path_length(scenario, cand) < _path_length(scenario, best) - 1e-9:
+                best, improved = cand, True
+    return best
+
+
+#: visiting orders besides the shortest tour (:func:`tour_order`)
+TOURS = ("tour2", "nearest", "nearest-end", "2opt")
+
+
+def tour_order(scenario: Scenario, name: str) -> list[int]:
+    """A visiting order of the users named ``name`` (``TOURS``): "tour2" the second
+    shortest path t0 -> users -> tF (exhaustive for K <= 7; beyond, the reverse of the
+    shortest found); "nearest" nearest neighbour from t0; "nearest-end" nearest
+    neighbour from tF, flown backwards; "2opt" the nearest-neighbour order from t0
+    improved by 2-opt."""
+    if name == "nearest":
+        return _nearest_neighbour(scenario, scenario.t0_m)
+    if name == "nearest-end":
+        return _nearest_neighbour(scenario, scenario.tF_m)[::-1]
+    if name == "2opt":
+        return two_opt(scenario, _nearest_neighbour(scenario, scenario.t0_m))
+    if name != "tour2":
+        raise ValueError(f"tour: expected one of {TOURS}, got {name!r}")
+    first = visiting_order(scenario)
+    if scenario.K <= 7 and scenario.K > 1:
+        ranked = sorted(itertools.permutations(range(scenario.K)),
+                        key=lambda o: _path_length(scenario, o))
+        return list(next(o for o in ranked if list(o) != first))
+    return first[::-1]
 
 
 def polyline_trajectory(scenario: Scenario, waypoints_m: np.ndarray) -> np.ndarray:
@@ -94,16 +154,18 @@ def project_flight_constraints(scenario: Scenario, trajectory_m: np.ndarray,
 
 
 def initial_trajectory(scenario: Scenario, altitude_m: float = 100.0,
-                       fixed_altitude_m: float | None = None) -> np.ndarray:
+                       fixed_altitude_m: float | None = None,
+                       order: Sequence[int] | None = None) -> np.ndarray:
     """The paper's initial trajectory: piecewise linear at ``altitude_m`` through all users
     between the start and the final point, constant speed, then projected onto the
     flight constraints (so the first SP2 starts from a flyable trajectory).
 
     If the tour is too long to fly within T at 90 % of V_max, it is blended towards the
-    straight start-to-end line until it is not (docs/deviations.md).
+    straight start-to-end line until it is not (docs/deviations.md). ``order``: another
+    visiting order of the users (default :func:`visiting_order`; :func:`tour_order`).
     """
     alt = min(max(altitude_m, scenario.tmin[2]), scenario.tmax[2])
-    order = visiting_order(scenario)
+    order = visiting_order(scenario) if order is None else list(order)
     pts = [np.asarray(scenario.t0_m)]
     for k in order:
         pts.append(np.array([scenario.users[k, 0], scenario.users[k, 1], alt]))

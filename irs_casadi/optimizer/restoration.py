@@ -200,3 +200,38 @@ def restore(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: GainPr
            f"iterations")
     return Restoration(ok, traj, rd, margin, relaxed, history, msg,
                        time.perf_counter() - t_start)
+
+
+def restore_or_exact(scenario: Scenario, sp2_provider: GainProvider,
+                     sp1_provider: GainProvider, init_trajectory_m: np.ndarray,
+                     allow_noma: bool = True,
+                     trajectory_settings: TrajectorySettings | None = None,
+                     settings: RestorationSettings | None = None,
+                     progress: Callable[[dict[str, Any]], None] | None = None) -> Restoration:
+    """:func:`restore`; when it finds no design and subproblem 2 was not driven by the
+    exact gains (a surrogate, perfect CSI), phase 1 once more from its best trajectory
+    with subproblem 2 on the exact gains ``sp1_provider`` (affine formulation: the exact
+    gains have no network for big-M). Returns the better of both (a design first, then
+    the larger binary margin), the history of both."""
+    from .gains import ExactGains
+
+    first = restore(scenario, sp2_provider, sp1_provider, init_trajectory_m, allow_noma,
+                    trajectory_settings, settings, progress)
+    if first.ok or isinstance(sp2_provider, ExactGains):
+        return first
+    exact_settings = dataclasses.replace(trajectory_settings or TrajectorySettings(),
+                                         formulation=vocab.FORMULATION_AFFINE)
+
+    def tagged(entry: dict[str, Any]) -> None:
+        entry["sp2_gain"] = "exact"
+        if progress:
+            progress(entry)
+
+    second = restore(scenario, sp1_provider, sp1_provider, first.trajectory_m, allow_noma,
+                     exact_settings, settings, tagged)
+    best = second if (second.ok or second.margin_bps_hz > first.margin_bps_hz) else first
+    n = len(first.history) + len(second.history)
+    message = best.message.replace(f"after {len(best.history)} ", f"after {n} ") + \
+        " (the last on exact gains)" * (best is second)
+    return dataclasses.replace(best, history=first.history + second.history, message=message,
+                               wall_time_s=first.wall_time_s + second.wall_time_s)

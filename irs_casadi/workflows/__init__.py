@@ -32,7 +32,7 @@ _NAMES = {
     "run_sweep": "sweeps",
     "code_fingerprint": "fingerprint",
 }
-_MODULES = ("executor", "fingerprint", "frontier", "multistart", "options", "out_lock",
-            "regression", "resources", "schemes", "sweep_spec", "sweeps")
+_MODULES = ("continuation", "executor", "fingerprint", "frontier", "multistart", "options",
+            "out_lock", "regression", "resources", "schemes", "sweep_spec", "sweeps")
 
 __getattr__, __dir__, __all__ = lazy_surface(__name__, _NAMES, _MODULES)

@@ -82,6 +82,7 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = vocabulary.SC
     bracket_budget_s : after a run that finds no design, compute its feasibility
         bracket (``frontier.feasibility_bracket``) within this many seconds, stored in
         ``result.solver["feasibility_bracket"]`` and named in the error; 0 turns it off.
+        Then a continuation in R_min from its certified design (as long again).
     strict : raise ``OptimizationError`` unless the run is solved and certified
         (default); False returns the Result whatever its status (``result.solver``
         says it; the certificate is attached whenever the run was solved).
@@ -121,11 +122,13 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = vocabulary.SC
                           models_dir=models_dir, allow_model_mismatch=allow_model_mismatch,
                           save_phases=save_phases, init=init, starts=starts, dask=dask)
     result = _solve_and_certify(scenario, scheme, options, progress, realizations, seed)
-    from .frontier import attach_bracket
+    from .continuation import bracket_and_continue
 
-    attach_bracket(result, scenario, scheme, bracket_budget_s, formulation=formulation,
-                   gain=gain, sp2_power=sp2_power, max_iter=max_iter, models_dir=models_dir,
-                   allow_model_mismatch=allow_model_mismatch)
+    result = bracket_and_continue(result, scenario, scheme, bracket_budget_s,
+                                  realizations=realizations, seed=seed,
+                                  formulation=formulation, gain=gain, sp2_power=sp2_power,
+                                  max_iter=max_iter, models_dir=models_dir,
+                                  allow_model_mismatch=allow_model_mismatch)
     if strict:
         _raise_unless_certified(result)
     return result

@@ -168,6 +168,12 @@ def probe(scenario: Scenario, scheme: str, options: Any, realizations: int,
           seed: int) -> tuple[str, str]:
     """(outcome, detail) of one full run at ``scenario``'s targets: REACHED (solved and
     certified), UNREACHABLE (a proof for every trajectory) or NOT_REACHED."""
+    return probe_result(scenario, scheme, options, realizations, seed)[:2]
+
+
+def probe_result(scenario: Scenario, scheme: str, options: Any, realizations: int,
+                 seed: int) -> tuple[str, str, Any]:
+    """:func:`probe` and the run's Result when REACHED (certificate attached), else None."""
     from irs_casadi.certificate import evaluation
 
     from . import schemes
@@ -175,18 +181,20 @@ def probe(scenario: Scenario, scheme: str, options: Any, realizations: int,
     try:
         result = schemes.run_scheme(scenario, scheme, options)
     except InfeasibleError as exc:
-        return UNREACHABLE, str(exc)
+        return UNREACHABLE, str(exc), None
     except RuntimeError as exc:
         interrupt.check()
-        return NOT_REACHED, f"solver failure: {exc}"
+        return NOT_REACHED, f"solver failure: {exc}", None
     interrupt.check()
     status = result.solver.get("status")
     if status == vocabulary.INFEASIBLE and schemes.get_scheme(scheme).optimize_trajectory:
-        return UNREACHABLE, str(result.solver.get("message"))
+        return UNREACHABLE, str(result.solver.get("message")), None
     if status != vocabulary.SOLVED:
-        return NOT_REACHED, str(status)
+        return NOT_REACHED, str(status), None
     cert = evaluation.certify(result, n_real=realizations, seed=seed)
-    return (REACHED, "certified") if cert.ok else (NOT_REACHED, "certificate failed")
+    result.certificate = cert.to_dict()
+    return (REACHED, "certified", result) if cert.ok else \
+        (NOT_REACHED, "certificate failed", None)
 
 
 def _check(scenario: Any, scheme: str, time_budget_s: float, rel_tol: float,
@@ -218,7 +226,7 @@ def feasibility_bracket(scenario: Scenario | str | None = None,
                         rel_tol: float = 0.01, start_scale: float | None = None,
                         failed_scale: float | None = None,
                         realizations: int = DEFAULTS["realizations"], seed: int = DEFAULTS["seed"],
-                        **options: Any) -> FeasibilityBracket:
+                        on_reached: Any = None, **options: Any) -> FeasibilityBracket:
     """Bracket the largest common scale of the rate targets a certified design reaches.
 
     Parameters
@@ -232,6 +240,8 @@ def feasibility_bracket(scenario: Scenario | str | None = None,
     start_scale : a scale where the caller already found a design: probed first.
     failed_scale : a scale where the caller's run found no design (not probed again).
     realizations, seed : the certificate of each probe.
+    on_reached : None, or called as ``on_reached(scale, result)`` with each probe's
+        certified Result (e.g. to keep the design at the certified end).
     options : the run options of every probe (``options.run_options``).
 
     Raises
@@ -252,8 +262,11 @@ def feasibility_bracket(scenario: Scenario | str | None = None,
     def run(s: float) -> bool:
         left = time_budget_s - (time.perf_counter() - t0)
         opts = run_options(**options, time_budget_s=max(left, 1.0))
-        outcome, detail = probe(scaled(scen, s), scheme, opts, realizations, seed)
+        outcome, detail, result = probe_result(scaled(scen, s), scheme, opts, realizations,
+                                               seed)
         state["solves"] += 1
+        if outcome == REACHED and on_reached is not None:
+            on_reached(s, result)
         if outcome == REACHED:
             state["lo"] = s if state["lo"] is None else max(state["lo"], s)
         elif outcome == UNREACHABLE and s < state["hi"]:
@@ -315,10 +328,23 @@ def attach_bracket(result: Any, scenario: Scenario, scheme: str, budget_s: float
     """After a run that ended "no_feasible_design": compute the bracket within
     ``budget_s`` seconds (None or 0: off), the failed run's scale 1 not probed again,
     and store it in ``result.solver["feasibility_bracket"]``."""
+    return bracket_with_design(result, scenario, scheme, budget_s, options)[0]
+
+
+def bracket_with_design(result: Any, scenario: Scenario, scheme: str,
+                         budget_s: float | None, options: dict[str, Any]
+                         ) -> tuple[FeasibilityBracket | None, Any]:
+    """:func:`attach_bracket` and the certified Result at its certified end (or None)."""
     if not budget_s or result.solver.get("status") != vocabulary.NO_FEASIBLE_DESIGN:
-        return None
+        return None, None
     kept = {k: v for k, v in options.items() if k in INHERITED}
+    best: dict[str, Any] = {}
+
+    def keep(s: float, res: Any) -> None:
+        if "scale" not in best or s > best["scale"]:
+            best.update(scale=s, result=res)
+
     bracket = feasibility_bracket(scenario, scheme, time_budget_s=float(budget_s),
-                                  failed_scale=1.0, **kept)
+                                  failed_scale=1.0, on_reached=keep, **kept)
     result.solver["feasibility_bracket"] = bracket.to_dict()
-    return bracket
+    return bracket, best.get("result")

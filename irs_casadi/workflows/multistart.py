@@ -7,6 +7,9 @@ A start is named by a string:
 - ``"paper@Z"``: the same at altitude Z (m), e.g. ``"paper@200"``;
 - ``"reverse"``: the paper's tour visited in the reverse order;
 - ``"straight"``: the straight line t0 -> tF at constant speed;
+- ``"tour2"``, ``"nearest"``, ``"nearest-end"``, ``"2opt"``: the paper's start through
+  the users in another visiting order (the second shortest, nearest neighbour from t0,
+  from tF flown backwards, 2-opt; ``initial_trajectories.tour_order``);
 - a path to a saved result (``result.json`` or its folder): its trajectory, projected
   onto the flight constraints of this scenario (a warm start from a saved result).
 
@@ -36,19 +39,24 @@ from .executor import check_executor, run_calls
 Runner = Callable[[Scenario, str, Any], Any]
 #: the named starts (besides ``paper@Z`` and a saved result)
 PAPER, REVERSE, STRAIGHT = "paper", "reverse", "straight"
+#: starts through the users in other visiting orders (``initial_trajectories.TOURS``)
+TOUR_STARTS = ("tour2", "nearest-end", "nearest", "2opt")
+#: the most starts a run may draw (``default_starts``)
+MAX_STARTS = 10
 
 
 def default_starts(k: int, first: Any = None) -> list[Any]:
     """The first k of [first or "paper", "straight", "paper@200", "reverse", "paper@150",
-    "paper@300"] (distinct; ``first`` may be a ``Result``)."""
+    "paper@300", "tour2", "nearest-end", "nearest", "2opt"] (distinct; ``first`` may be
+    a ``Result``; k <= ``MAX_STARTS``)."""
     order = [PAPER if first is None else first, PAPER, STRAIGHT, "paper@200", REVERSE,
-             "paper@150", "paper@300"]
+             "paper@150", "paper@300", *TOUR_STARTS]
     out: list[Any] = []
     for s in order:
         if not any(s is o or (isinstance(s, str) and s == o) for o in out):
             out.append(s)
-    if not 1 <= k <= len(out):
-        raise ValueError(f"starts: must lie in 1..{len(out)}, got {k}")
+    if not 1 <= k <= min(len(out), MAX_STARTS):
+        raise ValueError(f"starts: must lie in 1..{min(len(out), MAX_STARTS)}, got {k}")
     return out[:k]
 
 
@@ -80,7 +88,7 @@ def start_record(start: Any) -> dict[str, Any]:
 
 
 def _named(name: str) -> bool:
-    return name in (PAPER, REVERSE, STRAIGHT) or name.startswith("paper@")
+    return name in (PAPER, REVERSE, STRAIGHT, *TOUR_STARTS) or name.startswith("paper@")
 
 
 def check_start(name: Any) -> None:
@@ -89,7 +97,7 @@ def check_start(name: Any) -> None:
         if np.asarray(name.trajectory_m).ndim != 2 or np.asarray(name.trajectory_m).shape[1] != 3:
             raise ValueError("init: the Result's trajectory_m is not an (N, 3) array")
         return
-    if name in (PAPER, REVERSE, STRAIGHT):
+    if name in (PAPER, REVERSE, STRAIGHT, *TOUR_STARTS):
         return
     if name.startswith("paper@"):
         try:
@@ -99,8 +107,9 @@ def check_start(name: Any) -> None:
         return
     p = Path(name)
     if not (p.is_file() or (p / "result.json").is_file()):
-        raise ValueError(f"init: {name!r} is neither paper, paper@Z, reverse, straight nor a "
-                         f"saved result (result.json or its folder)")
+        raise ValueError(f"init: {name!r} is neither paper, paper@Z, reverse, straight, "
+                         f"{', '.join(TOUR_STARTS)} nor a saved result (result.json or "
+                         f"its folder)")
 
 
 def start_trajectory(scenario: Scenario, name: Any,
@@ -114,6 +123,9 @@ def start_trajectory(scenario: Scenario, name: Any,
         return traj
     if name == PAPER:
         return initial.initial_trajectory(scenario, fixed_altitude_m=fixed_altitude_m)
+    if isinstance(name, str) and name in TOUR_STARTS:
+        return initial.initial_trajectory(scenario, fixed_altitude_m=fixed_altitude_m,
+                                          order=initial.tour_order(scenario, name))
     if isinstance(name, str) and name.startswith("paper@"):
         return initial.initial_trajectory(scenario, float(name.split("@", 1)[1]),
                                               fixed_altitude_m=fixed_altitude_m)

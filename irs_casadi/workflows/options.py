@@ -119,7 +119,7 @@ def run_options(*, formulation: str = DEFAULTS["formulation"],
     init : start trajectory: "paper", "paper@Z" (Z in m), "reverse", "straight", or a
         saved ``result.json`` (or its folder) or a ``Result`` to warm-start from; None for
         the scheme's own (CLI ``--init``).
-    starts : number of starts (1..6) run in parallel, best certified design kept
+    starts : number of starts (1..10) run in parallel, best certified design kept
         (CLI ``--starts``).
     dask : run the starts on Dask: a scheduler address or "local" (CLI ``--dask``);
         None for the process pool. Needs starts > 1 (one start runs in this process).

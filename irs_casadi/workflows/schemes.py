@@ -118,9 +118,10 @@ class RunOptions:
     dask_address: str | None = None
 
     def __post_init__(self) -> None:
+        top = multistart.MAX_STARTS
         if isinstance(self.starts, bool) or not isinstance(self.starts, int) \
-                or not 1 <= self.starts <= 6:
-            raise ValueError(f"starts: must be an integer in 1..6, got {self.starts!r}")
+                or not 1 <= self.starts <= top:
+            raise ValueError(f"starts: must be an integer in 1..{top}, got {self.starts!r}")
         check_executor(self.executor)
         if self.init is not None:
             multistart.check_start(self.init)
