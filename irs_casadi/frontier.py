@@ -87,12 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from irs_casadi.common import interrupt
 
-    try:
-        with interrupt.catching_sigint():
-            return _run(args)
-    except KeyboardInterrupt:
-        print("interrupted: nothing written", file=sys.stderr)
-        return ExitStatus.INTERRUPTED
+    return interrupt.run_interruptible(lambda: _run(args))
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -160,12 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_intermixed_args(argv)   # KEY=VALUE overrides on both sides of a flag
     from irs_casadi.common import interrupt
 
-    try:
-        with interrupt.catching_sigint():
-            return _run(args)
-    except KeyboardInterrupt:
-        print("interrupted: nothing written", file=sys.stderr)
-        return ExitStatus.INTERRUPTED
+    return interrupt.run_interruptible(lambda: _run(args))
 
 
 def _run_options(args: argparse.Namespace) -> Any:

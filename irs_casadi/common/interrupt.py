@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
@@ -70,3 +71,16 @@ def check() -> None:
     """Raise KeyboardInterrupt if SIGINT/SIGTERM arrived (even if a solver swallowed it)."""
     if _FLAG.is_set():
         raise KeyboardInterrupt
+
+
+def run_interruptible(run: Callable[[], int]) -> int:
+    """A command line's body under ``catching_sigint``: its exit status, or
+    ``ExitStatus.INTERRUPTED`` after a one-line "interrupted: nothing written"."""
+    from .errors import ExitStatus
+
+    try:
+        with catching_sigint():
+            return run()
+    except KeyboardInterrupt:
+        print("interrupted: nothing written", file=sys.stderr)
+        return ExitStatus.INTERRUPTED
