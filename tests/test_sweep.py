@@ -283,7 +283,7 @@ def test_init_and_starts_are_run_options_of_options_and_grid(tmp_path):
     one = sweep_spec.RunSpec(scenario={"N": 16}, scheme="oma", options={"starts": 1})
     assert one.key() != replace(one, options={"starts": 2}).key()
     for text, needle in (('[options]\ninit = "nowhere"\n', "options.init"),
-                         ('[options]\nstarts = 7\n', "options.starts")):
+                         ('[options]\nstarts = 11\n', "options.starts")):
         p.write_text(text)
         with pytest.raises(ValueError, match=needle):
             sweep_spec.specs_from_toml(p)
