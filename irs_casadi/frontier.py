@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi import solve
-from irs_casadi.common import ExitStatus, vocabulary
+from irs_casadi.common import ExitStatus
 from irs_casadi.workflows import options
 
 #: the flag of each argument of ``feasibility_bracket``: a bad value names the flag
@@ -35,11 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Feasibility bracket: the largest common scale of the "
                                      "rate targets reached by a certified design and the "
                                      "smallest proved unreachable for every trajectory.")
-    p.add_argument("--config", type=Path, help="scenario TOML file (default: the paper's)")
-    p.add_argument("--preset", help="named scenario preset (paper, paper_t100, k10, ni, "
-                                    "paper_calibrated)")
-    p.add_argument("--scheme", default=vocabulary.SCHEME_PS,
-                   help=" | ".join(vocabulary.SCHEMES))
+    solve.add_scenario_arguments(p)
     p.add_argument("--time-budget", type=float, default=300.0,
                    help="wall-time budget of the whole bracket (s, default 300)")
     p.add_argument("--bracket-tol", type=float, default=0.01,

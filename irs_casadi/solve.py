@@ -40,16 +40,21 @@ class _ArgParser(argparse.ArgumentParser):
         self.exit(ExitStatus.BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The command-line interface."""
-    p = _ArgParser(prog="python -m irs_casadi.solve",
-                   description="Joint scheduling, power, 3D trajectory and IRS phase design "
-                               "(paper's Algorithm 3) with certificate.")
+def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
+    """The flags naming the scenario and the scheme (``solve``, ``frontier``)."""
     p.add_argument("--config", type=Path, help="scenario TOML file (default: the paper's)")
     p.add_argument("--preset", help="named scenario preset (paper, paper_t100, k10, ni, "
                                     "paper_calibrated)")
     p.add_argument("--scheme", default=vocabulary.SCHEME_PS,
                    help=" | ".join(vocabulary.SCHEMES))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface."""
+    p = _ArgParser(prog="python -m irs_casadi.solve",
+                   description="Joint scheduling, power, 3D trajectory and IRS phase design "
+                               "(paper's Algorithm 3) with certificate.")
+    add_scenario_arguments(p)
     p.add_argument("--formulation", default=DEFAULTS["formulation"],
                    help="affine (default) | bigm")
     p.add_argument("--gain", default=DEFAULTS["gain"], help="surrogate (default) | exact")
