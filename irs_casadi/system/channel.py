@@ -28,7 +28,6 @@ realizations are along the second axis, (B, R).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -356,11 +355,16 @@ def end_to_end_channel(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
     -------
     complex array (B, R) (sqrt of W/W).
     """
-    def per_element(w: np.ndarray, dh: np.ndarray) -> np.ndarray:
-        # sum_m conj(dh[b, r, m]) w[b, m] as one batched matrix product (B, R)
-        return np.conj(np.matmul(dh, np.conj(w)[:, :, None])[..., 0])
-
-    return _end_to_end(scenario, t_m, user_m, phases_rad, dh_ag, dh_rg, "dh_rg", per_element)
+    t, u = _positions(t_m, user_m)
+    h = _direct_channel(scenario, t, u, np.asarray(dh_ag))
+    if not scenario.use_irs:
+        return h
+    if dh_rg is None:
+        raise ValueError("dh_rg: required when the scenario has an IRS")
+    w, amp_rg, los = _cascade_parts(scenario, t, u, phases_rad)
+    # sum_m conj(dh[b, r, m]) w[b, m] as one batched matrix product (B, R)
+    scat = np.conj(np.matmul(np.asarray(dh_rg), np.conj(w)[:, :, None])[..., 0])
+    return h + _cascade(scenario, amp_rg, los, scat)
 
 
 def end_to_end_channel_aggregate(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
@@ -376,27 +380,15 @@ def end_to_end_channel_aggregate(scenario: Scenario, t_m: ArrayLike, user_m: Arr
     Parameters and result as ``end_to_end_channel``, with ``z_rg`` a complex array
     (B, R) of CN(0, 1) draws in place of ``dh_rg`` (None without the IRS).
     """
-    def aggregate(w: np.ndarray, z: np.ndarray) -> np.ndarray:
-        std = np.sqrt(np.sum(w.real * w.real + w.imag * w.imag, axis=-1))[:, None]  # (B, 1)
-        return std * z
-
-    return _end_to_end(scenario, t_m, user_m, phases_rad, dh_ag, z_rg, "z_rg", aggregate)
-
-
-def _end_to_end(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
-                phases_rad: ArrayLike | None, dh_ag: ArrayLike, draws: ArrayLike | None,
-                name: str, scatter: Callable[[np.ndarray, np.ndarray], np.ndarray]
-                ) -> np.ndarray:
-    """The direct link plus the cascade whose scattered sum ``scatter(w, draws)`` gives
-    (w = Phi h^AR, (B, M)); ``name`` is the draws' argument in the error message."""
     t, u = _positions(t_m, user_m)
     h = _direct_channel(scenario, t, u, np.asarray(dh_ag))
     if not scenario.use_irs:
         return h
-    if draws is None:
-        raise ValueError(f"{name}: required when the scenario has an IRS")
+    if z_rg is None:
+        raise ValueError("z_rg: required when the scenario has an IRS")
     w, amp_rg, los = _cascade_parts(scenario, t, u, phases_rad)
-    return h + _cascade(scenario, amp_rg, los, scatter(w, np.asarray(draws)))
+    std = np.sqrt(np.sum(w.real * w.real + w.imag * w.imag, axis=-1))[:, None]   # (B, 1)
+    return h + _cascade(scenario, amp_rg, los, std * np.asarray(z_rg))
 
 
 def _cascade(scenario: Scenario, amp_rg: np.ndarray, los: np.ndarray,
