@@ -166,6 +166,36 @@ def test_edge_of_a_certified_oma_design_is_not_proved_infeasible() -> None:
     edge = sc.replace(rmin_bps_hz=tuple(s * sc.rmin))
     assert motion_bound.motion_proof(edge, allow_noma=False) is None
     assert motion_bound.motion_bound(sc, False, stop_above=s).scale >= s
+    # a finer grid steered by a coarser one's prices and cuts is still a bound
+    steered = motion_bound.refined_bound(
+        sc, False, motion_bound.MotionSettings(cells_per_side=50, refine_cells=(100, 150)))
+    assert steered.scale >= s and steered.cell_m < 500.0 / 50
+
+
+#: bench_edge case 42 (seed 0): the 100-cell grid bounds its scale at 1.0026, 200 cells
+#: at 0.9967
+EDGE42 = dict(users_m=((410.6, 199.2, 0.0), (147.0, 138.6, 0.0), (180.5, 288.5, 0.0),
+                       (263.9, 177.7, 0.0), (318.7, 337.9, 0.0)),
+              T_s=73.5, bandwidth_hz=373.3, rmin_bps_hz=3.06, N=100)
+
+
+def test_finer_grid_proves_what_the_coarse_one_cannot() -> None:
+    sc = Scenario(**EDGE42)
+    coarse = motion_bound.MotionSettings(refine_cells=())
+    assert motion_bound.motion_proof(sc, settings=coarse) is None
+    found = motion_bound.motion_proof(sc)
+    assert found is not None and "2.5 m cells" in found[1]
+    res = motion_bound.refined_bound(sc, target=1.0)
+    assert res.scale < 1.0 <= motion_bound.motion_bound(sc, settings=coarse).scale
+
+
+@pytest.mark.parametrize("field, kw", [("refine_cells", {"refine_cells": (50,)}),
+                                       ("refine_cells", {"refine_cells": (300, 200)}),
+                                       ("refine_within", {"refine_within": -0.1}),
+                                       ("cells_per_side", {"cells_per_side": 0})])
+def test_motion_settings_are_validated(field: str, kw: dict) -> None:
+    with pytest.raises(ValueError, match=field):
+        motion_bound.MotionSettings(**kw)
 
 
 def test_small_instances_search_over_routes() -> None:

@@ -31,6 +31,8 @@ set distances compared with a relative slack, gains rounded up (``cell_gains``).
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -38,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage, optimize
 
+from irs_casadi.common import validation
 from irs_casadi.system import Scenario
 
 from . import cell_gains
@@ -58,12 +61,36 @@ class MotionSettings:
     block_cells : blocks of S slots with S tau vmax about this many cells.
     max_iters : at most this many DP evaluations (price vectors).
     rel_gap : stop when the certified scale bound is within this of the LP's lower one.
+    refine_cells : finer grids (cells per side, increasing) tried in turn by
+        :func:`refined_bound` after ``cells_per_side``, each steered by the prices and
+        cuts of the grid before it. Finer cells shrink the looseness of rounding
+        positions to cells (about h sqrt(2) per move): 100 -> 200 cells lowered the
+        bound by 0.2-1.1 % on the edge cases, at about 4x the cost of the grid.
+    refine_within : when deciding a target (``motion_proof``), a finer grid is tried only
+        while the LP's lower bound is at most (1 + refine_within) x the target (a finer
+        grid has never lowered the bound by more than about 1.1 %).
     """
 
     cells_per_side: int = 100
     block_cells: float = 6.0
     max_iters: int = 40
     rel_gap: float = 2e-3
+    refine_cells: tuple[int, ...] = (200,)
+    refine_within: float = 0.02
+
+    def __post_init__(self) -> None:
+        validation.integer("cells_per_side", self.cells_per_side)
+        validation.positive("block_cells", self.block_cells)
+        validation.integer("max_iters", self.max_iters)
+        validation.positive("rel_gap", self.rel_gap)
+        levels = (self.cells_per_side, *self.refine_cells)
+        for c in self.refine_cells:
+            validation.integer("refine_cells", c)
+        if any(b <= a for a, b in itertools.pairwise(levels)):
+            raise ValueError(f"refine_cells: must increase from cells_per_side "
+                             f"({self.cells_per_side}), got {self.refine_cells!r}")
+        if not (validation.is_number(self.refine_within) and self.refine_within >= 0):
+            raise ValueError(f"refine_within: must be >= 0, got {self.refine_within!r}")
 
 
 @dataclass
@@ -74,10 +101,13 @@ class MotionBound:
     ----------
     scale : certified upper bound of the largest common scale s such that s R_min is
         reachable by some trajectory (inf: no active user; 0: no flyable path).
-    lower : the cutting-plane LP's lower bound of what this relaxation can prove.
+    lower : the cutting-plane LP's lower bound of what this relaxation can prove (an
+        estimate on a grid steered by a coarser one); it only stops the iteration.
     prices : array (K,), the prices of ``scale`` (normalized: N lambda . R_min = 1).
     value : P(prices) (bit/s/Hz, summed over slots and weighted).
-    iters, seconds, cell_m, block_slots : effort and discretization.
+    iters, seconds, cell_m, block_slots : effort and discretization (of the finest grid
+        evaluated; iters and seconds summed over the grids).
+    cuts : array (C, active users), the rate vectors of the DP's best paths (the cuts).
     """
 
     scale: float
@@ -88,6 +118,7 @@ class MotionBound:
     seconds: float
     cell_m: float
     block_slots: int
+    cuts: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 0)))
 
 
 class _Graph:
@@ -249,8 +280,9 @@ def _evaluate(gr: _Graph, lam: np.ndarray) -> tuple[float, np.ndarray]:
 
 def motion_bound(scenario: Scenario, allow_noma: bool = True,
                  settings: MotionSettings | None = None,
-                 stop_below: float = -np.inf, stop_above: float = np.inf) -> MotionBound:
-    """The cell-graph bound on the largest common scale of the targets.
+                 stop_below: float = -np.inf, stop_above: float = np.inf,
+                 guide: tuple[np.ndarray, float, np.ndarray] | None = None) -> MotionBound:
+    """The cell-graph bound on the largest common scale of the targets, at one grid.
 
     Parameters
     ----------
@@ -258,8 +290,14 @@ def motion_bound(scenario: Scenario, allow_noma: bool = True,
     stop_below, stop_above : stop early once the certified scale is below
         ``stop_below`` or the LP's lower bound is above ``stop_above`` (the answer to
         "is scale 1 proved?" is then known).
+    guide : (prices (K,), value, cuts (C, active users)) of a coarser grid: its best
+        prices (evaluated first), P there, and its cuts. A finer grid's P is lower by
+        about a common factor, so the coarser cuts enter the LP scaled by the ratio of
+        this grid's P to the coarser one's at those prices; the LP's value is then an
+        estimate, not a bound, of this grid's minimum: it only steers and stops the
+        iteration. Only the DP values at the proposed prices are claimed.
     """
-    settings = settings or MotionSettings()
+    settings = settings or MotionSettings(refine_cells=())
     t_start = time.perf_counter()
     act = np.flatnonzero(scenario.rmin > 0)
     gr = _Graph(scenario, settings, allow_noma)
@@ -268,6 +306,8 @@ def motion_bound(scenario: Scenario, allow_noma: bool = True,
         return empty
     need = scenario.N * scenario.rmin[act]          # lambda . need = 1 on the slice
     lam_a = 1.0 / (need * act.size)
+    if guide is not None:
+        lam_a = guide[0][act] / float(guide[0][act] @ need)
     cuts: list[np.ndarray] = []
     best, best_lam, best_val, lower, it = np.inf, lam_a, np.inf, 0.0, 0
     for it in range(1, settings.max_iters + 1):
@@ -280,12 +320,49 @@ def motion_bound(scenario: Scenario, allow_noma: bool = True,
         scale = value * (1.0 + SAFETY_RTOL) / float(lam[act] @ need)
         if scale < best:
             best, best_lam, best_val = scale, lam, value
+        if guide is not None and it == 1:      # the coarser cuts, scaled to this grid
+            cuts.extend(guide[2] * (value / guide[1]))
         cuts.append(rate[act])
         lam_a, lower = _master(np.asarray(cuts), need, lower)
         if best < stop_below or lower > stop_above or best - lower <= settings.rel_gap * best:
             break
     return MotionBound(best, lower, best_lam, best_val, it, time.perf_counter() - t_start,
-                       gr.h, gr.S)
+                       gr.h, gr.S, np.asarray(cuts))
+
+
+def refined_bound(scenario: Scenario, allow_noma: bool = True,
+                  settings: MotionSettings | None = None,
+                  target: float | None = None) -> MotionBound:
+    """:func:`motion_bound` on the grid ``settings.cells_per_side``, then on each finer
+    grid of ``settings.refine_cells``, each steered by the grid before it; the lowest
+    certified scale found (every grid's bound is valid by itself).
+
+    ``target`` None: every grid is evaluated (the tightest bound, e.g. for the
+    feasibility bracket). A number: stop once the scale is proved below it, or when the
+    LP's lower bound exceeds (1 + ``refine_within``) x target (no finer grid is likely
+    to prove it).
+    """
+    settings = settings or MotionSettings()
+    levels = (settings.cells_per_side, *settings.refine_cells)
+    best: MotionBound | None = None
+    guide, iters, seconds = None, 0, 0.0
+    for i, cells in enumerate(levels):
+        last = i == len(levels) - 1
+        stop_above = np.inf if target is None else \
+            target * (1.0 if last else 1.0 + settings.refine_within)
+        res = motion_bound(scenario, allow_noma,
+                           dataclasses.replace(settings, cells_per_side=cells, refine_cells=()),
+                           stop_below=-np.inf if target is None else target,
+                           stop_above=stop_above, guide=guide)
+        iters, seconds = iters + res.iters, seconds + res.seconds
+        if best is None or res.scale < best.scale:
+            best = res
+        if not np.isfinite(res.value) or res.cuts.size == 0:
+            break                              # no user, or no flyable path
+        if target is not None and (best.scale < target or res.lower > stop_above):
+            break
+        guide = (res.prices, res.value, res.cuts)
+    return dataclasses.replace(best, iters=iters, seconds=seconds)
 
 
 def _master(cuts: np.ndarray, need: np.ndarray, lower: float) -> tuple[np.ndarray, float]:
@@ -307,8 +384,9 @@ def _master(cuts: np.ndarray, need: np.ndarray, lower: float) -> tuple[np.ndarra
 def max_common_scale_upper_bound(scenario: Scenario, allow_noma: bool = True,
                                  settings: MotionSettings | None = None) -> float:
     """Smallest scale s of the targets that the cell-graph bound proves unreachable:
-    no trajectory meets s R_min (any s' >= s too); inf when no user has a target."""
-    return motion_bound(scenario, allow_noma, settings).scale
+    no trajectory meets s R_min (any s' >= s too); inf when no user has a target.
+    Every grid of ``settings`` is evaluated (:func:`refined_bound`)."""
+    return refined_bound(scenario, allow_noma, settings).scale
 
 
 def motion_proof(scenario: Scenario, allow_noma: bool = True,
@@ -318,7 +396,7 @@ def motion_proof(scenario: Scenario, allow_noma: bool = True,
     act = np.flatnonzero(scenario.rmin > 0)
     if act.size == 0:
         return None
-    res = motion_bound(scenario, allow_noma, settings, stop_below=1.0, stop_above=1.0)
+    res = refined_bound(scenario, allow_noma, settings, target=1.0)
     if not res.scale < 1.0:
         return None
     lam = res.prices / res.prices[act].max()

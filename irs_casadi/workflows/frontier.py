@@ -7,7 +7,8 @@ scale s of the rate targets (s R_min for every user) that some design meets:
   the scheme (``schemes.run_scheme``) is solved *and* certified (``certify``); a
   bisection on s, each probe a whole run on the scenario with ``rmin_bps_hz`` scaled;
 - the upper end, ``unreachable_scale``: the smallest scale proved unreachable for every
-  trajectory: the cell-graph bound (``motion_bound.max_common_scale_upper_bound``), the
+  trajectory: the cell-graph bound (``motion_bound.max_common_scale_upper_bound`` on
+  grids of 100, 200 and 300 cells per side: a bracket is worth a finer grid), the
   per-slot time-sharing bound (``feasibility.gain_upper_bounds``) if it is lower, or a
   probe whose run ends "infeasible" (a proof).
 
@@ -44,6 +45,12 @@ _FIRST_SCALE = 1.0
 _MAX_DOUBLINGS = 20
 #: the bisection gives up below this scale without a certified design
 _MIN_SCALE = 1e-3
+
+
+def _bracket_grids() -> Any:
+    from irs_casadi.optimizer import motion_bound
+
+    return motion_bound.MotionSettings(refine_cells=(200, 300))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,7 +139,8 @@ def upper_end(scenario: Scenario, scheme: str) -> tuple[float, str | None]:
     scen = sch.scenario(scenario)
     if not np.any(scen.rmin > 0) or feasibility.flight_geometry_proof(scen) is not None:
         return math.inf, None
-    hi = motion_bound.max_common_scale_upper_bound(scen, allow_noma=sch.allow_noma)
+    hi = motion_bound.max_common_scale_upper_bound(scen, allow_noma=sch.allow_noma,
+                                                   settings=_bracket_grids())
     name = "cell-graph bound" if math.isfinite(hi) else None
     ts = _timesharing_end(scen, hi)
     if ts < hi:
