@@ -6,6 +6,11 @@ dict into PNGs. ``--from DATA`` redraws from a saved ``data.json`` without solvi
 Every computed data.json records its provenance: ``preset`` (the ``--preset`` name, null
 for Table II) and ``commit`` (``provenance.git_commit()``: ``{"sha", "dirty"}`` of the
 checkout when the computation started, null outside a git checkout).
+
+``--only-status STATUS --out DIR`` reruns only the runs whose row in the study's
+committed data.json (``--only-from DATA`` for another one) has that status, e.g. after
+an upgrade ``--only-status no_feasible_design``; the data.json written to DIR holds just
+those rows and says so (``subset``). It never overwrites the committed folder.
 """
 
 from __future__ import annotations
@@ -31,8 +36,9 @@ RESULTS_DIR = Path(__file__).resolve().parent / "results"
 DEFAULT_CACHE = Path("out") / "sweep-cache"
 
 
-def parser(name: str, doc: str) -> argparse.ArgumentParser:
-    """The common CLI of a study."""
+def parser(name: str, doc: str, selectable: bool = True) -> argparse.ArgumentParser:
+    """The common CLI of a study (``selectable``: its runs go through :func:`run`, so
+    ``--only-status`` can select them)."""
     p = argparse.ArgumentParser(prog=f"python -m studies.{name}", description=doc)
     p.add_argument("--quick", action="store_true", help="small N and few points (< 2 min)")
     p.add_argument("--out", type=Path, default=None,
@@ -44,6 +50,12 @@ def parser(name: str, doc: str) -> argparse.ArgumentParser:
     p.add_argument("--serial", action="store_true", help="run in this process")
     p.add_argument("--dask", default=None, metavar="ADDRESS|local",
                    help="run on a Dask cluster (scheduler address, or 'local')")
+    if selectable:
+        p.add_argument("--only-status", default=None, metavar="STATUS[,STATUS]",
+                       help="rerun only the runs with this status in the committed "
+                            "data.json (or --only-from); needs --out")
+        p.add_argument("--only-from", type=Path, default=None, metavar="DATA",
+                       help="the data.json whose rows --only-status selects from")
     p.add_argument("--preset", default=None, metavar="NAME",
                    help="base scenario preset instead of Table II, e.g. paper_calibrated "
                         "(default output folder studies/results/<name>-<preset without "
@@ -66,10 +78,11 @@ def base_scenario(args: argparse.Namespace) -> Scenario:
 def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[str, Any]],
              draw: Callable[[dict[str, Any], Path], list[Path]],
              argv: Sequence[str] | None = None,
-             extra_args: Callable[[argparse.ArgumentParser], None] | None = None) -> int:
+             extra_args: Callable[[argparse.ArgumentParser], None] | None = None,
+             selectable: bool = True) -> int:
     """Run a study's CLI: compute (or load) the data, save it, draw it."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    p = parser(name, doc)
+    p = parser(name, doc, selectable)
     if extra_args:
         extra_args(p)
     args = p.parse_args(argv)
@@ -80,6 +93,7 @@ def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[s
         default_out = Path(f"{default_out}-{args.preset.removeprefix('paper_')}")
     out = args.out or Path(f"{default_out}{suffix}")
     try:
+        args.subset = _subset(args, Path(f"{default_out}{suffix}") / "data.json", out)
         if args.from_data is not None:
             data = load_data(args.from_data)
         else:
@@ -88,6 +102,8 @@ def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[s
             data = compute(args)
             data.setdefault("preset", args.preset)
             data["commit"] = commit
+            if args.subset is not None:
+                data["subset"] = {k: v for k, v in args.subset.items() if k != "tags"}
             out.mkdir(parents=True, exist_ok=True)
             save_data(data, out / "data.json")
         out.mkdir(parents=True, exist_ok=True)
@@ -108,8 +124,42 @@ def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[s
     return 0
 
 
+def _tag_key(tags: Any) -> str:
+    return json.dumps(tags, sort_keys=True, default=str)
+
+
+def _subset(args: argparse.Namespace, committed: Path, out: Path) -> dict[str, Any] | None:
+    """The runs ``--only-status`` selects: {"only_status", "of", "tags"}, or None.
+    ValueError (exit 2) for a missing --out, an --out that is the source's folder, or a
+    source without run rows, before any solve."""
+    if getattr(args, "only_status", None) is None:
+        if getattr(args, "only_from", None) is not None:
+            raise ValueError("--only-from: needs --only-status")
+        return None
+    if args.from_data is not None:
+        raise ValueError("--only-status: not with --from (nothing is recomputed)")
+    source = args.only_from or committed
+    if args.out is None or out.resolve() == source.parent.resolve():
+        raise ValueError(f"--out: --only-status writes a subset; give a folder other than "
+                         f"{source.parent}")
+    try:
+        data = load_data(source)
+        rows = data.get("rows") or data.get("runs")
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"--only-from: cannot read {source}: {exc}") from None
+    if not rows:
+        raise ValueError(f"--only-from: {source} has no run rows to select from")
+    wanted = {w.strip() for w in args.only_status.split(",") if w.strip()}
+    tags = {_tag_key(r.get("tags")) for r in rows if r.get("status") in wanted}
+    return {"only_status": sorted(wanted), "of": str(source), "tags": tags}
+
+
 def run(specs: Sequence[sweeps.RunSpec], args: argparse.Namespace) -> list[sweeps.RunRecord]:
-    """Execute specs with the executor the CLI asked for (cached by input hash)."""
+    """Execute specs with the executor the CLI asked for (cached by input hash); with
+    ``--only-status`` only those whose tags match a selected row."""
+    subset = getattr(args, "subset", None)
+    if subset is not None:
+        specs = [s for s in specs if _tag_key(s.tags) in subset["tags"]]
     executor = "dask" if args.dask else ("serial" if args.serial else "process")
     base = preset_overrides(args)
     if base:   # the spec's own overrides win over the preset's

@@ -300,7 +300,8 @@ def draw(data: dict[str, Any], out: Path) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     """CLI."""
-    return _common.main_for(NAME, __doc__, compute, draw, argv)
+    return _common.main_for(NAME, __doc__, compute, draw, argv,
+                            selectable=False)
 
 
 if __name__ == "__main__":

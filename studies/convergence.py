@@ -34,24 +34,21 @@ def _setups(quick: bool) -> list[tuple[str, dict[str, Any], str]]:
 
 def compute(args: argparse.Namespace) -> dict[str, Any]:
     """Run the setups and collect their outer-iteration histories."""
-    specs, labels = [], []
+    specs = []
     for label, ov, scheme in _setups(args.quick):
         specs.append(sweeps.RunSpec(scenario=ov, scheme=scheme,
                                     options={"gain": _common.gain_for(ov)},
                                     tags={"label": label, "study": "schemes"}))
-        labels.append(label)
     ks = range(1, 4) if args.quick else range(1, 11)
     n = 40 if args.quick else 500
     for k in ks:
         ov = {"N": n, "users_m": [list(u) for u in paper_users_k(k)]}
         specs.append(sweeps.RunSpec(scenario=ov, scheme="ps", options={"gain": "surrogate"},
                                     tags={"label": f"K={k}", "study": "users"}))
-        labels.append(f"K={k}")
-    records = _common.run(specs, args)
     runs = []
-    for rec, label in zip(records, labels, strict=True):
+    for rec in _common.run(specs, args):
         res = _common.result_of(rec)
-        runs.append({**_common.run_summary(rec), "label": label,
+        runs.append({**_common.run_summary(rec), "label": rec.tags["label"],
                      "history": _common.compact_history(res.history) if res is not None
                      else []})
     return {"study": NAME, "quick": bool(args.quick), "runs": runs,

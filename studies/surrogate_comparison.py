@@ -167,7 +167,8 @@ def draw(data: dict[str, Any], out: Path) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     """CLI."""
-    return _common.main_for(NAME, __doc__, compute, draw, argv, extra_args=_extra)
+    return _common.main_for(NAME, __doc__, compute, draw, argv, extra_args=_extra,
+                            selectable=False)
 
 
 if __name__ == "__main__":

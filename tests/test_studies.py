@@ -233,7 +233,33 @@ def test_number_of_users_quick(tmp_path: Path, cache: Path,
         assert ps_t[k] <= oma_t[k] * (1 + TOTAL_RTOL), (ps_t, oma_t)
         assert COMM_MARGIN * ps_c[k] < oma_c[k], (ps_c, oma_c)
     check_pngs(out, ["number_of_users.png"])
+    check_only_status(out, cache, tmp_path)
     check_redraw("number_of_users", out, tmp_path, monkeypatch, ["number_of_users.png"])
+
+
+def check_only_status(out: Path, cache: Path, tmp_path: Path) -> None:
+    """--only-status reruns exactly the rows of that status (matched by tags) into another
+    folder, records the subset, and refuses to overwrite the source or run without --out."""
+    from studies import number_of_users
+
+    data = json.loads((out / "data.json").read_text())
+    marked = [r for r in data["rows"] if (r["x"], r["scheme"]) in {(2, "oma"), (3, "ps")}]
+    for r in marked:
+        r["status"] = "no_feasible_design"
+    src = tmp_path / "marked" / "data.json"
+    src.parent.mkdir()
+    src.write_text(json.dumps(data))
+    redo = tmp_path / "redo"
+    argv = ["--quick", "--cache", str(cache), "--serial", "--only-status",
+            "no_feasible_design", "--only-from", str(src)]
+    assert number_of_users.main([*argv, "--out", str(redo)]) == 0
+    got = json.loads((redo / "data.json").read_text())
+    assert sorted((r["x"], r["scheme"]) for r in got["rows"]) == [(2, "oma"), (3, "ps")]
+    assert {r["status"] for r in got["rows"]} == {"solved"}
+    assert got["subset"] == {"only_status": ["no_feasible_design"], "of": str(src)}
+    assert number_of_users.main(argv) == 2                                  # no --out
+    assert number_of_users.main([*argv, "--out", str(src.parent)]) == 2     # the source
+    assert not (src.parent / "number_of_users.png").exists()
 
 
 @pytest.mark.parametrize("param, n_values", [("irs_size", 2), ("eps", 2), ("duration", 2),
