@@ -168,7 +168,8 @@ def test_edge_of_a_certified_oma_design_is_not_proved_infeasible() -> None:
     assert motion_bound.motion_bound(sc, False, stop_above=s).scale >= s
     # a finer grid steered by a coarser one's prices and cuts is still a bound
     steered = motion_bound.refined_bound(
-        sc, False, motion_bound.MotionSettings(cells_per_side=50, refine_cells=(100, 150)))
+        sc, False, motion_bound.MotionSettings(cells_per_side=50,
+                                           refine=((100, 6.0), (150, 12.0))))
     assert steered.scale >= s and steered.cell_m < 500.0 / 50
 
 
@@ -181,7 +182,7 @@ EDGE42 = dict(users_m=((410.6, 199.2, 0.0), (147.0, 138.6, 0.0), (180.5, 288.5, 
 
 def test_finer_grid_proves_what_the_coarse_one_cannot() -> None:
     sc = Scenario(**EDGE42)
-    coarse = motion_bound.MotionSettings(refine_cells=())
+    coarse = motion_bound.MotionSettings(refine=())
     assert motion_bound.motion_proof(sc, settings=coarse) is None
     found = motion_bound.motion_proof(sc)
     assert found is not None and "2.5 m cells" in found[1]
@@ -189,8 +190,10 @@ def test_finer_grid_proves_what_the_coarse_one_cannot() -> None:
     assert res.scale < 1.0 <= motion_bound.motion_bound(sc, settings=coarse).scale
 
 
-@pytest.mark.parametrize("field, kw", [("refine_cells", {"refine_cells": (50,)}),
-                                       ("refine_cells", {"refine_cells": (300, 200)}),
+@pytest.mark.parametrize("field, kw", [("refine", {"refine": ((50, 6.0),)}),
+                                       ("refine", {"refine": ((300, 6.0), (200, 6.0))}),
+                                       ("refine", {"refine": ((200, 0.0),)}),
+                                       ("refine", {"refine": (200,)}),
                                        ("refine_within", {"refine_within": -0.1}),
                                        ("cells_per_side", {"cells_per_side": 0})])
 def test_motion_settings_are_validated(field: str, kw: dict) -> None:

@@ -291,3 +291,58 @@ def test_sensitivity_quick(param: str, n_values: int, tmp_path: Path, cache: Pat
     png = [f"sensitivity_{param}.png"]
     check_pngs(out, png)
     check_redraw("sensitivity", out, tmp_path, monkeypatch, png, "--param", param)
+
+
+def test_frontier_bad_input_is_refused_before_any_solve(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    from studies import frontier
+
+    def no_bracket(*_a: Any, **_k: Any) -> None:
+        raise AssertionError("bad input must not solve")
+
+    monkeypatch.setattr(frontier.executor, "run_calls", no_bracket)
+    for extra in (["--budget", "-1"], ["--scheme", "zz"], ["--slots", "1"]):
+        assert frontier.main(["--quick", "--out", str(tmp_path / "f"), *extra]) == 2
+    assert not (tmp_path / "f" / "data.json").exists()
+
+
+def test_frontier_redraws_both_axes_from_data(tmp_path: Path) -> None:
+    from studies import frontier
+
+    def row(axis: str, x: float, lo: float | None, hi: float | None) -> dict[str, Any]:
+        return {"axis": axis, "x": x, "scheme": "ps",
+                "certified_rmin_bps_hz": None if lo is None else 3 * lo,
+                "unreachable_rmin_bps_hz": None if hi is None else 3 * hi, "bracket": {}}
+
+    data = {"study": "frontier", "N": 40, "T_s": 50.0, "rows": [
+        row("bandwidth", 1e3, 1.2, 1.3), row("bandwidth", 1e4, 0.8, 0.85),
+        row("K", 2, 1.1, None), row("K", 4, None, 0.9)],
+        "notes": frontier._notes([row("K", 2, 1.1, None), row("K", 4, None, 0.9)])}
+    src = tmp_path / "data.json"
+    src.write_text(json.dumps(data))
+    assert frontier.main(["--from", str(src), "--out", str(tmp_path / "f")]) == 0
+    check_pngs(tmp_path / "f", ["frontier.png"])
+    caption = (tmp_path / "f" / "frontier.caption.txt").read_text()
+    assert "K = 2: no proof of unreachability" in caption
+    assert "K = 4: no certified design" in caption
+
+
+@pytest.mark.slow
+def test_frontier_quick_brackets_contain_their_probes(tmp_path: Path) -> None:
+    """A real quick frontier (N = 20): every point's lower end is a certified scale below
+    its upper end, and the bandwidth axis is non-increasing at both ends where present
+    (more noise never supports a larger R_min: both ends are monotone relaxations)."""
+    from studies import frontier
+
+    out = tmp_path / "f"
+    assert frontier.main(["--quick", "--slots", "20", "--budget", "25", "--serial",
+                          "--out", str(out)]) == 0
+    data = json.loads((out / "data.json").read_text())
+    assert len(data["rows"]) == 4
+    for r in data["rows"]:
+        lo, hi = r["certified_rmin_bps_hz"], r["unreachable_rmin_bps_hz"]
+        assert lo is not None and hi is not None, r
+        assert 0 < lo < hi, r
+    bw = sorted((r for r in data["rows"] if r["axis"] == "bandwidth"), key=lambda r: r["x"])
+    assert bw[1]["unreachable_rmin_bps_hz"] <= bw[0]["unreachable_rmin_bps_hz"]
+    check_pngs(out, ["frontier.png"])

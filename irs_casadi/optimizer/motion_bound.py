@@ -32,7 +32,6 @@ set distances compared with a relative slack, gains rounded up (``cell_gains``).
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -61,21 +60,26 @@ class MotionSettings:
     block_cells : blocks of S slots with S tau vmax about this many cells.
     max_iters : at most this many DP evaluations (price vectors).
     rel_gap : stop when the certified scale bound is within this of the LP's lower one.
-    refine_cells : finer grids (cells per side, increasing) tried in turn by
-        :func:`refined_bound` after ``cells_per_side``, each steered by the prices and
-        cuts of the grid before it. Finer cells shrink the looseness of rounding
-        positions to cells (about h sqrt(2) per move): 100 -> 200 cells lowered the
-        bound by 0.2-1.1 % on the edge cases, at about 4x the cost of the grid.
-    refine_within : when deciding a target (``motion_proof``), a finer grid is tried only
-        while the LP's lower bound is at most (1 + refine_within) x the target (a finer
-        grid has never lowered the bound by more than about 1.1 %).
+    refine : further grids ``(cells_per_side, block_cells)`` tried in turn by
+        :func:`refined_bound` after the first, each steered by the prices and cuts of the
+        grid before it (cells never coarser than the one before). Each grid gives a valid
+        bound; which is lowest depends on the case. Finer cells shrink the looseness of
+        rounding positions to cells (about h sqrt(2) per anchor move): 100 -> 200 cells
+        lowered the bound by 0.2-1.1 % on the edge cases, at about 4x the cost. Longer
+        blocks have fewer anchor moves to round (tighter when N is large) but relax the
+        slots inside a block (looser when a block is a few slots): at 200 cells,
+        blocks of 12 cells instead of 6 lowered the bound of two study runs (N = 500,
+        1000) by 0.9 % and 0.04 % and raised that of an N = 100 case by 0.1 %.
+    refine_within : when deciding a target (``motion_proof``), a further grid is tried
+        only while the LP's lower bound is at most (1 + refine_within) x the target (no
+        further grid lowered the bound by more than about 1.1 %).
     """
 
     cells_per_side: int = 100
     block_cells: float = 6.0
     max_iters: int = 40
     rel_gap: float = 2e-3
-    refine_cells: tuple[int, ...] = (200,)
+    refine: tuple[tuple[int, float], ...] = ((200, 6.0), (200, 12.0))
     refine_within: float = 0.02
 
     def __post_init__(self) -> None:
@@ -83,14 +87,24 @@ class MotionSettings:
         validation.positive("block_cells", self.block_cells)
         validation.integer("max_iters", self.max_iters)
         validation.positive("rel_gap", self.rel_gap)
-        levels = (self.cells_per_side, *self.refine_cells)
-        for c in self.refine_cells:
-            validation.integer("refine_cells", c)
-        if any(b <= a for a, b in itertools.pairwise(levels)):
-            raise ValueError(f"refine_cells: must increase from cells_per_side "
-                             f"({self.cells_per_side}), got {self.refine_cells!r}")
+        prev = self.cells_per_side
+        for grid in self.refine:
+            if not (isinstance(grid, tuple) and len(grid) == 2):
+                raise ValueError(f"refine: (cells_per_side, block_cells) pairs, got {grid!r}")
+            validation.integer("refine", grid[0])
+            validation.positive("refine", grid[1])
+            if grid[0] < prev:
+                raise ValueError(f"refine: cells per side must not decrease from "
+                                 f"{prev}, got {self.refine!r}")
+            prev = grid[0]
         if not (validation.is_number(self.refine_within) and self.refine_within >= 0):
             raise ValueError(f"refine_within: must be >= 0, got {self.refine_within!r}")
+
+    def grids(self) -> list[MotionSettings]:
+        """The single-grid settings of every grid, first to last."""
+        first = (self.cells_per_side, self.block_cells)
+        return [dataclasses.replace(self, cells_per_side=c, block_cells=b, refine=())
+                for c, b in (first, *self.refine)]
 
 
 @dataclass
@@ -124,16 +138,17 @@ class MotionBound:
 class _Graph:
     """The cell graph of a scenario: grid, per-column option gains, blocks, footprints."""
 
-    def __init__(self, scenario: Scenario, settings: MotionSettings, allow_noma: bool):
-        side = float(max(scenario.tmax[0] - scenario.tmin[0],
-                         scenario.tmax[1] - scenario.tmin[1], 1.0))
-        self.h = side / settings.cells_per_side
-        self.grid = cell_gains.CellGrid.over_box(scenario, self.h)
-        gains = cell_gains.column_gain_bounds(scenario, self.grid)
-        self.step = scenario.tau_s * scenario.vmax_mps * (1.0 + VMAX_RTOL)
+    def __init__(self, scenario: Scenario, settings: MotionSettings, allow_noma: bool,
+                 gain_cache: dict[int, tuple] | None = None):
+        self.h = _cell_m(scenario, settings)
+        cache = {} if gain_cache is None else gain_cache
+        if settings.cells_per_side not in cache:   # the same cells for every block length
+            grid = cell_gains.CellGrid.over_box(scenario, self.h)
+            cache[settings.cells_per_side] = (grid, cell_gains.column_gain_bounds(scenario, grid))
+        self.grid, gains = cache[settings.cells_per_side]
+        self.step = _step_m(scenario)
         N = scenario.N
-        self.S = max(1, min(N - 1, round(settings.block_cells * self.h / self.step))) \
-            if N > 1 else 1
+        self.S = self.block_slots(scenario, settings)
         self.lengths = _block_lengths(N, self.S)
         self.start = self.grid.near(scenario.t0_m)
         self.end = self.grid.near(scenario.tF_m)
@@ -142,6 +157,14 @@ class _Graph:
         self.N = N
         self._options(scenario, gains, allow_noma)
         self._feet: dict[float, np.ndarray] = {}
+
+    @staticmethod
+    def block_slots(scenario: Scenario, settings: MotionSettings) -> int:
+        """S: slots per block, S tau vmax about ``block_cells`` cells."""
+        h = _cell_m(scenario, settings)
+        N = scenario.N
+        return max(1, min(N - 1, round(settings.block_cells * h / _step_m(scenario)))) \
+            if N > 1 else 1
 
     def _options(self, scenario: Scenario, gains: dict, allow_noma: bool) -> None:
         u1, u2 = option_users(self.rmin, allow_noma)
@@ -195,6 +218,18 @@ class _Graph:
                                                    cval=_NEG)
             np.maximum(out, runs[w][di:di + nx, R:R + ny], out=out)
         return out
+
+
+def _cell_m(scenario: Scenario, settings: MotionSettings) -> float:
+    """Cell side (m): the longer side of the box over ``cells_per_side``."""
+    side = float(max(scenario.tmax[0] - scenario.tmin[0], scenario.tmax[1] - scenario.tmin[1],
+                     1.0))
+    return side / settings.cells_per_side
+
+
+def _step_m(scenario: Scenario) -> float:
+    """Largest move per slot (m): vmax tau, widened by ``VMAX_RTOL``."""
+    return scenario.tau_s * scenario.vmax_mps * (1.0 + VMAX_RTOL)
 
 
 def _block_lengths(N: int, S: int) -> list[int]:
@@ -281,7 +316,8 @@ def _evaluate(gr: _Graph, lam: np.ndarray) -> tuple[float, np.ndarray]:
 def motion_bound(scenario: Scenario, allow_noma: bool = True,
                  settings: MotionSettings | None = None,
                  stop_below: float = -np.inf, stop_above: float = np.inf,
-                 guide: tuple[np.ndarray, float, np.ndarray] | None = None) -> MotionBound:
+                 guide: tuple[np.ndarray, float, np.ndarray] | None = None,
+                 gain_cache: dict[int, tuple] | None = None) -> MotionBound:
     """The cell-graph bound on the largest common scale of the targets, at one grid.
 
     Parameters
@@ -290,6 +326,7 @@ def motion_bound(scenario: Scenario, allow_noma: bool = True,
     stop_below, stop_above : stop early once the certified scale is below
         ``stop_below`` or the LP's lower bound is above ``stop_above`` (the answer to
         "is scale 1 proved?" is then known).
+    gain_cache : {cells_per_side: (grid, column gain bounds)} shared between calls.
     guide : (prices (K,), value, cuts (C, active users)) of a coarser grid: its best
         prices (evaluated first), P there, and its cuts. A finer grid's P is lower by
         about a common factor, so the coarser cuts enter the LP scaled by the ratio of
@@ -297,10 +334,10 @@ def motion_bound(scenario: Scenario, allow_noma: bool = True,
         estimate, not a bound, of this grid's minimum: it only steers and stops the
         iteration. Only the DP values at the proposed prices are claimed.
     """
-    settings = settings or MotionSettings(refine_cells=())
+    settings = (settings or MotionSettings()).grids()[0]
     t_start = time.perf_counter()
     act = np.flatnonzero(scenario.rmin > 0)
-    gr = _Graph(scenario, settings, allow_noma)
+    gr = _Graph(scenario, settings, allow_noma, gain_cache)
     empty = MotionBound(np.inf, np.inf, np.zeros(scenario.K), np.inf, 0, 0.0, gr.h, gr.S)
     if act.size == 0:
         return empty
@@ -333,27 +370,31 @@ def motion_bound(scenario: Scenario, allow_noma: bool = True,
 def refined_bound(scenario: Scenario, allow_noma: bool = True,
                   settings: MotionSettings | None = None,
                   target: float | None = None) -> MotionBound:
-    """:func:`motion_bound` on the grid ``settings.cells_per_side``, then on each finer
-    grid of ``settings.refine_cells``, each steered by the grid before it; the lowest
-    certified scale found (every grid's bound is valid by itself).
+    """:func:`motion_bound` on the first grid of ``settings``, then on each grid of
+    ``settings.refine``, each steered by the grid before it; the lowest certified scale
+    found (every grid's bound is valid by itself). A grid with the same cells and block
+    length as one already evaluated is skipped.
 
     ``target`` None: every grid is evaluated (the tightest bound, e.g. for the
     feasibility bracket). A number: stop once the scale is proved below it, or when the
-    LP's lower bound exceeds (1 + ``refine_within``) x target (no finer grid is likely
+    LP's lower bound exceeds (1 + ``refine_within``) x target (no further grid is likely
     to prove it).
     """
-    settings = settings or MotionSettings()
-    levels = (settings.cells_per_side, *settings.refine_cells)
+    grids = (settings or MotionSettings()).grids()
     best: MotionBound | None = None
-    guide, iters, seconds = None, 0, 0.0
-    for i, cells in enumerate(levels):
-        last = i == len(levels) - 1
+    guide, iters, seconds, seen = None, 0, 0.0, set()
+    cache: dict[int, tuple] = {}
+    for i, grid in enumerate(grids):
+        last = i == len(grids) - 1
         stop_above = np.inf if target is None else \
-            target * (1.0 if last else 1.0 + settings.refine_within)
-        res = motion_bound(scenario, allow_noma,
-                           dataclasses.replace(settings, cells_per_side=cells, refine_cells=()),
+            target * (1.0 if last else 1.0 + grid.refine_within)
+        key = (grid.cells_per_side, _Graph.block_slots(scenario, grid))
+        if key in seen:
+            continue
+        seen.add(key)
+        res = motion_bound(scenario, allow_noma, grid,
                            stop_below=-np.inf if target is None else target,
-                           stop_above=stop_above, guide=guide)
+                           stop_above=stop_above, guide=guide, gain_cache=cache)
         iters, seconds = iters + res.iters, seconds + res.seconds
         if best is None or res.scale < best.scale:
             best = res

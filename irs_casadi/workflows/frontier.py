@@ -8,7 +8,8 @@ scale s of the rate targets (s R_min for every user) that some design meets:
   bisection on s, each probe a whole run on the scenario with ``rmin_bps_hz`` scaled;
 - the upper end, ``unreachable_scale``: the smallest scale proved unreachable for every
   trajectory: the cell-graph bound (``motion_bound.max_common_scale_upper_bound`` on
-  grids of 100, 200 and 300 cells per side: a bracket is worth a finer grid), the
+  grids of 100, 200 and 300 cells per side, blocks of 6 and 12 cells: a bracket is worth
+  finer grids), the
   per-slot time-sharing bound (``feasibility.gain_upper_bounds``) if it is lower, or a
   probe whose run ends "infeasible" (a proof).
 
@@ -50,7 +51,7 @@ _MIN_SCALE = 1e-3
 def _bracket_grids() -> Any:
     from irs_casadi.optimizer import motion_bound
 
-    return motion_bound.MotionSettings(refine_cells=(200, 300))
+    return motion_bound.MotionSettings(refine=((200, 6.0), (200, 12.0), (300, 6.0), (300, 12.0)))
 
 
 @dataclasses.dataclass(frozen=True)
