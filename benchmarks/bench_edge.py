@@ -13,6 +13,12 @@ feasibility bracket; the tally follows (issue 20 target: undecided <= 2.5 % of t
 
 ``--rev REV`` runs the same cases with the code of commit REV (a temporary git worktree),
 so a change is measured on the same cases as the code before it.
+
+``--soundness`` (issue 20 item 5) checks the proof against every certified case: the
+largest common scale its design reaches (min over users of the average rate over
+R_min, from result.json) must not exceed the cell-graph bound of the working tree on
+its finest grids (``frontier``'s, the tightest the toolkit computes); violations are
+counted and listed.
 """
 
 from __future__ import annotations
@@ -54,13 +60,39 @@ def overrides(case: dict) -> list[str]:
 
 
 def solve(tree: Path, case: dict) -> dict:
-    """One whole CLI run: exit status, wall time, objective, bracket (if any)."""
+    """One whole CLI run: exit status, wall time, objective, bracket (if any), and the
+    largest common scale of the targets its design reaches (certified runs)."""
     proc, wall, doc = run_solve(tree, overrides(case))
     bracket = doc.get("feasibility_bracket") or {}
     last = (proc.stderr.strip().splitlines() or [""])[-1]
+    reached = None
+    if proc.returncode == 0 and doc.get("rate_bps_hz"):
+        rate = np.asarray(doc["rate_bps_hz"], dtype=float).mean(axis=0)     # (K,)
+        rmin = np.broadcast_to(np.asarray(doc["scenario"]["rmin_bps_hz"], dtype=float),
+                               rate.shape)
+        reached = float(np.min(rate[rmin > 0] / rmin[rmin > 0]))
     return {**case, "exit": proc.returncode, "wall_s": wall,
             "total_w": doc.get("objective", {}).get("total_w"),
-            "bracket": bracket, "message": last[:200]}
+            "bracket": bracket, "message": last[:200], "reached_scale": reached}
+
+
+def soundness(rows: list[dict]) -> list[dict]:
+    """The certified rows whose reached scale exceeds the working tree's bound (each row
+    gets ``bound_scale``)."""
+    from irs_casadi.optimizer import motion_bound
+    from irs_casadi.system import Scenario
+    from irs_casadi.workflows import frontier
+
+    bad = []
+    for r in rows:
+        if r.get("reached_scale") is None:
+            continue
+        sc = Scenario().with_overrides(overrides(r))
+        r["bound_scale"] = motion_bound.max_common_scale_upper_bound(
+            sc, True, frontier.bracket_grids())
+        if r["reached_scale"] > r["bound_scale"]:
+            bad.append(r)
+    return bad
 
 
 def bracket_width(row: dict) -> float | None:
@@ -79,6 +111,8 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=2, help="CLI processes at once")
     p.add_argument("--rev", default=None, help="run the code of this commit instead")
     p.add_argument("--json", type=Path, default=None, help="write every row here")
+    p.add_argument("--soundness", action="store_true",
+                   help="check the bound against every certified design")
     args = p.parse_args()
     cases = make_cases(args.cases, args.seed)
     with checkout(args.rev) as tree, ThreadPoolExecutor(args.workers) as pool:
@@ -103,6 +137,14 @@ def main() -> None:
     if widths:
         print(f"undecided bracket width / R_min: median {statistics.median(widths):.2%}, "
               f"max {max(widths):.2%}")
+    if args.soundness:
+        bad = soundness(rows)
+        checked = [r for r in rows if "bound_scale" in r]
+        margin = min((r["bound_scale"] / r["reached_scale"] - 1.0 for r in checked),
+                     default=float("nan"))
+        print(f"soundness: {len(checked)} certified designs checked, {len(bad)} above the "
+              f"bound (cases {[r['case'] for r in bad]}); smallest bound / reached - 1: "
+              f"{margin:.2%}")
     times = [r["wall_s"] for r in rows]
     print(f"wall time per case: median {statistics.median(times):.1f} s, max {max(times):.1f} s; "
           f"code: {args.rev or 'working tree'}")

@@ -48,7 +48,9 @@ _MAX_DOUBLINGS = 20
 _MIN_SCALE = 1e-3
 
 
-def _bracket_grids() -> Any:
+def bracket_grids() -> Any:
+    """The grids of the cell-graph bound at the bracket's upper end (the finest the
+    toolkit computes: 1.7 m cells)."""
     from irs_casadi.optimizer import motion_bound
 
     return motion_bound.MotionSettings(refine=((200, 6.0), (200, 12.0), (300, 6.0), (300, 12.0)))
@@ -141,7 +143,7 @@ def upper_end(scenario: Scenario, scheme: str) -> tuple[float, str | None]:
     if not np.any(scen.rmin > 0) or feasibility.flight_geometry_proof(scen) is not None:
         return math.inf, None
     hi = motion_bound.max_common_scale_upper_bound(scen, allow_noma=sch.allow_noma,
-                                                   settings=_bracket_grids())
+                                                   settings=bracket_grids())
     name = "cell-graph bound" if math.isfinite(hi) else None
     ts = _timesharing_end(scen, hi)
     if ts < hi:
