@@ -89,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "in parallel, keep the best")
     p.add_argument("--dask", default=None, metavar="ADDRESS|local",
                    help="run the starts on Dask (a scheduler address or local)")
-    p.add_argument("--bracket-budget", type=float, default=180.0, metavar="S",
+    p.add_argument("--bracket-budget", type=float, default=options.DEFAULTS["bracket_budget_s"],
+                   metavar="S",
                    help="on exit 5, compute the feasibility bracket of R_min within S "
                         "seconds (default 180; 0: off), saved in result.json")
     p.add_argument("overrides", nargs="*", metavar="KEY=VALUE",

@@ -287,3 +287,52 @@ def test_init_and_starts_are_run_options_of_options_and_grid(tmp_path):
         p.write_text(text)
         with pytest.raises(ValueError, match=needle):
             sweep_spec.specs_from_toml(p)
+
+
+@pytest.mark.parametrize("rescued", [False, True])
+def test_undecided_run_gets_its_bracket_and_continuation(tmp_path, monkeypatch, rescued):
+    """A run ending with no design (status forced on a real solved run) goes through the
+    bracket and the continuation (as the solve CLI's exit 5 does) with the sweep's budget;
+    a rescued design is recorded with the certificate the continuation attached (not
+    certified twice), else the bracket's sentence joins the run's message."""
+    from irs_casadi.certificate import evaluation
+    from irs_casadi.workflows import continuation
+
+    real = schemes.run_scheme
+
+    def undecided(*args, **kwargs):
+        res = real(*args, **kwargs)
+        res.solver["status"], res.solver["message"] = "no_feasible_design", "no design"
+        return res
+
+    calls = []
+
+    def bracket(result, scenario, scheme, budget, **kw):
+        calls.append((scheme, budget, sorted(kw)))
+        result.solver["feasibility_bracket"] = {"message": "R_min = 2 lies between ..."}
+        if not rescued:
+            return result
+        result.solver["status"] = "solved"
+        result.certificate = {"ok": True}
+        return result
+
+    def no_certify(*a, **k):
+        raise AssertionError("certified twice")
+
+    monkeypatch.setattr(schemes, "run_scheme", undecided)
+    monkeypatch.setattr(continuation, "bracket_and_continue", bracket)
+    if rescued:
+        monkeypatch.setattr(evaluation, "certify", no_certify)
+    spec = sweep_spec.RunSpec(scenario=BASE, scheme="st",
+                              options={**OPTS, "bracket_budget_s": 7.0})
+    (rec,) = sweeps.run_sweep([spec], tmp_path, executor="serial", progress=False)
+    assert calls == [("st", 7.0, ["allow_model_mismatch", "formulation", "gain", "max_iter",
+                                  "models_dir", "realizations", "seed", "sp2_power"])]
+    if rescued:
+        assert rec.status == "solved" and rec.certified is True
+    else:
+        assert rec.status == "no_feasible_design"
+        assert rec.message == "no design; feasibility bracket: R_min = 2 lies between ..."
+    off = replace(spec, options={**OPTS, "bracket_budget_s": 0}, tags={"off": 1})
+    (rec,) = sweeps.run_sweep([off], tmp_path / "off", executor="serial", progress=False)
+    assert len(calls) == 1 and rec.status == "no_feasible_design"

@@ -63,7 +63,8 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = vocabulary.SC
              dask: str | None = None, realizations: int = DEFAULTS["realizations"],
              seed: int = DEFAULTS["seed"],
              progress: Callable[[dict[str, Any]], None] | None = None,
-             strict: bool = True, bracket_budget_s: float = 180.0) -> Result:
+             strict: bool = True,
+             bracket_budget_s: float = DEFAULTS["bracket_budget_s"]) -> Result:
     """Solve a scheme on a scenario and certify it: one call from Scenario to Result.
 
     Parameters
@@ -115,8 +116,7 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = vocabulary.SC
         raise ValueError(f"progress: expected a callable taking a dict (e.g. print) or None, "
                          f"got {progress!r}")
     check_for_scheme(scheme, init, starts)
-    if bracket_budget_s != 0:
-        validation.positive("bracket_budget_s", bracket_budget_s)
+    check_option("bracket_budget_s", bracket_budget_s)
     options = run_options(formulation=formulation, gain=gain, sp2_power=sp2_power,
                           max_iter=max_iter, rel_tol=rel_tol, time_budget_s=time_budget_s,
                           models_dir=models_dir, allow_model_mismatch=allow_model_mismatch,

@@ -327,8 +327,6 @@ def _bisect(run: Any, state: dict[str, Any], rel_tol: float, start: float | None
     return "time budget"
 
 
-#: default budget (s) of the bracket computed after a run that found no design
-EXIT5_BUDGET_S = 180.0
 #: the run options a probe of the exit-5 bracket inherits from the failed run
 INHERITED = ("formulation", "gain", "sp2_power", "max_iter", "models_dir",
              "allow_model_mismatch")

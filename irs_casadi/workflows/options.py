@@ -30,9 +30,11 @@ DEFAULTS: dict[str, Any] = {
     "sp2_power": vocabulary.SP2_POWER_JOINT, "max_iter": 10, "rel_tol": 1e-4,
     "time_budget_s": None, "models_dir": None, "allow_model_mismatch": False,
     "save_phases": False, "init": None, "starts": 1, "dask": None,
-    "realizations": 1000, "seed": 0, "certify": True,
+    "realizations": 1000, "seed": 0, "certify": True, "bracket_budget_s": 180.0,
 }
 #: the options of the run itself (``run_options``); the others set up its certificate
+#: and, for a run that ends with no design, its feasibility bracket and continuation in
+#: R_min (``bracket_budget_s`` seconds each, 0: off)
 RUN_OPTIONS = ("formulation", "gain", "sp2_power", "max_iter", "rel_tol", "time_budget_s",
                "models_dir", "allow_model_mismatch", "save_phases", "init", "starts", "dask")
 
@@ -50,6 +52,8 @@ def check_option(name: str, value: Any) -> None:
     elif name == "seed":
         validation.integer(name, value, 0)
     elif name == "rel_tol" or (name == "time_budget_s" and value is not None):
+        validation.positive(name, value)
+    elif name == "bracket_budget_s" and value != 0:
         validation.positive(name, value)
     elif name in ("allow_model_mismatch", "save_phases", "certify"):
         validation.flag(name, value)

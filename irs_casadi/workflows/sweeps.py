@@ -7,7 +7,9 @@ scheme, options, the result schema, the package version and the code fingerprint
 an interrupted sweep restarted with the same cache recomputes only runs without a
 record. A run that ends in an error or a solver failure is reported (and its record
 kept as ``last-failure.json``) but not cached: the next sweep retries it. No failed run
-stops the sweep.
+stops the sweep. A run that ends with no design and no proof gets its feasibility
+bracket and the continuation in R_min (option ``bracket_budget_s``, as ``python -m
+irs_casadi.solve`` on exit 5); it is not cached either.
 
 Runs execute on a local process pool by default, or on a Dask cluster
 (``executor="dask"`` with ``dask_address="local"`` for a ``LocalCluster`` or a scheduler
@@ -138,12 +140,15 @@ def _execute(spec: RunSpec, opts: dict[str, Any], run_dir: Path, record: RunReco
         if spec.init_key is not None:   # continuation: from the previous solved point
             flat["init"] = str(run_dir.parent / spec.init_key)
         result = schemes.run_scheme(scenario, spec.scheme, run_opts.run_options(**flat))
+        result = _bracket_if_undecided(result, scenario, spec.scheme, opts, flat)
         record.status = str(result.solver.get("status"))
         record.message = str(result.solver.get("message", ""))
         record.iterations = sum(1 for h in result.history if h.get("accepted")) - 1
         if record.status == vocabulary.SOLVED:
             record.objective = dict(result.objective)
-            if opts["certify"]:
+            if result.certificate is not None:      # the continuation certified it
+                record.certified = bool(result.certificate.get("ok"))
+            elif opts["certify"]:
                 cert = evaluation.certify(result, n_real=opts["realizations"], seed=opts["seed"])
                 result.certificate = cert.to_dict()
                 record.certified = bool(cert.ok)
@@ -155,6 +160,28 @@ def _execute(spec: RunSpec, opts: dict[str, Any], run_dir: Path, record: RunReco
         record.status = vocabulary.ERROR
         record.message = f"{type(exc).__name__}: {exc}"
         (run_dir / "error.txt").write_text(traceback.format_exc())
+
+
+def _bracket_if_undecided(result: Any, scenario: Any, scheme: str, opts: dict[str, Any],
+                          flat: dict[str, Any]) -> Any:
+    """A run that ended with no design (and no proof): its feasibility bracket and the
+    continuation in R_min (``bracket_budget_s`` seconds each, as ``python -m
+    irs_casadi.solve`` does on exit 5). Returns the certified Result at the full targets
+    the continuation reached, else ``result`` with the bracket (and the continuation's
+    steps) in ``result.solver``."""
+    budget = opts.get("bracket_budget_s") or 0
+    if not budget or result.solver.get("status") != vocabulary.NO_FEASIBLE_DESIGN:
+        return result
+    from . import continuation, frontier
+
+    final = continuation.bracket_and_continue(
+        result, scenario, scheme, budget, realizations=opts["realizations"],
+        seed=opts["seed"], **{k: v for k, v in flat.items() if k in frontier.INHERITED})
+    bracket = final.solver.get("feasibility_bracket")
+    if final is result and bracket:
+        result.solver["message"] = (f"{result.solver.get('message', '')}; feasibility "
+                                    f"bracket: {bracket['message']}")
+    return final
 
 
 class _Progress:
