@@ -15,7 +15,11 @@ the targets (s R_min reachable by some design):
   is shared);
 - ``per-slot``: the same scale for the per-slot proof (``feasibility.rate_bound_proof``)
   by bisection on its time-sharing part alone (N <= 100 only: seconds per call at N = 500);
-- ``gap``: upper / lower - 1.
+- ``gap``: upper / lower - 1;
+- ``fire`` and ``miss``: CPU seconds of the proof itself (``motion_bound.motion_proof``,
+  the grids it refines through near its target) at the targets scaled to 1.005 x upper
+  (it must fire: ``*`` if it does not) and to lower (it must not: ``!`` if it does), the
+  latter its worst case (every grid tried).
 """
 
 from __future__ import annotations
@@ -144,14 +148,27 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="N = 100 cases only")
     args = ap.parse_args()
     print(f"{'case':28s} {'lower':>8s} {'upper':>8s} {'gap':>7s} {'wall':>7s} {'cpu':>7s} "
-          f"{'per-slot':>9s}")
+          f"{'per-slot':>9s} {'fire':>8s} {'miss':>8s}")
     for name, (sc, noma) in cases(args.quick).items():
         t, c = time.perf_counter(), time.process_time()
         up = motion_bound.max_common_scale_upper_bound(sc, noma)
         el, cpu = time.perf_counter() - t, time.process_time() - c
         low = tour_lower(sc, noma, hi=up)
         ps = f"{per_slot_scale(sc):9.4f}" if sc.N <= 100 else f"{'-':>9s}"
-        print(f"{name:28s} {low:8.4f} {up:8.4f} {up / low - 1:7.1%} {el:6.2f}s {cpu:6.2f}s {ps}")
+        fire, miss = (proof_cost(sc, noma, s, want) for s, want in ((1.005 * up, True),
+                                                                   (low, False)))
+        print(f"{name:28s} {low:8.4f} {up:8.4f} {up / low - 1:7.1%} {el:6.2f}s {cpu:6.2f}s {ps}"
+              f" {fire:>8s} {miss:>8s}")
+
+
+def proof_cost(sc: Scenario, noma: bool, scale: float, want: bool) -> str:
+    """CPU seconds of ``motion_proof`` at the targets scaled by ``scale``, flagged when it
+    does not give the answer ``want`` (fires / does not fire)."""
+    c = time.process_time()
+    fired = motion_bound.motion_proof(sc.replace(rmin_bps_hz=tuple(scale * sc.rmin)),
+                                      noma) is not None
+    flag = "" if fired == want else ("*" if want else "!")
+    return f"{time.process_time() - c:.2f}s{flag}"
 
 
 if __name__ == "__main__":
