@@ -227,3 +227,35 @@ def test_proof_fires_and_names_its_numbers() -> None:
     assert proof is not None and proof.name == "rate targets along every flyable path"
     assert "R_min = [7.6, 7.6, 7.6]" in proof.message and "x R_min" in proof.message
     assert feasibility.rate_bound_proof(sc.replace(rmin_bps_hz=7.0)) is None
+
+
+#: certified study runs at the edge of their study (studies/results/*/data.json): the
+#: largest K and R_min solved and certified, and the largest bandwidth (every one
+#: solved and certified for PS and OMA at the committed commit)
+EDGE_STUDY_RUNS = [
+    ("number_of_users", "paper", {"users_m": 7, "N": 500}),
+    ("number_of_users", "paper", {"users_m": 7, "T_s": 100.0, "N": 1000}),
+    ("number_of_users-calibrated", "paper_calibrated", {"users_m": 4, "N": 500}),
+    ("number_of_users-calibrated", "paper_calibrated", {"users_m": 5, "T_s": 100.0, "N": 1000}),
+    ("rmin", "paper", {"rmin_bps_hz": 5.0}),
+    ("rmin-calibrated", "paper_calibrated", {"rmin_bps_hz": 4.5}),
+    ("sensitivity-bandwidth", "paper", {"bandwidth_hz": 3000.0}),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("study, preset_name, ov", EDGE_STUDY_RUNS)
+def test_certified_study_runs_at_the_edge_are_not_proved_infeasible(
+        study: str, preset_name: str, ov: dict) -> None:
+    from irs_casadi.system import paper_users_k, preset
+    from irs_casadi.workflows import schemes
+
+    ov = dict(ov)
+    if "users_m" in ov:
+        ov["users_m"] = paper_users_k(ov["users_m"])
+    sc = preset(preset_name).replace(**ov)
+    for name in ("ps", "oma"):
+        sch = schemes.get_scheme(name)
+        scen = sch.scenario(sc)
+        assert motion_bound.motion_proof(scen, sch.allow_noma) is None, (study, name)
+        assert motion_bound.max_common_scale_upper_bound(scen, sch.allow_noma) >= 1.0
