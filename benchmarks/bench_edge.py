@@ -18,7 +18,9 @@ so a change is measured on the same cases as the code before it.
 largest common scale its design reaches (min over users of the average rate over
 R_min, from result.json) must not exceed the cell-graph bound of the working tree on
 its finest grids (``frontier``'s, the tightest the toolkit computes); violations are
-counted and listed.
+counted and listed. ``--from-json ROWS.json`` reprints the table of an earlier run (and
+checks its soundness) without solving; rows written before ``reached_scale`` existed
+count a certified design as reaching scale 1 (it meets R_min).
 """
 
 from __future__ import annotations
@@ -113,10 +115,18 @@ def main() -> None:
     p.add_argument("--json", type=Path, default=None, help="write every row here")
     p.add_argument("--soundness", action="store_true",
                    help="check the bound against every certified design")
+    p.add_argument("--from-json", type=Path, default=None, metavar="ROWS",
+                   help="the rows of an earlier run (--json): no solve")
     args = p.parse_args()
-    cases = make_cases(args.cases, args.seed)
-    with checkout(args.rev) as tree, ThreadPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(lambda c: solve(tree, c), cases))
+    if args.from_json is not None:
+        rows = json.loads(args.from_json.read_text())
+        for r in rows:
+            if r["exit"] == 0 and r.get("reached_scale") is None:
+                r["reached_scale"] = 1.0
+    else:
+        cases = make_cases(args.cases, args.seed)
+        with checkout(args.rev) as tree, ThreadPoolExecutor(args.workers) as pool:
+            rows = list(pool.map(lambda c: solve(tree, c), cases))
     print("| case | K | T [s] | B [Hz] | R_min | exit | outcome | wall [s] | total [W] | "
           "bracket width / R_min |")
     print("|---|---|---|---|---|---|---|---|---|---|")
