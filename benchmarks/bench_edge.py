@@ -157,7 +157,7 @@ def main() -> None:
               f"{margin:.2%}")
     times = [r["wall_s"] for r in rows]
     print(f"wall time per case: median {statistics.median(times):.1f} s, max {max(times):.1f} s; "
-          f"code: {args.rev or 'working tree'}")
+          f"code: {args.from_json or args.rev or 'working tree'}")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 
