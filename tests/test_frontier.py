@@ -32,11 +32,15 @@ def _fake(monkeypatch, threshold, hi=1.2, proof_from=math.inf):
     return probed
 
 
-def _expected(threshold, lo, top, rel_tol):
-    """The bisection by hand: (probes, certified end)."""
-    probes, best = [], None
+def _expected(threshold, top, rel_tol):
+    """The descent then bisection by hand: (probes, certified end)."""
+    probes, best, drops = [], None, 0
     while best is None or top - best > rel_tol * top:
-        mid = 0.5 * ((best or lo) + top)
+        if best is None:
+            mid = top * (1 - min(0.05 * 2**drops, 0.5))
+            drops += 1
+        else:
+            mid = 0.5 * (best + top)
         probes.append(mid)
         if mid <= threshold:
             best = mid
@@ -45,10 +49,11 @@ def _expected(threshold, lo, top, rel_tol):
     return probes, best
 
 
-def test_bisection_between_zero_and_the_upper_end(monkeypatch):
+def test_descent_from_the_upper_end_then_bisection(monkeypatch):
     probed = _fake(monkeypatch, 0.8)
     b = ic.feasibility_bracket(ic.Scenario(**SMALL), rel_tol=0.01)
-    probes, best = _expected(0.8, 0.0, 1.2, 0.01)
+    probes, best = _expected(0.8, 1.2, 0.01)
+    assert probes[:3] == pytest.approx([1.14, 1.14 * 0.9, 1.14 * 0.9 * 0.8])
     assert probed == pytest.approx(probes)
     assert b.certified_scale == pytest.approx(best) and best <= 0.8
     assert b.unreachable_scale == 1.2 and b.proof == "cell-graph bound"

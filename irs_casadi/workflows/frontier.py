@@ -4,8 +4,10 @@ For a scenario and a scheme, :func:`feasibility_bracket` brackets the largest co
 scale s of the rate targets (s R_min for every user) that some design meets:
 
 - the lower end, ``certified_scale``: the largest scale probed at which a full run of
-  the scheme (``schemes.run_scheme``) is solved *and* certified (``certify``); a
-  bisection on s, each probe a whole run on the scenario with ``rmin_bps_hz`` scaled;
+  the scheme (``schemes.run_scheme``) is solved *and* certified (``certify``); probes
+  descend from the upper end (5 %, 10 %, 20 %, ... below the smallest scale not
+  reached) until one is reached, then bisect; each probe a whole run on the scenario
+  with ``rmin_bps_hz`` scaled;
 - the upper end, ``unreachable_scale``: the smallest scale proved unreachable for every
   trajectory: the cell-graph bound (``motion_bound.max_common_scale_upper_bound`` on
   grids of 100, 200 and 300 cells per side, blocks of 6 and 12 cells: a bracket is worth
@@ -46,6 +48,10 @@ _FIRST_SCALE = 1.0
 _MAX_DOUBLINGS = 20
 #: the bisection gives up below this scale without a certified design
 _MIN_SCALE = 1e-3
+#: before any design: probes 5 %, 10 %, 20 %, ... (at most 50 %) below the smallest
+#: scale not reached (the cell-graph bound is within 3-6 % of the designs found,
+#: ``benchmarks/bench_proof.py``); then a bisection
+_FIRST_DROP, _MAX_DROP = 0.05, 0.5
 
 
 def bracket_grids() -> Any:
@@ -308,7 +314,7 @@ def _bisect(run: Any, state: dict[str, Any], rel_tol: float, start: float | None
     top = min(state["hi"], state["fail"])
     if start is not None and start < top and not out_of_time():
         run(float(start))
-    doublings = 0
+    doublings = drops = 0
     while not out_of_time():
         top = min(state["hi"], state["fail"])
         lo = state["lo"]
@@ -322,8 +328,11 @@ def _bisect(run: Any, state: dict[str, Any], rel_tol: float, start: float | None
             return "rel_tol"
         if lo is None and top <= _MIN_SCALE:
             return "no certified design"
-        base = 0.0 if lo is None else lo
-        run(0.5 * (base + top))
+        if lo is None:      # descend from the top: designs come within a few % of it
+            run(top * (1.0 - min(_FIRST_DROP * 2.0 ** drops, _MAX_DROP)))
+            drops += 1
+        else:
+            run(0.5 * (lo + top))
     return "time budget"
 
 
