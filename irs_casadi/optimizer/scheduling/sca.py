@@ -121,7 +121,7 @@ class ScaModel:
         reg = P_REGULARIZATION * self.eta * ca.sum1(p)
         self.objective = (self.eta * total + self.zeta * pen_up + reg) / N
         opti.minimize(self.objective)
-        solver.attach(opti, settings, warm=settings.warm_start)
+        solver.attach(opti, settings, warm=settings.warm_start, extra=solver.SCA_STEP_OPTIONS)
         self.opti = opti
 
 

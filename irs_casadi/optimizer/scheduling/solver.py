@@ -21,17 +21,29 @@ INFEASIBLE_STATUSES = frozenset({"Infeasible_Problem_Detected"})
 MODEL_CACHE = ipopt.ModelCache(maxsize=4)
 
 
-def options(settings: SchedulingSettings, warm: bool) -> dict[str, Any]:
-    """IPOPT options of a subproblem-1 model (``warm``: the warm-start set)."""
-    return settings.options(
-        print_level=int(settings.ipopt_print_level), warm=warm,
-        # iterates strictly inside the variable bounds: the logs stay defined
-        extra={"bound_relax_factor": 0.0})
+#: IPOPT step rules of the SCA model (not tolerances, not stopping rules): the
+#: multipliers of the constraints take the step of the bound multipliers
+#: (``alpha_for_y``; IPOPT's default is the primal step) and the barrier parameter is
+#: updated adaptively. The default run's three SCA solves 101 -> 62 IPOPT iterations,
+#: the returned designs identical (docs/performance.md, issue 19).
+SCA_STEP_OPTIONS: dict[str, Any] = {"alpha_for_y": "bound-mult", "mu_strategy": "adaptive"}
 
 
-def attach(opti: ca.Opti, settings: SchedulingSettings, warm: bool) -> None:
+def options(settings: SchedulingSettings, warm: bool,
+            extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """IPOPT options of a subproblem-1 model (``warm``: the warm-start set; ``extra``
+    added last)."""
+    # iterates strictly inside the variable bounds: the logs stay defined
+    opts: dict[str, Any] = {"bound_relax_factor": 0.0}
+    opts.update(extra or {})
+    return settings.options(print_level=int(settings.ipopt_print_level), warm=warm,
+                            extra=opts)
+
+
+def attach(opti: ca.Opti, settings: SchedulingSettings, warm: bool,
+           extra: dict[str, Any] | None = None) -> None:
     """Attach IPOPT with :func:`options` to ``opti``."""
-    ipopt.use_ipopt(opti, options(settings, warm))
+    ipopt.use_ipopt(opti, options(settings, warm, extra))
 
 
 def solver_key(settings: SchedulingSettings) -> tuple:
