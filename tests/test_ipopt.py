@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 import pytest
 
 from irs_casadi.common import interrupt
@@ -23,13 +24,14 @@ def _qp(lo: float, hi: float, max_iter: int = 100) -> tuple[ca.Opti, ca.MX]:
 def test_options_defaults_warm_extra_and_validation() -> None:
     o = ipopt.ipopt_options(max_iter=7, tol=1e-5)
     assert o == {"print_level": 0, "sb": "yes", "max_iter": 7, "tol": 1e-5,
-                 "linear_solver": "mumps"}
+                 "linear_solver": "mumps", "mumps_mem_percent": 20}
     w = ipopt.ipopt_options(max_iter=7, tol=1e-5, warm=True, hsllib="/x/libhsl.so",
                             linear_solver="ma27", extra={"mu_init": 1e-3, "acceptable_iter": 3})
     assert w["warm_start_init_point"] == "yes" and w["warm_start_bound_push"] == 1e-9
     assert w["mu_init"] == 1e-3            # extra overrides the warm-start set
     assert w["hsllib"] == "/x/libhsl.so" and w["linear_solver"] == "ma27"
     assert w["acceptable_iter"] == 3
+    assert "mumps_mem_percent" not in w    # a MUMPS option only with MUMPS
     assert "warm_start_same_structure" not in w
     for kw, name in (({"max_iter": 0, "tol": 1e-6}, "max_iter"),
                      ({"max_iter": 5, "tol": 0.0}, "tol"),
@@ -95,3 +97,22 @@ def test_model_cache_is_an_lru_of_models_only() -> None:
     assert cache.get("a", build("a4"))["tag"] == "a4"
     with pytest.raises(ValueError, match=r"^maxsize"):
         ipopt.ModelCache(0)
+
+
+def test_mumps_workspace_keeps_the_iterates() -> None:
+    """The small MUMPS workspace (``MUMPS_OPTIONS``) changes memory, not the solve: the
+    same iterations and the same solution as IPOPT's 1000 % workspace."""
+    sols = []
+    for pct in (1000, ipopt.MUMPS_OPTIONS["mumps_mem_percent"]):
+        opti = ca.Opti()
+        x = opti.variable(40)
+        opti.minimize(ca.sumsqr(x - ca.DM(range(40))) + ca.sum1(ca.exp(x / 10)))
+        opti.subject_to(ca.sumsqr(x) <= 100)
+        opti.subject_to(x[1:] - x[:-1] <= 0.5)
+        ipopt.use_ipopt(opti, ipopt.ipopt_options(max_iter=200, tol=1e-10,
+                                                  extra={"mumps_mem_percent": pct}))
+        out = ipopt.solve_opti(opti)
+        assert out.ok
+        sols.append((out.iterations, np.asarray(out.sol.value(x))))
+    assert sols[0][0] == sols[1][0]
+    assert np.array_equal(sols[0][1], sols[1][1])

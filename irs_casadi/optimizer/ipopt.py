@@ -38,6 +38,14 @@ WARM_START_OPTIONS: Mapping[str, Any] = {
     "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-6}
 
 
+#: MUMPS workspace: MUMPS's own default of 20 % over its estimate instead of IPOPT's
+#: 1000 % (``mumps_mem_percent``). Not a tolerance: the factorizations and every
+#: iterate are the same; IPOPT doubles the workspace and refactorizes if MUMPS runs
+#: short. The 1000 % workspace cost system time (page faults) that grows with N
+#: (docs/performance.md, issue 19).
+MUMPS_OPTIONS: Mapping[str, Any] = {"mumps_mem_percent": 20}
+
+
 def ipopt_options(*, max_iter: int, tol: float, print_level: int = 0,
                   linear_solver: str = "mumps", hsllib: str | None = None,
                   warm: bool = False, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -66,6 +74,8 @@ def ipopt_options(*, max_iter: int, tol: float, print_level: int = 0,
     opts: dict[str, Any] = {"print_level": int(print_level), "sb": "yes",
                             "max_iter": int(max_iter), "tol": float(tol),
                             "linear_solver": linear_solver}
+    if linear_solver == "mumps":
+        opts.update(MUMPS_OPTIONS)
     if hsllib:
         opts["hsllib"] = hsllib
     if warm:
