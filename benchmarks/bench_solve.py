@@ -7,8 +7,9 @@
 ``--against REV`` times whole ``python -m irs_casadi.solve`` processes (imports, solve,
 certificate, writing result.json) of the working tree and of commit REV (checked out in a
 temporary git worktree, so internal renames do not matter), alternately on the same
-machine, and prints the medians and their ratio (working tree / REV) per case, with the
-objective and the outer iterations of each side. Every speed claim is such a ratio.
+machine, and prints the medians of the wall times and of the processes' CPU times (user +
+system) and their ratios (working tree / REV) per case, with the objective and the outer
+iterations of each side. Every speed claim is such a ratio.
 
 Rows:
 - the default run (K = 3, T = 50 s, N = 500, surrogate, affine, joint SP2 power);
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import time
 from pathlib import Path
@@ -71,19 +73,24 @@ def fmt(label: str, r: dict) -> str:
 
 def cli_run(tree: Path, overrides: list[str]) -> dict:
     """One whole ``python -m irs_casadi.solve`` process from ``tree``: wall time, status,
-    objective and outer iterations (read from its result.json)."""
+    objective and outer iterations (read from its result.json); ``cpu_s`` is the
+    process's user + system CPU time (less sensitive than the wall time to other jobs
+    on the machine)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     proc, wall, doc = run_solve(tree, overrides)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     hist = doc.get("history", [])
-    return {"wall_s": wall, "exit": proc.returncode,
+    return {"wall_s": wall, "cpu_s": cpu, "exit": proc.returncode,
             "total_w": doc.get("objective", {}).get("total_w", float("nan")),
             "outer": sum(1 for h in hist if h.get("accepted")) - 1 if hist else -1}
 
 
 def against(rev: str, cases: list[str], repeats: int) -> None:
     """Alternate runs of the working tree and ``rev``; print medians and ratios."""
-    print(f"| case | median here [s] | median {rev} [s] | ratio | total here [W] | "
-          f"total {rev} [W] | outer here / {rev} | exits |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(f"| case | median here [s] | median {rev} [s] | ratio | CPU here / {rev} [s] | "
+          f"CPU ratio | total here [W] | total {rev} [W] | outer here / {rev} | exits |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     with checkout(rev) as old:
         for case in cases:
             overrides = [] if case == "default" else case.split()
@@ -92,10 +99,12 @@ def against(rev: str, cases: list[str], repeats: int) -> None:
                 runs["here"].append(cli_run(REPO, overrides))
                 runs["old"].append(cli_run(old, overrides))
             med = {k: statistics.median(r["wall_s"] for r in v) for k, v in runs.items()}
+            cpu = {k: statistics.median(r["cpu_s"] for r in v) for k, v in runs.items()}
             h, o = runs["here"][-1], runs["old"][-1]
             exits = sorted({r["exit"] for v in runs.values() for r in v})
             print(f"| {case} | {med['here']:.2f} | {med['old']:.2f} | "
-                  f"{med['here'] / med['old']:.3f} | {h['total_w']:.4f} | {o['total_w']:.4f} | "
+                  f"{med['here'] / med['old']:.3f} | {cpu['here']:.2f} / {cpu['old']:.2f} | "
+                  f"{cpu['here'] / cpu['old']:.3f} | {h['total_w']:.4f} | {o['total_w']:.4f} | "
                   f"{h['outer']} / {o['outer']} | {exits} |", flush=True)
 
 
