@@ -248,7 +248,7 @@ def _initial_design(scenario: Scenario, sp2_provider: GainProvider,
     _record(history, entry, progress)
     if sp1.status == vocab.INFEASIBLE and settings.optimize_trajectory:
         # a proof for this trajectory only: first try one for every trajectory (cheap)
-        proof = feasibility.rate_bound_proof(scenario)
+        proof = feasibility.rate_bound_proof(scenario, settings.scheduling.allow_noma)
         if proof is not None:
             return _no_design(scenario, traj, sp1, history, vocab.INFEASIBLE, str(proof),
                               "infeasible for every trajectory", t_start)
@@ -264,7 +264,7 @@ def _initial_design(scenario: Scenario, sp2_provider: GainProvider,
                                             settings.trajectory, settings.phase1,
                                             _phase1_progress(history, progress))
         if not rest.ok:
-            proof = feasibility.rate_bound_proof(scenario)
+            proof = feasibility.rate_bound_proof(scenario, settings.scheduling.allow_noma)
             if proof is not None:
                 return _no_design(scenario, traj, sp1, history, vocab.INFEASIBLE, str(proof),
                                   "phase 1: infeasible for every trajectory", t_start)
