@@ -56,9 +56,13 @@ def make_cases(n_cases: int, seed: int) -> list[dict]:
     return cases
 
 
+#: the scenario fields of a case (its row adds the outcome)
+CASE_KEYS = ("users_m", "T_s", "bandwidth_hz", "rmin_bps_hz", "N")
+
+
 def overrides(case: dict) -> list[str]:
     """The case as ``KEY=VALUE`` overrides of the command line."""
-    return [f"{k}={json.dumps(v)}" for k, v in case.items() if k != "case"]
+    return [f"{k}={json.dumps(case[k])}" for k in CASE_KEYS]
 
 
 def solve(tree: Path, case: dict) -> dict:
