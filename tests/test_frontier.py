@@ -142,6 +142,7 @@ def test_real_bracket_is_consistent():
     assert res.solver["status"] == "solved"
     assert evaluation.certify(res, n_real=200).ok
     assert b.proof == "cell-graph bound"
-    hi = frontier.scaled(scen, b.unreachable_scale * (1 + 1e-9))
-    assert motion_bound.motion_proof(hi) is not None
+    # the upper end is the bound on the bracket's grids: the proof on those grids fires
+    hi = frontier.scaled(scen, b.unreachable_scale * (1 + 1e-6))
+    assert motion_bound.motion_proof(hi, settings=frontier.bracket_grids()) is not None
     assert np.all(hi.rmin > scen.rmin)

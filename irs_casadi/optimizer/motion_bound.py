@@ -71,8 +71,9 @@ class MotionSettings:
         blocks of 12 cells instead of 6 lowered the bound of two study runs (N = 500,
         1000) by 0.9 % and 0.04 % and raised that of an N = 100 case by 0.1 %.
     refine_within : when deciding a target (``motion_proof``), a further grid is tried
-        only while the LP's lower bound is at most (1 + refine_within) x the target (no
-        further grid lowered the bound by more than about 1.1 %).
+        only while the LP's lower bound is at most (1 + refine_within) x the target (the
+        largest drop measured from 5 m to 1.7 m cells: 2.4 %, at N = 20, K = 2; 0.2-1.1 %
+        at N = 100-1000).
     """
 
     cells_per_side: int = 100
@@ -80,7 +81,7 @@ class MotionSettings:
     max_iters: int = 40
     rel_gap: float = 2e-3
     refine: tuple[tuple[int, float], ...] = ((200, 6.0), (200, 12.0))
-    refine_within: float = 0.02
+    refine_within: float = 0.03
 
     def __post_init__(self) -> None:
         validation.integer("cells_per_side", self.cells_per_side)
