@@ -22,10 +22,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from irs_casadi.common import ExitStatus, InfeasibleError, validation, vocabulary
+from irs_casadi.common import ExitStatus, InfeasibleError, vocabulary
 from irs_casadi.workflows import options, with_prefix
 
 DEFAULTS = options.DEFAULTS
+check_budget = options.check_budget
 
 #: the flag of each run option (``workflows.options``): a bad value names the flag
 FLAGS = {"formulation": "--formulation", "gain": "--gain", "sp2_power": "--sp2-power",
@@ -231,8 +232,7 @@ def _run(args: argparse.Namespace) -> int:
         scheme = schemes.get_scheme(args.scheme)
         resources.check_size(scheme.scenario(scenario))
         check_out_dir(out)
-        if args.bracket_budget != 0:
-            validation.positive("--bracket-budget", args.bracket_budget)
+        check_budget("--bracket-budget", args.bracket_budget)
     except ValueError as exc:
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         return ExitStatus.BAD_INPUT

@@ -185,3 +185,13 @@ def test_a_folder_in_use_is_refused_and_a_stale_lock_taken_over(tmp_path, capsys
     # taken over
     assert solve.main([*SMALL, "--quiet", "--bracket-budget", "0", "--out", str(out)]) == 5
     assert not (out / out_lock.LOCK_NAME).exists()   # released at exit
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "inf"])
+def test_bracket_budget_names_zero_as_off(value, capsys, tmp_path):
+    """A bad --bracket-budget is refused before any solve, the message saying 0 is off."""
+    assert solve.main([*SMALL, "--quiet", "--bracket-budget", value, "--out",
+                       str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: --bracket-budget: must be 0 (off)") and "\n" not in err
+    assert not (tmp_path / "o" / "result.json").exists()

@@ -53,8 +53,8 @@ def check_option(name: str, value: Any) -> None:
         validation.integer(name, value, 0)
     elif name == "rel_tol" or (name == "time_budget_s" and value is not None):
         validation.positive(name, value)
-    elif name == "bracket_budget_s" and value != 0:
-        validation.positive(name, value)
+    elif name == "bracket_budget_s":
+        check_budget(name, value)
     elif name in ("allow_model_mismatch", "save_phases", "certify"):
         validation.flag(name, value)
     elif name == "models_dir" and value is not None:
@@ -70,6 +70,13 @@ def check_option(name: str, value: Any) -> None:
                              f"Result, got {value!r}")
     elif name == "dask" and value is not None and not isinstance(value, str):
         raise ValueError(f"{name}: expected a scheduler address or 'local', got {value!r}")
+
+
+def check_budget(name: str, value: Any) -> None:
+    """ValueError naming ``name`` unless ``value`` is 0 (off) or a finite number > 0."""
+    if not (validation.is_number(value) and (value == 0 or 0 < value < float("inf"))):
+        raise ValueError(f"{name}: must be 0 (off) or a finite number of seconds > 0, "
+                         f"got {value!r}")
 
 
 def resolve(options: Mapping[str, Any]) -> dict[str, Any]:
