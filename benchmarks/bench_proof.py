@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from irs_casadi.optimizer import feasibility, motion_bound
+from irs_casadi.optimizer import feasibility, initial_trajectories, motion_bound
 from irs_casadi.optimizer.scheduling import timesharing
 from irs_casadi.system import Scenario, outage
 
@@ -48,18 +48,7 @@ def tour_trajectory(sc: Scenario, order: list[int], dwell: np.ndarray) -> np.nda
     if spare < 0:
         raise ValueError("tour too long")
     dwell = np.asarray(dwell, float) / max(float(np.sum(dwell)), 1e-12) * spare
-    # time knots: travel, hover, travel, ...
-    knots_t, knots_p = [0.0], [way[0]]
-    for i, length in enumerate(seg):
-        knots_t.append(knots_t[-1] + length / sc.vmax_mps)
-        knots_p.append(way[i + 1])
-        if i < len(order):
-            knots_t.append(knots_t[-1] + dwell[i])
-            knots_p.append(way[i + 1])
-    t = np.arange(sc.N) * sc.tau_s
-    kt = np.asarray(knots_t) * (total / knots_t[-1])
-    kp = np.asarray(knots_p)
-    return np.column_stack([np.interp(t, kt, kp[:, d]) for d in range(3)])
+    return initial_trajectories.hover_polyline_trajectory(sc, np.asarray(way), dwell)
 
 
 def trajectory_scale(sc: Scenario, traj: np.ndarray, allow_noma: bool = True,

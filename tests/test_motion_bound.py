@@ -17,7 +17,14 @@ import numpy as np
 import pytest
 from scipy import ndimage, stats
 
-from irs_casadi.optimizer import cell_gains, feasibility, flight_constraints, gains, motion_bound
+from irs_casadi.optimizer import (
+    cell_gains,
+    feasibility,
+    flight_constraints,
+    gains,
+    initial_trajectories,
+    motion_bound,
+)
 from irs_casadi.optimizer.scheduling import timesharing
 from irs_casadi.system import Scenario, outage
 from irs_casadi.workflows import regression
@@ -60,17 +67,7 @@ def _random_route(sc: Scenario, rng: np.random.Generator, stops: int) -> np.ndar
         pts = [pts[0]] + [0.5 * (p + 0.5 * (pts[0] + pts[-1])) for p in pts[1:-1]] + [pts[-1]]
         seg = np.array([np.linalg.norm(b - a) for a, b in itertools.pairwise(pts)])
     dwell = rng.dirichlet(np.ones(stops)) * (total - seg.sum() / sc.vmax_mps)
-    kt, kp = [0.0], [pts[0]]
-    for i, length in enumerate(seg):
-        kt.append(kt[-1] + length / sc.vmax_mps)
-        kp.append(pts[i + 1])
-        if i < stops:
-            kt.append(kt[-1] + dwell[i])
-            kp.append(pts[i + 1])
-    t = np.arange(sc.N) * sc.tau_s
-    kt = np.asarray(kt) * (total / kt[-1])
-    kp = np.asarray(kp)
-    return np.column_stack([np.interp(t, kt, kp[:, d]) for d in range(3)])
+    return initial_trajectories.hover_polyline_trajectory(sc, np.asarray(pts), dwell)
 
 
 @pytest.mark.parametrize("kw", [{}, {"irs_variance": "m2", "nsic_mean": "paper"},

@@ -117,6 +117,26 @@ def polyline_trajectory(scenario: Scenario, waypoints_m: np.ndarray) -> np.ndarr
     return np.column_stack([np.interp(target, s, waypoints_m[:, i]) for i in range(3)])
 
 
+def hover_polyline_trajectory(scenario: Scenario, waypoints_m: np.ndarray,
+                              dwell_s: np.ndarray) -> np.ndarray:
+    """N positions (N, 3) m along a polyline through ``waypoints_m`` (W, 3) at vmax,
+    hovering ``dwell_s`` (W - 2,) s at each interior waypoint; the knot times are scaled
+    to the mission ((N - 1) tau), so with sum(dwell_s) = the spare time it flies at vmax."""
+    way = np.asarray(waypoints_m, dtype=float)
+    seg = np.linalg.norm(np.diff(way, axis=0), axis=1)
+    knots_t, knots_p = [0.0], [way[0]]
+    for i, length in enumerate(seg):
+        knots_t.append(knots_t[-1] + length / scenario.vmax_mps)
+        knots_p.append(way[i + 1])
+        if i < len(way) - 2:
+            knots_t.append(knots_t[-1] + float(dwell_s[i]))
+            knots_p.append(way[i + 1])
+    t = np.arange(scenario.N) * scenario.tau_s
+    kt = np.asarray(knots_t) * ((scenario.N - 1) * scenario.tau_s / knots_t[-1])
+    kp = np.asarray(knots_p)
+    return np.column_stack([np.interp(t, kt, kp[:, d]) for d in range(3)])
+
+
 def straight_trajectory(scenario: Scenario) -> np.ndarray:
     """Straight line t0 -> tF at the constant speed D / ((N-1) tau) (baseline ST)."""
     return polyline_trajectory(scenario, np.vstack([scenario.t0_m, scenario.tF_m]))
