@@ -256,3 +256,42 @@ def test_certified_study_runs_at_the_edge_are_not_proved_infeasible(
         scen = sch.scenario(sc)
         assert motion_bound.motion_proof(scen, sch.allow_noma) is None, (study, name)
         assert motion_bound.max_common_scale_upper_bound(scen, sch.allow_noma) >= 1.0
+
+
+def test_gap_chain_on_flyable_routes() -> None:
+    """On any flyable route: what time sharing achieves with exact gains <= the smallest
+    scale refuted on exact gains <= the same with the column gain bounds along the route
+    <= the cell-graph bound over every trajectory (bench_bound_gap's decomposition); each
+    step up to the bisection's resolution. Fails if the column bounds undercut an exact
+    gain on the route or the graph's DP undercuts a route it contains."""
+    rng = np.random.default_rng(3)
+    users = tuple((float(x), float(y), 0.0) for x, y in rng.uniform(50, 450, (3, 2)))
+    sc = Scenario(users_m=users, N=40, T_s=40.0, bandwidth_hz=300.0, rmin_bps_hz=2.0)
+    grid = cell_gains.CellGrid.over_box(sc, motion_bound._cell_m(sc, COARSE))
+    cols = cell_gains.column_gain_bounds(sc, grid)
+    up = motion_bound.motion_bound(sc, True, COARSE).scale
+    top, steps = 4.0, 12
+    res = top / 2**steps
+    for _ in range(3):
+        traj = _random_route(sc, rng, int(rng.integers(1, 4)))
+        exact = _gain_table(sc, traj)
+        cells = cell_gains.path_gain_bounds(sc, grid, traj, cols)
+        for r in exact:
+            assert np.all(cells[r] >= exact[r])
+        achieved = _trajectory_scale(sc, exact, True, hi=top, steps=steps)
+        refuted = timesharing.smallest_refuted_scale(sc, exact, True, top=top, steps=steps)
+        refuted_cells = timesharing.smallest_refuted_scale(sc, cells, True, top=top,
+                                                           steps=steps)
+        assert achieved <= refuted
+        assert refuted <= refuted_cells + res
+        assert refuted_cells <= up + res
+
+
+def test_smallest_refuted_scale_checks_its_arguments() -> None:
+    sc = Scenario(N=20)
+    g = _gain_table(sc, np.linspace(sc.t0_m, sc.tF_m, sc.N))
+    with pytest.raises(ValueError, match="top"):
+        timesharing.smallest_refuted_scale(sc, g, top=0.0)
+    with pytest.raises(ValueError, match="steps"):
+        timesharing.smallest_refuted_scale(sc, g, steps=-1)
+    assert timesharing.smallest_refuted_scale(sc, g, top=1e-3) == np.inf

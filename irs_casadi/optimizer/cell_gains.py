@@ -279,3 +279,27 @@ def _layer_bounds(scenario: Scenario, grid: CellGrid, zlo: float,
                 done[key] = gain_bound_from_stats(m, v_lo, v_hi, scenario.eps(role))
             out[role][..., k] = done[key]
     return out
+
+
+def path_gain_bounds(scenario: Scenario, grid: CellGrid, trajectory_m: np.ndarray,
+                     bounds: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """Column gain bounds along a trajectory: at each slot the largest bound of the
+    columns within ``POS_TOL_M`` of its position (>= the exact gain there).
+
+    Parameters
+    ----------
+    trajectory_m : array (N, 3), positions (m) inside the grid.
+    bounds : :func:`column_gain_bounds` of ``grid`` (computed when None).
+
+    Returns
+    -------
+    {"sic", "nsic", "oma"} -> arrays (N, K) (W/W).
+    """
+    t = np.asarray(trajectory_m, dtype=float)
+    bounds = column_gain_bounds(scenario, grid) if bounds is None else bounds
+    ix = [np.clip(np.floor((t[:, 0] - grid.x0 + s * POS_TOL_M) / grid.h).astype(int), 0,
+                  grid.nx - 1) for s in (-1.0, 1.0)]
+    iy = [np.clip(np.floor((t[:, 1] - grid.y0 + s * POS_TOL_M) / grid.h).astype(int), 0,
+                  grid.ny - 1) for s in (-1.0, 1.0)]
+    return {role: np.max([b[i, j] for i in ix for j in iy], axis=0)
+            for role, b in bounds.items()}

@@ -163,22 +163,9 @@ def _timesharing_end(scenario: Scenario, hi: float) -> float:
     from irs_casadi.optimizer import feasibility, scheduling
 
     bounds = feasibility.gain_upper_bounds(scenario)
-
-    def proves(s: float) -> bool:
-        relaxed = scheduling.timesharing.relax(scaled(scenario, s), bounds, allow_noma=True)
-        return bool(relaxed.infeasible)
-
     top = hi if math.isfinite(hi) else 1.0
-    if not proves(top):
-        return math.inf
-    lo = 0.0
-    for _ in range(_TS_STEPS):
-        mid = 0.5 * (lo + top)
-        if proves(mid):
-            top = mid
-        else:
-            lo = mid
-    return top
+    return scheduling.timesharing.smallest_refuted_scale(scenario, bounds, allow_noma=True,
+                                                         top=top, steps=_TS_STEPS)
 
 
 def probe(scenario: Scenario, scheme: str, options: Any, realizations: int,

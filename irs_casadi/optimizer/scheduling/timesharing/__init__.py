@@ -31,8 +31,8 @@ feasible but the binary margin is negative, the rounding failed: say that, not
 "infeasible".
 
 Modules: ``options`` (the per-slot options at peak power, their rate regions and
-the closed-form pricing), ``relaxation`` (the column-generation LP, ``relax``),
-``rounding`` (the rounding MILP, ``round_binary``, ``binary_design``).
+the closed-form pricing), ``relaxation`` (the column-generation LP, ``relax``, and
+``smallest_refuted_scale``), ``rounding`` (the rounding MILP, ``round_binary``, ``binary_design``).
 
 Units: gains W/W, rates bit/s/Hz, powers W; inside, powers in units of P_peak.
 """
@@ -52,6 +52,7 @@ _NAMES = {
     "relax": "relaxation",
     "relax_options": "relaxation",
     "round_binary": "rounding",
+    "smallest_refuted_scale": "relaxation",
     "weighted_best_split": "options",
 }
 

@@ -208,3 +208,40 @@ def relax_options(opt: Options, settings: TimeSharingSettings | None = None) -> 
     share = np.concatenate([share, np.zeros(col_slot.size - share.size)])
     return TimeSharing(margin, max(best_bound, margin), best_lam, col_slot, col_opt, col_x,
                        col_r1, col_r2, share, rounds, opt)
+
+
+def smallest_refuted_scale(scenario: Scenario, gains: dict[str, ArrayLike],
+                           allow_noma: bool = True, top: float = 1.0, steps: int = 12,
+                           settings: TimeSharingSettings | None = None) -> float:
+    """Smallest common scale s of the targets that :func:`relax` proves unreachable on
+    these gains (no schedule, time-shared, at powers up to the peak, meets s R_min).
+
+    Bisection over [0, top] (``steps`` halvings); the returned scale is proved (the
+    largest reachable one lies within top 2^-steps below it). inf when not even ``top``
+    is proved unreachable.
+
+    Parameters
+    ----------
+    gains : {"oma"[, "sic", "nsic"]} -> (N, K) gains (W/W), exact on a trajectory (the
+        trajectory's own capacity) or upper bounds (a bound for every trajectory whose
+        gains they bound).
+    top : float > 0, the largest scale tried.
+    """
+    if not (np.isfinite(top) and top > 0):
+        raise ValueError(f"top: must be finite and > 0, got {top!r}")
+    validation.integer("steps", steps, least=0)
+
+    def proves(s: float) -> bool:
+        sc = scenario.replace(rmin_bps_hz=tuple(float(s * r) for r in scenario.rmin))
+        return bool(relax(sc, gains, allow_noma, settings).infeasible)
+
+    if not proves(top):
+        return float("inf")
+    lo = 0.0
+    for _ in range(steps):
+        mid = 0.5 * (lo + top)
+        if proves(mid):
+            top = mid
+        else:
+            lo = mid
+    return top
