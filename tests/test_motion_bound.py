@@ -295,3 +295,30 @@ def test_smallest_refuted_scale_checks_its_arguments() -> None:
     with pytest.raises(ValueError, match="steps"):
         timesharing.smallest_refuted_scale(sc, g, steps=-1)
     assert timesharing.smallest_refuted_scale(sc, g, top=1e-3) == np.inf
+
+
+def test_layer_edges_cover_the_range_thin_at_the_bottom() -> None:
+    e = cell_gains.layer_edges_m(100.0, 300.0, 24)
+    assert e[0] == 100.0 and e[-1] == 300.0 and e.size == 25
+    t = np.diff(e)
+    assert np.all(t > 0) and np.allclose(t[1:] / t[:-1], cell_gains.Z_LAYER_RATIO)
+    assert np.all(cell_gains.layer_edges_m(120.0, 120.0, 4) == 120.0)
+
+
+def test_column_bound_is_tight_over_a_user() -> None:
+    """Over a user at the lowest altitude the column's bound is within 1 % of the largest
+    gain sampled in it (24 equal layers gave 1.7 %: the layers' thickness)."""
+    sc = Scenario()
+    grid = cell_gains.CellGrid.over_box(sc, 5.0)
+    ub = cell_gains.column_gain_bounds(sc, grid)["oma"]
+    rng = np.random.default_rng(2)
+    for k in range(sc.K):
+        u = sc.users[k]
+        i, j = int((u[0] - grid.x0) // grid.h), int((u[1] - grid.y0) // grid.h)
+        P = 3000
+        t = np.column_stack([grid.x0 + grid.h * (i + rng.uniform(0, 1, P)),
+                             grid.y0 + grid.h * (j + rng.uniform(0, 1, P)),
+                             np.concatenate([np.full(P // 2, grid.zlo),
+                                             rng.uniform(grid.zlo, grid.zhi, P - P // 2)])])
+        best = outage.guaranteed_gain(sc, t, k, "oma").max()
+        assert best <= ub[i, j, k] <= 1.01 * best

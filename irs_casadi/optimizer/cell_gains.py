@@ -20,6 +20,9 @@ ranges, the same way as ``feasibility.gain_upper_bounds`` bounds a slot:
   rho, rounded *up* to the next grid point and widened by ``G_RTOL`` (the quantile's
   own accuracy), so the table never lies below g.
 
+Each column is split into ``Z_LAYERS`` altitude layers, thin at the bottom (``layer_edges_m``),
+and its bound is the largest of its layers' bounds.
+
 Soundness is tested against the exact gains at sampled points of cells
 (tests/test_motion_bound.py).
 """
@@ -46,6 +49,13 @@ _RHO_LO, _RHO_HI, _RHO_RATIO = 1e-9, 1e5, 1.002
 VAR_GRID = 24
 #: altitude layers: a column's bound is the largest of its layers' bounds
 Z_LAYERS = 24
+#: thickness ratio of consecutive layers from the lowest altitude up (geometric layers:
+#: a layer's interval bound is loose by about its thickness over the distance to the
+#: ground, so the thin layers go where the gains peak, over the users at the lowest
+#: altitude; measured on the 8-user Table II scenario at 1.7 m cells, the bound over the
+#: cells next to a user exceeds the largest sampled gain of the column by 1.7-3.5 % with
+#: 24 equal layers and by 0.4-0.8 % with these)
+Z_LAYER_RATIO = 1.15
 
 
 @dataclass(frozen=True)
@@ -215,6 +225,18 @@ def _grid_bound(m: np.ndarray, lo: np.ndarray, hi: np.ndarray, eps: float) -> np
     return (grid[..., 1:] * g_upper(rho, eps)).max(axis=-1)
 
 
+def layer_edges_m(zlo_m: float, zhi_m: float, layers: int = Z_LAYERS,
+                  ratio: float = Z_LAYER_RATIO) -> np.ndarray:
+    """Edges (layers + 1,) of the altitude layers of [zlo_m, zhi_m] (m): thicknesses in
+    the geometric progression ``ratio`` from the bottom; the first and last edges are
+    exactly zlo_m and zhi_m (the layers cover the range)."""
+    n = max(1, int(layers))
+    t = ratio ** np.arange(n)
+    edges = zlo_m + (zhi_m - zlo_m) * np.concatenate([[0.0], np.cumsum(t)]) / t.sum()
+    edges[0], edges[-1] = zlo_m, zhi_m
+    return edges
+
+
 def column_gain_bounds(scenario: Scenario, grid: CellGrid,
                        layers: int = Z_LAYERS) -> dict[str, np.ndarray]:
     """Gain upper bounds of every role over every column (the largest over its layers).
@@ -224,7 +246,7 @@ def column_gain_bounds(scenario: Scenario, grid: CellGrid,
     {"sic", "nsic", "oma"} -> arrays (nx, ny, K) (W/W), >= the gain of the role at every
     point of the column.
     """
-    edges = np.linspace(grid.zlo, grid.zhi, max(1, int(layers)) + 1)
+    edges = layer_edges_m(grid.zlo, grid.zhi, layers)
     out = None
     for zlo, zhi in itertools.pairwise(edges):
         lay = _layer_bounds(scenario, grid, float(zlo), float(zhi))
