@@ -99,6 +99,12 @@ class SP2Model:
         extra.update({"perturb_dec_fact": 0.1})
         if st.linear_solver == "mumps":
             extra["mumps_pivot_order"] = 2       # AMF: fastest ordering measured here
+            # MUMPS's pivot threshold (not a convergence tolerance; IPOPT raises it up
+            # to mumps_pivtolmax when a solve is inaccurate): at IPOPT's 1e-6, late
+            # iterations of large models (N = 4000) delay so many pivots that the factor
+            # grows 14x and one IPOPT iteration takes minutes instead of 0.2 s
+            # (docs/performance.md, "Growth with N (fourth attempt)")
+            extra["mumps_pivtol"] = 1e-8
         extra.update(dict(st.ipopt_options))
         opts = st.options(warm=warm, extra=extra)
         ipopt.use_ipopt(self.opti, opts, expand=bool(st.expand),
