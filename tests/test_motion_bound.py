@@ -322,3 +322,16 @@ def test_column_bound_is_tight_over_a_user() -> None:
                                              rng.uniform(grid.zlo, grid.zhi, P - P // 2)])])
         best = outage.guaranteed_gain(sc, t, k, "oma").max()
         assert best <= ub[i, j, k] <= 1.01 * best
+
+
+def test_smallest_refuted_scale_matches_a_hand_computed_capacity() -> None:
+    """Two users, OMA, constant gains: time sharing reaches s R_min exactly while
+    s (R_min / r_1 + R_min / r_2) <= 1, so the smallest refuted scale is
+    1 / (R_min / r_1 + R_min / r_2), found to the bisection's resolution from above."""
+    sc = Scenario(users_m=((100.0, 100.0, 0.0), (400.0, 400.0, 0.0)), N=10, rmin_bps_hz=1.0)
+    snr = np.array([2.0**2.5 - 1.0, 2.0**4.0 - 1.0])          # rates 2.5 and 4 bit/s/Hz
+    g = {"oma": np.tile(snr * sc.noise_w / sc.p_peak_w, (sc.N, 1))}
+    want = 1.0 / (1.0 / 2.5 + 1.0 / 4.0)
+    top, steps = 4.0, 12
+    got = timesharing.smallest_refuted_scale(sc, g, allow_noma=False, top=top, steps=steps)
+    assert want <= got <= want + top / 2**steps
