@@ -317,7 +317,7 @@ def _bracket_and_write(args: argparse.Namespace, scenario: Any, result: Any,
         result, scenario, args.scheme, args.bracket_budget, realizations=args.realizations,
         seed=args.seed, formulation=args.formulation, gain=args.gain,
         sp2_power=args.sp2_power, max_iter=args.max_iter, models_dir=args.models,
-        allow_model_mismatch=args.allow_model_mismatch)
+        allow_model_mismatch=args.allow_model_mismatch, starts=args.starts, dask=args.dask)
     if final is not result:
         cont = final.solver["continuation"]
         print(f"continuation in R_min from scale {cont['from_scale']:.4g} reached the full "

@@ -146,3 +146,27 @@ def test_real_bracket_is_consistent():
     hi = frontier.scaled(scen, b.unreachable_scale * (1 + 1e-6))
     assert motion_bound.motion_proof(hi, settings=frontier.bracket_grids()) is not None
     assert np.all(hi.rmin > scen.rmin)
+
+
+def test_exit5_bracket_probes_inherit_the_starts(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A run with several starts (``--starts``) brackets with that many starts per probe
+    (a single start misses designs other starts find at the edge)."""
+    import types
+
+    from irs_casadi.common import vocabulary
+    from irs_casadi.system import Scenario
+
+    seen = []
+
+    def fake_probe(scenario, scheme, options, realizations, seed):
+        seen.append(options.starts)
+        return frontier.NOT_REACHED, "no design", None
+
+    monkeypatch.setattr(frontier, "probe_result", fake_probe)
+    monkeypatch.setattr(frontier, "upper_end", lambda sc, sch: (1.2, "cell-graph bound"))
+    failed = types.SimpleNamespace(solver={"status": vocabulary.NO_FEASIBLE_DESIGN})
+    frontier.attach_bracket(failed, Scenario(N=20), "ps", 2.0, starts=3, init="paper")
+    assert seen and set(seen) == {3}
+    seen.clear()
+    frontier.attach_bracket(failed, Scenario(N=20), "ps", 2.0)
+    assert seen and set(seen) == {1}

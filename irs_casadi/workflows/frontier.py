@@ -323,9 +323,10 @@ def _bisect(run: Any, state: dict[str, Any], rel_tol: float, start: float | None
     return "time budget"
 
 
-#: the run options a probe of the exit-5 bracket inherits from the failed run
+#: the run options a probe of the exit-5 bracket (and a continuation step) inherits from
+#: the failed run: with several starts, every probe runs them all
 INHERITED = ("formulation", "gain", "sp2_power", "max_iter", "models_dir",
-             "allow_model_mismatch")
+             "allow_model_mismatch", "starts", "dask")
 
 
 def attach_bracket(result: Any, scenario: Scenario, scheme: str, budget_s: float | None,
