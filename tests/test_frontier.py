@@ -149,8 +149,9 @@ def test_real_bracket_is_consistent():
 
 
 def test_exit5_bracket_probes_inherit_the_starts(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A run with several starts (``--starts``) brackets with that many starts per probe
-    (a single start misses designs other starts find at the edge)."""
+    """A run with several starts (``--starts``) brackets with that many starts per probe,
+    at least ``BRACKET_STARTS`` (a single start misses designs other starts find at the
+    edge); a scheme with a fixed trajectory keeps one."""
     import types
 
     from irs_casadi.common import vocabulary
@@ -169,4 +170,7 @@ def test_exit5_bracket_probes_inherit_the_starts(monkeypatch: pytest.MonkeyPatch
     assert seen and set(seen) == {3}
     seen.clear()
     frontier.attach_bracket(failed, Scenario(N=20), "ps", 2.0)
+    assert seen and set(seen) == {frontier.BRACKET_STARTS}
+    seen.clear()
+    frontier.attach_bracket(failed, Scenario(N=20), "st", 2.0)   # one trajectory: one start
     assert seen and set(seen) == {1}

@@ -327,7 +327,8 @@ def test_undecided_run_gets_its_bracket_and_continuation(tmp_path, monkeypatch, 
                               options={**OPTS, "bracket_budget_s": 7.0})
     (rec,) = sweeps.run_sweep([spec], tmp_path, executor="serial", progress=False)
     assert calls == [("st", 7.0, ["allow_model_mismatch", "formulation", "gain", "max_iter",
-                                  "models_dir", "realizations", "seed", "sp2_power"])]
+                                  "models_dir", "realizations", "seed", "sp2_power",
+                                  "starts"])]
     if rescued:
         assert rec.status == "solved" and rec.certified is True
     else:

@@ -323,6 +323,12 @@ def _bisect(run: Any, state: dict[str, Any], rel_tol: float, start: float | None
     return "time budget"
 
 
+#: the exit-5 bracket's probes run at least this many starts (the scheme's default and
+#: the straight line, in parallel processes): on bench_edge case 2 the straight start
+#: certifies 0.97 x R_min where the default start stops at 0.95, and the bracket narrowed
+#: from [0.950, 1.006] to [0.981, 1.006] in the same budget (docs/performance.md)
+BRACKET_STARTS = 2
+
 #: the run options a probe of the exit-5 bracket (and a continuation step) inherits from
 #: the failed run: with several starts, every probe runs them all
 INHERITED = ("formulation", "gain", "sp2_power", "max_iter", "models_dir",
@@ -343,7 +349,11 @@ def bracket_with_design(result: Any, scenario: Scenario, scheme: str,
     """:func:`attach_bracket` and the certified Result at its certified end (or None)."""
     if not budget_s or result.solver.get("status") != vocabulary.NO_FEASIBLE_DESIGN:
         return None, None
+    from . import schemes
+
     kept = {k: v for k, v in options.items() if k in INHERITED}
+    if schemes.get_scheme(scheme).optimize_trajectory:
+        kept["starts"] = max(int(kept.get("starts") or 1), BRACKET_STARTS)
     best: dict[str, Any] = {}
 
     def keep(s: float, res: Any) -> None:
