@@ -331,11 +331,13 @@ def test_frontier_redraws_both_axes_from_data(tmp_path: Path) -> None:
 def test_frontier_quick_brackets_contain_their_probes(tmp_path: Path) -> None:
     """A real quick frontier (N = 20): every point's lower end is a certified scale below
     its upper end, and the bandwidth axis is non-increasing at both ends where present
-    (more noise never supports a larger R_min: both ends are monotone relaxations)."""
+    (more noise never supports a larger R_min: both ends are monotone relaxations). The
+    budget leaves room for a loaded machine: at 25 s a point once ended without a design
+    while another job shared the 2 cores."""
     from studies import frontier
 
     out = tmp_path / "f"
-    assert frontier.main(["--quick", "--slots", "20", "--budget", "25", "--serial",
+    assert frontier.main(["--quick", "--slots", "20", "--budget", "40", "--serial",
                           "--out", str(out)]) == 0
     data = json.loads((out / "data.json").read_text())
     assert len(data["rows"]) == 4

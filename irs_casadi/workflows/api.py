@@ -127,9 +127,8 @@ def optimize(scenario: Scenario | str | None = None, scheme: str = vocabulary.SC
     result = bracket_and_continue(result, scenario, scheme, bracket_budget_s,
                                   realizations=realizations, seed=seed,
                                   formulation=formulation, gain=gain, sp2_power=sp2_power,
-                                  max_iter=max_iter, models_dir=models_dir,
-                                  allow_model_mismatch=allow_model_mismatch, starts=starts,
-                                  dask=dask)
+                                  max_iter=max_iter, models_dir=models_dir, starts=starts,
+                                  allow_model_mismatch=allow_model_mismatch, dask=dask)
     if strict:
         _raise_unless_certified(result)
     return result
