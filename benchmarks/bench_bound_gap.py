@@ -19,8 +19,8 @@ or the cell-graph bound proves unreachable:
   blocks, acceleration C13 dropped) or a better trajectory than the design's.
 
 The chain reached <= path exact <= path cells <= bound holds for sound bounds (up to the
-bisection step, top / 4096); ``tests/test_motion_bound.py`` asserts it on a reference
-design.
+bisection step, top / 4096); ``tests/test_motion_bound.py::test_gap_chain_on_flyable_routes``
+asserts its last three links on random flyable routes.
 """
 
 from __future__ import annotations
