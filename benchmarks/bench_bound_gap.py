@@ -14,11 +14,17 @@ or the cell-graph bound proves unreachable:
 - ``path cells h``: the same trajectory with the cell-graph bound's column gain bounds
   of cells of side h (``cell_gains.path_gain_bounds``): the looseness of the gain bounds
   on this trajectory;
+- ``capacity search``: the largest scale the capacity search (``optimizer.capacity``:
+  trajectory and OMA time-sharing shares at peak power, exact gains) reaches from the
+  design's trajectory, the paper's tour and the other visiting orders
+  (``initial_trajectories.TOURS``): what a better trajectory reaches, as far as a local
+  search finds one (OMA only: for a NOMA scheme a lower estimate);
 - ``bound``: the cell-graph bound over every trajectory on the bracket's grids
   (``frontier.bracket_grids``): the rest is the relaxation of the motion (rounding,
   blocks, acceleration C13 dropped) or a better trajectory than the design's.
 
-The chain reached <= path exact <= path cells <= bound holds for sound bounds (up to the
+The chain reached <= path exact <= path cells <= bound (and capacity search <= bound)
+holds for sound bounds (up to the
 bisection step, top / 4096); ``tests/test_motion_bound.py::test_gap_chain_on_flyable_routes``
 asserts its last three links on random flyable routes.
 """
@@ -31,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from irs_casadi.optimizer import cell_gains, motion_bound
+from irs_casadi.optimizer import capacity, cell_gains, initial_trajectories, motion_bound
 from irs_casadi.optimizer.gains import ExactGains
 from irs_casadi.optimizer.scheduling import timesharing
 from irs_casadi.results import load_result
@@ -48,6 +54,22 @@ def refuted(scen, gains: dict, allow_noma: bool) -> float:
             return s
         top *= 2.0
     return float("inf")
+
+
+def fixed_altitude(res) -> float | None:
+    """The fixed altitude of a scheme that fixes it (CFA), else None."""
+    return schemes.get_scheme(res.scheme).fixed_altitude_m
+
+
+def best_capacity(scen, traj: np.ndarray, alt: float | None) -> tuple[float, float]:
+    """(largest scale of the capacity search from the design's trajectory and the tours
+    (``CapacitySettings.tours``) and from the paper's tour, wall time (s))."""
+    t = time.perf_counter()
+    paper = initial_trajectories.initial_trajectory(scen, fixed_altitude_m=alt)
+    best = max(capacity.max_common_scale(scen, traj, alt).scale,
+               capacity.max_common_scale(scen, paper, alt,
+                                         capacity.CapacitySettings(tours=False)).scale)
+    return float(best), time.perf_counter() - t
 
 
 def gap_row(path: str, cells: list[int]) -> dict:
@@ -70,6 +92,7 @@ def gap_row(path: str, cells: list[int]) -> dict:
         g = cell_gains.path_gain_bounds(scen, grid, traj)
         row[f"path cells {grid.h:.3g} m"] = refuted(scen, {r: g[r] for r in roles},
                                                     allow_noma)
+    row["capacity search"], row["capacity_s"] = best_capacity(scen, traj, fixed_altitude(res))
     t = time.perf_counter()
     row["bound"] = motion_bound.refined_bound(scen, allow_noma, frontier.bracket_grids()).scale
     row["bound_s"] = time.perf_counter() - t

@@ -9,7 +9,7 @@ import pytest
 
 from irs_casadi import solve
 from irs_casadi.common import ExitStatus
-from irs_casadi.optimizer import alternating, gains
+from irs_casadi.optimizer import alternating, gains, initial_design
 from irs_casadi.optimizer import initial_trajectories as initial
 from irs_casadi.system.scenario import Scenario
 from irs_casadi.workflows import multistart, schemes
@@ -74,6 +74,7 @@ def test_a_step_without_binary_design_is_retried_with_a_rate_margin(monkeypatch)
         return real_sp2(scenario, schedule, power_w, provider, init, settings)
 
     monkeypatch.setattr(alternating, "solve_scheduling", sp1)
+    monkeypatch.setattr(initial_design, "solve_scheduling", sp1)    # iteration 0
     monkeypatch.setattr(alternating, "solve_trajectory", sp2)
     scen = small()
     settings = alternating.AlternatingSettings(
@@ -101,18 +102,24 @@ def test_exit_3_only_with_a_proof_for_every_trajectory(tmp_path):
 
 
 def test_no_design_without_a_proof_is_not_called_infeasible():
-    """With the direct start and phase 1 switched off, an infeasible start gives
-    "no_feasible_design" (a proof for one trajectory only), never "infeasible"."""
+    """With the direct start, the capacity search and phase 1 switched off, an
+    infeasible start gives "no_feasible_design" (a proof for one trajectory only), never
+    "infeasible"; the capacity search alone finds a design from the same start."""
     scen = small(bandwidth_hz=1e4)
     straight = initial.straight_trajectory(scen)
     ex = gains.ExactGains(scen)
-    settings = alternating.AlternatingSettings(direct=None, phase1=None,
+    settings = alternating.AlternatingSettings(direct=None, phase1=None, capacity=None,
                                                stopping=alternating.MaxIterations(2))
     sp1 = alternating.solve_scheduling(scen, ex.gain_table(straight), settings.scheduling)
     assert sp1.status == "infeasible"           # the straight line misses the targets
     out = alternating.alternate(scen, ex, ex, straight, settings)
     assert out.status == "no_feasible_design"
     assert "not a proof for every trajectory" in out.message
+    with_capacity = dataclasses.replace(settings, capacity=alternating.CapacitySettings())
+    out = alternating.alternate(scen, ex, ex, straight, with_capacity)
+    assert out.status == "solved"
+    entry = next(h for h in out.history if h.get("stage") == "capacity search")
+    assert entry["accepted"] and entry["capacity"]["scale"] >= 1.0
 
 
 def test_default_scenario_runs_none_of_the_binding_machinery():

@@ -44,7 +44,7 @@ def test_phase1_from_the_straight_line_at_1khz_reaches_a_binary_design(scen_1khz
 def test_alternate_from_the_straight_line_runs_phase1_then_phase2(scen_1khz):
     ex = gains.ExactGains(scen_1khz)
     settings = alternating.AlternatingSettings(
-        scheduling=OMA, direct=None, stopping=alternating.MaxIterations(1))
+        scheduling=OMA, direct=None, capacity=None, stopping=alternating.MaxIterations(1))
     out = alternating.alternate(scen_1khz, ex, ex, initial.straight_trajectory(scen_1khz),
                                 settings)
     assert out.status == "solved"
@@ -70,10 +70,14 @@ def test_direct_start_from_the_straight_line_finds_a_design(scen_1khz):
 
 
 def test_gain_expression_matches_the_exact_gain():
-    """The CasADi link statistics + quantile B-spline equal outage.guaranteed_gain."""
+    """The CasADi link statistics + quantile B-spline equal outage.guaranteed_gain, and
+    so does the pure-LoS gain of baseline PCSI (``perfect_csi``; before, the direct NLP
+    gave PCSI the outage gains)."""
     rng = np.random.default_rng(7)
     for scen in (Scenario(), Scenario(alpha_rg=2.0), Scenario(use_irs=False),
-                 Scenario(nsic_mean="paper")):
+                 Scenario(nsic_mean="paper"), Scenario(perfect_csi=True),
+                 Scenario(perfect_csi=True, nsic_mean="paper"),
+                 Scenario(perfect_csi=True, use_irs=False)):
         pts = rng.uniform(scen.tmin, scen.tmax, (60, 3))
         pts[:2] = [[300.0, 150.0, 100.0], [0.0, 400.0, 100.0]]      # above a user, the IRS
         for k in range(scen.K):

@@ -21,11 +21,16 @@ Where communication binds (issue 9; ``AlternatingSettings`` documents each switc
   comm power is at least ``direct_comm_fraction`` x P_peak, the direct NLP of
   ``direct`` (all slots at once, time-sharing shares, exact gains, coarse slot grid)
   proposes a trajectory; subproblem 1 rounds it and it is kept when better.
+- *Capacity search.* If there is still no design, ``capacity`` maximizes the common
+  scale of the targets that a trajectory supports OMA time-shared at peak power (exact
+  gains) and subproblem 1 runs on that trajectory.
 - *Phase 1.* If there is still no design, ``restoration.restore`` maximizes the
   smallest rate margin with subproblem 2 until a binary design meets the targets.
   If that fails, ``feasibility.rate_bound_proof`` is tried: with a proof valid for
   every trajectory the status is "infeasible", otherwise "no_feasible_design" with the
-  best margin reached (not a proof).
+  best margin and the capacity search's scale (not a proof). Iteration 0 (these three
+  and the start's design) is ``initial_design``; the history entries are built by
+  ``history``.
 - *Recovery.* A rejected step does not end phase 2: a trajectory without a binary
   design is retried with a rate margin for subproblem 2 (one slot's rate, doubled up
   to K slots'), any other rejection with a smaller trust region; each rejection and
@@ -54,12 +59,14 @@ from irs_casadi.common import interrupt, validation
 from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario, flight
 
-from . import direct, feasibility, recovery, restoration
+from . import recovery, restoration
+from .capacity import CapacitySettings
 from .direct import DirectSettings
 from .gains import GainProvider
-from .initial_trajectories import project_flight_constraints
+from .history import objective, record, sp1_entry, sp2_summary
+from .initial_design import NoDesign, initial_design
 from .restoration import RestorationSettings
-from .scheduling import SchedulingResult, SchedulingSettings, solve_scheduling, timesharing
+from .scheduling import SchedulingResult, SchedulingSettings, solve_scheduling
 from .stopping import MaxIterations, RelativeChange, StoppingRule, default_stopping, relative_tol
 from .trajectory import TrajectoryResult, TrajectorySettings, solve_trajectory
 
@@ -90,6 +97,13 @@ class AlternatingSettings:
         when subproblem 1 has no design on the initial trajectory or its comm power is
         at least ``direct_comm_fraction`` x P_peak; its trajectory is rounded by
         subproblem 1 and kept when better. None: never.
+    capacity : settings of the capacity search (``capacity.max_common_scale``: the
+        trajectory of largest common scale of the targets, OMA time-shared at peak
+        power, exact gains) when neither the start nor the direct start gave a binary
+        design: subproblem 1 runs on its trajectory, and phase 1 is not needed when that
+        gives a design; otherwise phase 1 runs (from the capacity trajectory when it
+        reached scale 1, else from the start) and the scale reached is in the message.
+        None: never.
     polish : after phase 2 on a surrogate, run up to ``polish_iterations`` more
         iterations with subproblem 2 driven by the exact gains (and their gradients)
         when the communication power is at least ``polish_comm_share`` of the total
@@ -113,6 +127,7 @@ class AlternatingSettings:
     polish_comm_share: float = 1e-3
     direct: DirectSettings | None = field(default_factory=DirectSettings)
     direct_comm_fraction: float = 0.25
+    capacity: CapacitySettings | None = field(default_factory=CapacitySettings)
 
     def __post_init__(self) -> None:
         if not isinstance(self.stopping, StoppingRule):
@@ -130,6 +145,9 @@ class AlternatingSettings:
                 raise ValueError(f"{name}: must lie in [0, 1], got {v!r}")
         if self.direct is not None and not isinstance(self.direct, DirectSettings):
             raise ValueError(f"direct: expected None or DirectSettings, got {self.direct!r}")
+        if self.capacity is not None and not isinstance(self.capacity, CapacitySettings):
+            raise ValueError(f"capacity: expected None or CapacitySettings, got "
+                             f"{self.capacity!r}")
         if self.phase1 is not None and not isinstance(self.phase1, RestorationSettings):
             raise ValueError(f"phase1: expected None or RestorationSettings, got "
                              f"{self.phase1!r}")
@@ -154,11 +172,6 @@ class AlternatingOutcome:
     stop_reason: str
     wall_time_s: float
     warnings: list[str] = field(default_factory=list)
-
-
-def _objective(scenario: Scenario, traj: np.ndarray, sp1: SchedulingResult) -> dict[str, float]:
-    fly = flight.average_power(scenario, traj)
-    return {"total_w": sp1.comm_power_w + fly, "comm_w": sp1.comm_power_w, "fly_w": fly}
 
 
 def _no_design(scenario: Scenario, traj: np.ndarray, sp1: SchedulingResult,
@@ -188,12 +201,13 @@ def alternate(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: Gain
     t_start = time.perf_counter()
     history: list[dict[str, Any]] = []
     traj = np.asarray(init_trajectory_m, dtype=float)
-    start = _initial_design(scenario, sp2_provider, sp1_provider, traj, settings, history,
-                            progress, t_start)
-    if isinstance(start, AlternatingOutcome):
-        return start
+    start = initial_design(scenario, sp2_provider, sp1_provider, traj, settings, history,
+                           progress, t_start)
+    if isinstance(start, NoDesign):
+        return _no_design(scenario, start.trajectory_m, start.sp1, history, start.status,
+                          start.message, start.stop, t_start)
     traj, sp1 = start
-    obj = _objective(scenario, traj, sp1)
+    obj = objective(scenario, traj, sp1)
     state = _Phase2(traj, sp1, obj, [obj["total_w"]], 0, [], t_start)
     stop_reason = "trajectory fixed by the scheme"
     if settings.optimize_trajectory:
@@ -231,142 +245,6 @@ def _polish(scenario: Scenario, exact: GainProvider, settings: AlternatingSettin
         return f"failed at outer iteration {state.it} ({why})"
 
 
-def _initial_design(scenario: Scenario, sp2_provider: GainProvider,
-                    sp1_provider: GainProvider, traj: np.ndarray,
-                    settings: AlternatingSettings, history: list[dict[str, Any]],
-                    progress: Callable[[dict[str, Any]], None] | None, t_start: float
-                    ) -> tuple[np.ndarray, SchedulingResult] | AlternatingOutcome:
-    """Iteration 0: subproblem 1 on the initial trajectory, then the direct start and
-    phase 1 where needed; the start of phase 2, or the outcome when there is none."""
-    sp1 = solve_scheduling(scenario, sp1_provider.gain_table(traj), settings.scheduling)
-    interrupt.check()
-    entry = _sp1_entry(0, sp1, t_start)
-    entry["stage"] = "initial"
-    if sp1.status == vocab.SOLVED:
-        entry["objective"] = _objective(scenario, traj, sp1)
-    entry["accepted"] = sp1.status == vocab.SOLVED
-    _record(history, entry, progress)
-    if sp1.status == vocab.INFEASIBLE and settings.optimize_trajectory:
-        # a proof for this trajectory only: first try one for every trajectory (cheap)
-        proof = feasibility.rate_bound_proof(scenario, settings.scheduling.allow_noma)
-        if proof is not None:
-            return _no_design(scenario, traj, sp1, history, vocab.INFEASIBLE, str(proof),
-                              "infeasible for every trajectory", t_start)
-    if settings.optimize_trajectory and settings.direct is not None and (
-            sp1.status != vocab.SOLVED
-            or sp1.comm_power_w >= settings.direct_comm_fraction * scenario.p_peak_w):
-        traj, sp1 = _direct_start(scenario, sp1_provider, traj, sp1, settings, history,
-                                  progress)
-    if sp1.status not in (vocab.SOLVED, vocab.SOLVER_FAILURE) and settings.optimize_trajectory \
-            and settings.phase1 is not None:
-        rest = restoration.restore_or_exact(scenario, sp2_provider, sp1_provider, traj,
-                                            settings.scheduling.allow_noma,
-                                            settings.trajectory, settings.phase1,
-                                            _phase1_progress(history, progress))
-        if not rest.ok:
-            proof = feasibility.rate_bound_proof(scenario, settings.scheduling.allow_noma)
-            if proof is not None:
-                return _no_design(scenario, traj, sp1, history, vocab.INFEASIBLE, str(proof),
-                                  "phase 1: infeasible for every trajectory", t_start)
-            return _no_design(scenario, rest.trajectory_m, sp1, history, vocab.NO_FEASIBLE_DESIGN,
-                              f"{rest.message}; no proof of infeasibility for every "
-                              f"trajectory applies", "phase 1 found no design", t_start)
-        traj = rest.trajectory_m
-        sp1 = solve_scheduling(scenario, sp1_provider.gain_table(traj), settings.scheduling)
-        interrupt.check()
-        entry = _sp1_entry(0, sp1, t_start)
-        entry.update({"stage": "phase 1 result", "accepted": sp1.status == vocab.SOLVED})
-        if sp1.status == vocab.SOLVED:
-            entry["objective"] = _objective(scenario, traj, sp1)
-        _record(history, entry, progress)
-    if sp1.status == vocab.SOLVED:
-        return traj, sp1
-    if sp1.status == vocab.INFEASIBLE and not settings.optimize_trajectory:
-        status, msg = vocab.INFEASIBLE, f"on the scheme's fixed trajectory: {sp1.message}"
-    elif sp1.status in (vocab.INFEASIBLE, vocab.ROUNDING_FAILED):
-        status = vocab.NO_FEASIBLE_DESIGN
-        msg = (f"no feasible design found (subproblem 1 on the trajectory reached; not a "
-               f"proof for every trajectory): {sp1.message}")
-    else:
-        status, msg = sp1.status, sp1.message
-    return _no_design(scenario, traj, sp1, history, status, msg, "subproblem 1 failed",
-                      t_start)
-
-
-def _phase1_progress(history: list[dict[str, Any]],
-                     progress: Callable[[dict[str, Any]], None] | None
-                     ) -> Callable[[dict[str, Any]], None]:
-    def record(entry: dict[str, Any]) -> None:
-        e = {**entry, "stage": "phase 1", "phase1_iteration": entry["iteration"],
-             "iteration": 0, "accepted": False}
-        history.append(e)
-        if progress:
-            progress(e)
-    return record
-
-
-def _record(history: list[dict[str, Any]], entry: dict[str, Any],
-            progress: Callable[[dict[str, Any]], None] | None) -> None:
-    history.append(entry)
-    if progress:
-        progress(entry)
-
-
-def _direct_start(scenario: Scenario, sp1_provider: GainProvider, traj: np.ndarray,
-                  sp1: SchedulingResult, settings: AlternatingSettings,
-                  history: list[dict[str, Any]],
-                  progress: Callable[[dict[str, Any]], None] | None
-                  ) -> tuple[np.ndarray, SchedulingResult]:
-    """The direct NLP from ``traj``, rounded by subproblem 1 (recorded as an iteration-0
-    entry); returns the better of it and the given start."""
-    t0 = time.perf_counter()
-    alt = settings.trajectory.fixed_altitude_m
-    margin = 0.5 * restoration.slot_rate_bps_hz(scenario, sp1_provider.gain_table(traj))
-
-    def project(sc: Scenario, tr: np.ndarray) -> np.ndarray:
-        return project_flight_constraints(sc, tr, alt)
-
-    def coarse_sp1(sc: Scenario, tr: np.ndarray) -> Any:
-        g = sp1_provider.gain_table(tr)
-        res = solve_scheduling(sc, g, settings.scheduling)
-        if res.status == vocab.SOLVED:
-            return res
-        # no design yet: start the NLP at the relaxation's rounding of largest margin
-        # (its status says whether it meets R_min; the NLP only needs the point)
-        rd = timesharing.binary_design(sc, g, settings.scheduling.allow_noma)[1]
-        return dataclasses.replace(res, status=vocab.SOLVED, schedule=rd.schedule,
-                                   rate_bps_hz=rd.rate_bps_hz)
-
-    entry: dict[str, Any] = {"iteration": 0, "stage": "direct start", "accepted": False}
-    try:
-        noma = settings.scheduling.allow_noma and settings.direct.noma_options
-        out, fine = direct.coarse_trajectory(scenario, traj, coarse_sp1, noma, alt, margin,
-                                             settings.direct, project)
-    except RuntimeError as exc:           # a projection failed: keep the start
-        entry["direct"] = {"status": vocab.SOLVER_FAILURE, "message": str(exc)}
-        _record(history, entry, progress)
-        return traj, sp1
-    interrupt.check()
-    cand = solve_scheduling(scenario, sp1_provider.gain_table(fine), settings.scheduling,
-                            warm=sp1 if sp1.status == vocab.SOLVED else None)
-    interrupt.check()
-    entry.update(_sp1_entry(0, cand, t0))
-    entry["direct"] = {"status": out.status, "message": out.message,
-                       "ipopt_iterations": out.iterations,
-                       "relaxed_objective_w": out.objective_w,
-                       "slots": int(out.trajectory_m.shape[0]), "rate_margin_bps_hz": margin,
-                       "wall_time_s": out.wall_time_s}
-    better = False
-    if cand.status == vocab.SOLVED:
-        entry["objective"] = _objective(scenario, fine, cand)
-        better = sp1.status != vocab.SOLVED or (entry["objective"]["total_w"]
-                                            < _objective(scenario, traj, sp1)["total_w"])
-    entry["accepted"] = better
-    entry["wall_time_s"] = time.perf_counter() - t0
-    _record(history, entry, progress)
-    return (fine, cand) if better else (traj, sp1)
-
-
 @dataclass
 class _Phase2:
     """The best accepted iterate of phase 2 and the loop's counters (internal)."""
@@ -399,7 +277,7 @@ def _phase2(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: GainPr
         step = _step(scenario, sp2_provider, sp1_provider, settings, state, rec, tag)
         entry, cause, sp2 = step.entry, step.cause, step.sp2
         if not cause:
-            _record(history, entry, progress)
+            record(history, entry, progress)
             state.traj, state.sp1, state.obj = step.trajectory_m, step.sp1, step.objective_w
             state.objectives.append(step.objective_w["total_w"])
             rec.accept()
@@ -408,7 +286,7 @@ def _phase2(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: GainPr
         entry["rejection"] = rec.reject(scenario, cause,
                                         lambda: sp1_provider.gain_table(state.traj),
                                         settings.recovery_shrink)
-        _record(history, entry, progress)
+        record(history, entry, progress)
         stop = rec.stop_reason(cause, settings, max_worse)
         if stop and cause.startswith("subproblem 2"):
             # keep the best accepted iterate (at worst iteration 0: SP1 on the flyable
@@ -445,7 +323,7 @@ def _step(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: GainProv
     sp2 = solve_trajectory(target, state.sp1.schedule, state.sp1.power_w, sp2_provider,
                            state.traj, traj_settings)
     interrupt.check()
-    entry: dict[str, Any] = {"iteration": state.it, "sp2": _sp2_summary(sp2)}
+    entry: dict[str, Any] = {"iteration": state.it, "sp2": sp2_summary(sp2)}
     if tag:
         entry["sp2_gain"] = tag
         entry["sp2_formulation"] = settings.trajectory.formulation
@@ -461,38 +339,14 @@ def _step(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: GainProv
         new_sp1 = solve_scheduling(scenario, sp1_provider.gain_table(new_traj),
                                    settings.scheduling, warm=state.sp1)
         interrupt.check()
-        entry["sp1"] = _sp1_entry(state.it, new_sp1, t_iter)["sp1"]
+        entry["sp1"] = sp1_entry(state.it, new_sp1, t_iter)["sp1"]
         if new_sp1.status != vocab.SOLVED:
             cause = f"subproblem 1 {new_sp1.status} on the new trajectory"
         else:
-            new_obj = _objective(scenario, new_traj, new_sp1)
+            new_obj = objective(scenario, new_traj, new_sp1)
             entry["objective"] = new_obj
             if new_obj["total_w"] > state.obj["total_w"]:
                 cause = "no decrease in the outer objective"
     entry["wall_time_s"] = time.perf_counter() - t_iter
     entry["accepted"] = not cause
     return _Step(entry, cause, sp2, new_traj, new_sp1, new_obj)
-
-
-def _sp1_entry(iteration: int, sp1: SchedulingResult, t0: float) -> dict[str, Any]:
-    return {
-        "iteration": iteration,
-        "sp1": {
-            "status": sp1.status, "comm_power_w": sp1.comm_power_w,
-            "relaxed_comm_power_w": getattr(sp1, "relaxed_comm_power_w", None),
-            "rounding_loss_w": getattr(sp1, "rounding_loss_w", None),
-            "sca_iterations": len(getattr(sp1, "history", []) or []),
-            "wall_time_s": getattr(sp1, "wall_time_s", None), "message": sp1.message,
-            "inner": list(getattr(sp1, "history", []) or []),
-        },
-        "wall_time_s": time.perf_counter() - t0,
-    }
-
-
-def _sp2_summary(sp2: TrajectoryResult) -> dict[str, Any]:
-    return {
-        "status": sp2.status, "fly_power_w": getattr(sp2, "fly_power_w", None),
-        "sca_iterations": len(getattr(sp2, "history", []) or []),
-        "wall_time_s": getattr(sp2, "wall_time_s", None), "message": sp2.message,
-        "inner": list(getattr(sp2, "history", []) or []),
-    }

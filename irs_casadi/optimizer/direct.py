@@ -39,7 +39,7 @@ from scipy import special
 
 from irs_casadi.common import interrupt, validation
 from irs_casadi.common import vocabulary as vocab
-from irs_casadi.system import RateModel, Scenario, Schedule, channel, flight, geometry
+from irs_casadi.system import RateModel, Scenario, Schedule, channel, flight, geometry, outage
 
 from . import ipopt
 from .flight_constraints import add_flight_constraints
@@ -108,10 +108,15 @@ def gain_expr(scenario: Scenario, T: Any, user: int, role: str) -> Any:
 
     The link statistics and the role's (|mu|, sigma^2) are ``channel.link_stats_at``
     and ``channel.role_stats`` (the formulas ``outage.guaranteed_gain`` uses, here on
-    CasADi distances), then the quantile B-spline.
+    CasADi distances), then the quantile B-spline; with ``scenario.perfect_csi``
+    (baseline PCSI) the pure-LoS gain ``outage.perfect_csi_gain_at``, as
+    ``outage.guaranteed_gain`` gives there.
     """
     u = scenario.users[user]
     d_ag = _dist(T, u)
+    if scenario.perfect_csi:          # baseline PCSI: the pure-LoS gain, no outage
+        return outage.perfect_csi_gain_at(scenario, d_ag, _dist(T, scenario.irs),
+                                          float(geometry.distance_m(u, scenario.irs)), role)
     theta = ca.asin((T[2, :] - u[2]) / d_ag)
     stats = channel.link_stats_at(scenario, d_ag, theta, _dist(T, scenario.irs),
                                   float(geometry.distance_m(u, scenario.irs)))
@@ -195,8 +200,8 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
     traj0 = np.asarray(init_trajectory_m, dtype=float)
     opti = ca.Opti()
     fv = add_flight_constraints(opti, scenario, fixed_altitude_m=fixed_altitude_m)
-    cm = _comm_model(opti, scenario, fv.positions, u1, u2, rate_margin_bps_hz)
-    fly = _flight_power(scenario, fv)
+    cm = comm_model(opti, scenario, fv.positions, u1, u2, rate_margin_bps_hz)
+    fly = flight_power_w(scenario, fv)
     comm = cm.energy / N
     opti.minimize(fly + comm)
     lo = np.asarray(scenario.tmin)[: fv.rows, None] * np.ones((1, N - 2))
@@ -205,7 +210,7 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
         lo, hi = fv.trust_bounds(scenario, traj0, settings.trust_radius_m)
     fv.set_bounds(opti, lo, hi)
     fv.set_initial(opti, scenario, traj0)
-    s0 = _set_start(opti, scenario, cm, traj0, schedule, rate_bps_hz)
+    s0 = set_start(opti, scenario, cm, traj0, schedule, rate_bps_hz)
     ipopt.use_ipopt(opti, settings.options(extra=dict(settings.ipopt_extra)))
     out = ipopt.solve_opti(opti, limited=True)
     interrupt.check()
@@ -222,8 +227,8 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
 
 
 @dataclass
-class _CommModel:
-    """The direct NLP's communication part: options, variables and energy (internal).
+class CommModel:
+    """The direct NLP's communication part: options, variables and energy.
 
     ``S``, ``R1`` (n_opt, N): shares and first-user rates; ``R2``, ``W`` (n_noma, N) or
     None: second-user rates and the SIC stage-I epigraph of 1/f; ``energy``: the
@@ -239,9 +244,13 @@ class _CommModel:
     energy: Any
 
 
-def _comm_model(opti: ca.Opti, scenario: Scenario, T: Any, u1: np.ndarray, u2: np.ndarray,
-                rate_margin_bps_hz: float) -> _CommModel:
-    """Variables, C4 (peak power), C5 (R_min + margin) and the energy at positions T (3, N)."""
+def comm_model(opti: ca.Opti, scenario: Scenario, T: Any, u1: np.ndarray, u2: np.ndarray,
+               rate_margin_bps_hz: float, scale: Any = 1.0) -> CommModel:
+    """Variables, C4 (peak power), C5 (R_min + margin) and the energy at positions T (3, N).
+
+    ``scale`` multiplies the right-hand side of C5 (average rate / (N target) >= scale):
+    1 for the direct NLP, a variable for the capacity search (``capacity``).
+    """
     N = scenario.N
     s2, p_peak = scenario.noise_w, scenario.p_peak_w
     n_opt = u1.size
@@ -287,11 +296,11 @@ def _comm_model(opti: ca.Opti, scenario: Scenario, T: Any, u1: np.ndarray, u2: n
         rate_rows[k] = rate_rows[k] + ca.sum2(S[o, :] * R1[o, :])
     for k in np.flatnonzero(scenario.rmin > 0):
         target = scenario.rmin[k] + rate_margin_bps_hz
-        opti.subject_to(rate_rows[int(k)] / (N * target) >= 1.0)              # C5
-    return _CommModel(u1, u2, S, R1, R2, W, energy)
+        opti.subject_to(rate_rows[int(k)] / (N * target) >= scale)            # C5
+    return CommModel(u1, u2, S, R1, R2, W, energy)
 
 
-def _flight_power(scenario: Scenario, fv: Any) -> Any:
+def flight_power_w(scenario: Scenario, fv: Any) -> Any:
     """Average flight power P_h(|v_h|) + G v_z of the N - 1 segments (smoothed |v_h|)."""
     V = fv.velocities
     speed = ca.sqrt(V[0, :] ** 2 + V[1, :] ** 2 + _SPEED_SMOOTHING_MPS**2)
@@ -299,7 +308,7 @@ def _flight_power(scenario: Scenario, fv: Any) -> Any:
     return ca.sum2(power) / (scenario.N - 1)
 
 
-def _set_start(opti: ca.Opti, scenario: Scenario, cm: _CommModel, traj0: np.ndarray,
+def set_start(opti: ca.Opti, scenario: Scenario, cm: CommModel, traj0: np.ndarray,
                schedule: np.ndarray, rate_bps_hz: np.ndarray) -> np.ndarray:
     """Initial shares, rates and epigraph values of the binary start; returns the shares."""
     u1, u2 = cm.u1, cm.u2

@@ -32,10 +32,13 @@ the values are the same while ``scipy.stats`` (seconds to import) is never loade
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy import special
 
+from irs_casadi.common import backend as _math
 from irs_casadi.common import vocabulary as vocab
 
 from . import channel, geometry
@@ -172,26 +175,33 @@ def effective_stats(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
 
 def perfect_csi_gain(scenario: Scenario, t_m: ArrayLike, user_m: ArrayLike,
                      role: str = vocab.ROLE_SIC) -> np.ndarray:
-    """Channel power gain of the pure-LoS model (baseline PCSI), shape (B,).
+    """Channel power gain of the pure-LoS model (baseline PCSI), shape (B,)
+    (:func:`perfect_csi_gain_at` of the positions' distances)."""
+    t = np.asarray(t_m, dtype=float)
+    u = np.asarray(user_m, dtype=float)
+    t, u = np.broadcast_arrays(t, u)
+    d_ar = geometry.distance_m(t, scenario.irs) if scenario.use_irs else 1.0
+    d_rg = geometry.distance_m(u, scenario.irs) if scenario.use_irs else 1.0
+    return perfect_csi_gain_at(scenario, geometry.distance_m(t, u), d_ar, d_rg, role)
+
+
+def perfect_csi_gain_at(scenario: Scenario, d_ag_m: Any, d_ar_m: Any, d_rg_m: Any,
+                        role: str = vocab.ROLE_SIC) -> Any:
+    """Pure-LoS gain (baseline PCSI) from the distances: the one formula, NumPy arrays
+    or CasADi expressions (``direct.gain_expr``).
 
     Aligned roles: (a_d + M a_r)^2 with a_d = sqrt(beta0 d_AG^-alpha),
     a_r = beta0 sqrt(d_AR^-alpha_AR d_RG^-alpha_RG). ``"nsic"`` follows ``nsic_mean``.
     """
-    t = np.asarray(t_m, dtype=float)
-    u = np.asarray(user_m, dtype=float)
-    t, u = np.broadcast_arrays(t, u)
-    d_ag = geometry.distance_m(t, u)
-    a_d = np.sqrt(scenario.beta0 / d_ag**scenario.alpha_ag)
+    a_d = _math.sqrt(scenario.beta0 / d_ag_m**scenario.alpha_ag)
     if not scenario.use_irs:
         return a_d**2
-    d_ar = geometry.distance_m(t, scenario.irs)
-    d_rg = geometry.distance_m(u, scenario.irs)
-    a_r = np.sqrt(scenario.beta0**2 / (d_ar**scenario.alpha_ar * d_rg**scenario.alpha_rg))
+    a_r = _math.sqrt(scenario.beta0**2 / (d_ar_m**scenario.alpha_ar * d_rg_m**scenario.alpha_rg))
     if role in (vocab.ROLE_SIC, vocab.ROLE_OMA, vocab.ROLE_PCSI):
         return (a_d + scenario.M * a_r) ** 2
     if role == vocab.ROLE_NSIC:
         if scenario.nsic_mean == "worst":
-            return np.maximum(a_d - scenario.M * a_r, 0.0) ** 2
+            return _math.fmax(a_d - scenario.M * a_r, 0.0) ** 2
         return (a_d + a_r) ** 2
     raise ValueError(f"role: must be one of {ROLES}, got {role!r}")
 

@@ -7,7 +7,8 @@ scale s of the rate targets (s R_min for every user) that some design meets:
   the scheme (``schemes.run_scheme``) is solved *and* certified (``certify``); probes
   descend from the upper end (5 %, 10 %, 20 %, ... below the smallest scale not
   reached) until one is reached, then bisect; each probe a whole run on the scenario
-  with ``rmin_bps_hz`` scaled;
+  with ``rmin_bps_hz`` scaled; after an exit 5 the first probe is just below the scale
+  the run's capacity search reached (``CAPACITY_DROP``);
 - the upper end, ``unreachable_scale``: the smallest scale proved unreachable for every
   trajectory: the cell-graph bound (``motion_bound.max_common_scale_upper_bound`` on
   grids of 100, 200 and 300 cells per side, blocks of 6 and 12 cells: a bracket is worth
@@ -241,7 +242,8 @@ def feasibility_bracket(scenario: Scenario | str | None = None,
         loop gets what remains.
     rel_tol : stop when (smallest scale not reached - certified scale) <= rel_tol times
         the former (0 < rel_tol < 1).
-    start_scale : a scale where the caller already found a design: probed first.
+    start_scale : a scale probed first (where the caller found a design, or, after an
+        exit 5, just below the scale its capacity search reached).
     failed_scale : a scale where the caller's run found no design (not probed again).
     realizations, seed : the certificate of each probe.
     on_reached : None, or called as ``on_reached(scale, result)`` with each probe's
@@ -335,6 +337,24 @@ INHERITED = ("formulation", "gain", "sp2_power", "max_iter", "models_dir",
              "allow_model_mismatch", "starts", "dask")
 
 
+#: the exit-5 bracket first probes this far below the scale the failed run's capacity
+#: search reached (``optimizer.capacity``; time-shared, so a binary schedule on its
+#: trajectory loses about K slots' rate), where that lies above the first default probe
+#: (the OMA capacity search can lie below what a NOMA scheme reaches: bench_edge case 2,
+#: 0.950 against certified 0.981); each probe's own capacity search, from the same start,
+#: finds that trajectory again
+CAPACITY_DROP = 0.01
+
+
+def capacity_scale(result: Any) -> float | None:
+    """The largest scale a run's capacity searches reached (its history's "capacity
+    search" entries), None when it ran none or none gave a point."""
+    scales = [float(e["capacity"]["scale"]) for e in getattr(result, "history", None) or []
+              if e.get("stage") == "capacity search"
+              and math.isfinite(float(e.get("capacity", {}).get("scale", math.nan)))]
+    return max(scales) if scales else None
+
+
 def attach_bracket(result: Any, scenario: Scenario, scheme: str, budget_s: float | None,
                    **options: Any) -> FeasibilityBracket | None:
     """After a run that ended "no_feasible_design": compute the bracket within
@@ -352,8 +372,12 @@ def bracket_with_design(result: Any, scenario: Scenario, scheme: str,
     from . import schemes
 
     kept = {k: v for k, v in options.items() if k in INHERITED}
+    start_scale = None
     if schemes.get_scheme(scheme).optimize_trajectory:
         kept["starts"] = max(int(kept.get("starts") or 1), BRACKET_STARTS)
+        cap = capacity_scale(result)
+        if cap is not None and 1.0 - _FIRST_DROP < cap * (1.0 - CAPACITY_DROP) < 1.0:
+            start_scale = cap * (1.0 - CAPACITY_DROP)    # above the first default probe
     best: dict[str, Any] = {}
 
     def keep(s: float, res: Any) -> None:
@@ -361,6 +385,7 @@ def bracket_with_design(result: Any, scenario: Scenario, scheme: str,
             best.update(scale=s, result=res)
 
     bracket = feasibility_bracket(scenario, scheme, time_budget_s=float(budget_s),
-                                  failed_scale=1.0, on_reached=keep, **kept)
+                                  start_scale=start_scale, failed_scale=1.0, on_reached=keep,
+                                  **kept)
     result.solver["feasibility_bracket"] = bracket.to_dict()
     return bracket, best.get("result")

@@ -1,0 +1,244 @@
+"""The capacity search: a trajectory of largest common scale of the rate targets (issue 20).
+
+Near the edge of feasibility the question is not the power but whether any trajectory
+supports the targets at all. This module maximizes, over flyable trajectories (C9-C14)
+and time-sharing shares, the common scale c of the targets that the trajectory supports
+with every slot time-shared at peak power (the time-sharing relaxation of C1-C5 on the
+exact gains, OMA options; ``timesharing.relax`` decides the same question on a fixed
+trajectory):
+
+    maximize  c
+    s.t.      (1/N) sum_n s[k, n] r_k(t[n]) >= c R_min,k          for every user k (C5)
+              r_k(t) = log2(1 + P_peak f_k(t) / s2)               (C4 at the peak)
+              s[k, n] in [0, 1],  sum_k s[k, n] <= 1               (C1-C3 relaxed)
+              the positions t[n] fly (C9-C14)
+
+with the exact outage-guaranteed OMA gains f_k of the positions (``direct.gain_expr``,
+the quantile B-spline). OMA time-sharing at peak power lies inside every NOMA rate
+region, so a scale found here is one the NOMA schemes reach too; subproblem 1 (NOMA
+allowed) pairs the users on the trajectory found. (The rates are expressions of the
+positions, not variables with C4 rows as in the direct NLP: with rate variables the
+products s r made IPOPT take about 500 iterations on the coarse grid, measured.)
+It is solved by IPOPT on a coarse slot grid from the given start, resampled to N and
+solved again there (:func:`max_common_scale`). NOMA pairs are not in the NLP: with every
+ordered pair at five fixed power splits (OMA and pair shares linear, rates smooth in the
+positions) bench_edge case 2 reached 0.958 instead of 0.950 x R_min, in 57 s at IPOPT's
+iteration limit instead of 1.7 s converged; with the split as a variable, 0.93 (measured,
+not kept).
+
+The result is a local optimum: a scale c >= 1 says that the trajectory supports the
+targets time-shared (subproblem 1 then rounds a binary schedule on it); c < 1 is the
+best this search found, not a proof (``motion_bound`` gives one for every trajectory).
+Algorithm 3 runs it where neither the start nor the direct NLP gave a design
+(``initial_design``), the feasibility bracket starts its probes below the scale it
+reached (``workflows.frontier``), and ``benchmarks/bench_bound_gap.py`` compares it with
+the cell-graph bound.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from irs_casadi.common import interrupt, validation
+from irs_casadi.common import vocabulary as vocab
+from irs_casadi.system import Scenario
+
+from . import ipopt
+from .direct import flight_power_w, gain_expr, resample_trajectory
+from .flight_constraints import add_flight_constraints
+from .initial_trajectories import (
+    TOURS,
+    initial_trajectory,
+    project_flight_constraints,
+    tour_order,
+)
+
+
+@dataclass(frozen=True)
+class CapacitySettings(ipopt.IpoptSettings):
+    """Settings of the capacity search (validated).
+
+    Attributes
+    ----------
+    ipopt_max_iter, ipopt_tol, linear_solver, hsllib : IPOPT settings
+        (``ipopt.IpoptSettings``; defaults 500 and 1e-6).
+    coarse_slot_s : the first solves use a grid of slots of about this duration (s)
+        (same T; at least 3 slots, at most N), one from each start resampled; the best
+        solution, resampled to N, starts the solve on the full grid. Measured on Table II
+        with K = 8, T = 100 s: 1 s slots (100) led the full grid to 0.982, 0.5 s slots
+        (200) to 0.990.
+    tours : also start from the tours through the users in the other visiting orders
+        (``initial_trajectories.TOURS``; the coarse solves cost a few seconds each at
+        100 slots). On Table II with K = 8, T = 100 s the paper's tour ends at 0.982 and
+        the other orders at 0.990.
+    fine : solve again on the full grid (False: the coarse solution resampled).
+    flight_weight_per_w : the objective is -c + this x the average flight power (W): a
+        tie-break among the many trajectories of the same scale (without it IPOPT
+        wanders along the flat directions), small enough not to trade scale for power.
+    """
+
+    coarse_slot_s: float = 0.5
+    tours: bool = True
+    fine: bool = True
+    flight_weight_per_w: float = 1e-6
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        validation.positive("coarse_slot_s", self.coarse_slot_s)
+        validation.flag("tours", self.tours)
+        validation.flag("fine", self.fine)
+        w = self.flight_weight_per_w
+        if not (validation.is_number(w) and 0 <= w < float("inf")):
+            raise ValueError(f"flight_weight_per_w: must be a finite number >= 0, got {w!r}")
+
+
+@dataclass
+class CapacityResult:
+    """Outcome of the capacity search.
+
+    Attributes
+    ----------
+    status : "solved" (the last solve converged) or "solver_failure".
+    scale : the common scale c of the targets reached on ``trajectory_m`` (time-shared
+        at peak power, exact gains, from the NLP's solution); nan when no solve gave a
+        point.
+    coarse_scale : c of the best coarse solve (nan when none gave a point; the full
+        grid's c when the coarse grid is the full one).
+    trajectory_m : (N, 3) positions (m), flyable (projected after resampling); the
+        start when no solve gave a point.
+    iterations : IPOPT iterations of both solves; wall_time_s : wall time (s).
+    message : the last IPOPT status.
+    """
+
+    status: str
+    scale: float
+    coarse_scale: float
+    trajectory_m: np.ndarray
+    iterations: int
+    wall_time_s: float
+    message: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (no trajectory)."""
+        return {"status": self.status, "scale": self.scale, "coarse_scale": self.coarse_scale,
+                "ipopt_iterations": self.iterations, "wall_time_s": self.wall_time_s,
+                "message": self.message}
+
+
+def solve_capacity(scenario: Scenario, init_trajectory_m: np.ndarray,
+                   fixed_altitude_m: float | None = None,
+                   settings: CapacitySettings | None = None
+                   ) -> tuple[str, float, np.ndarray, np.ndarray | None, int, str]:
+    """One capacity NLP on ``scenario``'s slot grid.
+
+    Parameters
+    ----------
+    init_trajectory_m : (N, 3) flyable start (m); need not meet R_min.
+    fixed_altitude_m : None, or the altitude of every slot (baseline CFA).
+
+    Returns
+    -------
+    (status, scale c, (N, 3) trajectory (m), shares (K_active, N), IPOPT iterations,
+    IPOPT status text); scale nan, the start and shares None when IPOPT gave no point.
+    """
+    settings = settings or CapacitySettings()
+    N = scenario.N
+    traj0 = np.asarray(init_trajectory_m, dtype=float)
+    act = np.flatnonzero(scenario.rmin > 0)
+    opti = ca.Opti()
+    fv = add_flight_constraints(opti, scenario, fixed_altitude_m=fixed_altitude_m)
+    scale = opti.variable()
+    share = opti.variable(act.size, N)
+    opti.subject_to(opti.bounded(0.0, share, 1.0))                      # C3 relaxed
+    opti.subject_to(ca.sum1(share) <= 1.0)                              # C1, C2 relaxed
+    snr = scenario.p_peak_w / scenario.noise_w
+    for i, k in enumerate(act):
+        f = gain_expr(scenario, fv.positions, int(k), vocab.ROLE_OMA)
+        rate = ca.log1p(snr * f) / np.log(2.0)            # peak-power OMA rate, C4
+        opti.subject_to(ca.sum2(share[i, :] * rate)
+                        / (N * float(scenario.rmin[k])) >= scale)        # C5 x scale
+    opti.minimize(-scale + settings.flight_weight_per_w * flight_power_w(scenario, fv))
+    lo = np.asarray(scenario.tmin)[: fv.rows, None] * np.ones((1, N - 2))
+    hi = np.asarray(scenario.tmax)[: fv.rows, None] * np.ones((1, N - 2))
+    fv.set_bounds(opti, lo, hi)
+    fv.set_initial(opti, scenario, traj0)
+    # shares start at 1 / K each and c at 0 (warm shares from the coarse grid, nearest
+    # slot, made the full-grid solve stop at IPOPT's iteration limit lower: 0.984 against
+    # 0.987 converged on Table II K = 8, T = 100 s)
+    opti.set_initial(share, np.full((act.size, N), 1.0 / act.size))
+    opti.set_initial(scale, 0.0)
+    ipopt.use_ipopt(opti, settings.options())
+    out = ipopt.solve_opti(opti, limited=True)
+    interrupt.check()
+    sol = out.sol if out.ok else out.last
+    if sol is None:
+        return (vocab.SOLVER_FAILURE, float("nan"), traj0, None, out.iterations,
+                f"IPOPT: {out.status}")
+    share_v = np.asarray(sol.value(share), dtype=float).reshape(act.size, N)
+    return (vocab.SOLVED if out.ok else vocab.SOLVER_FAILURE, float(sol.value(scale)),
+            fv.trajectory(scenario, sol.value(fv.x)), share_v, out.iterations,
+            f"IPOPT: {out.status}")
+
+
+def max_common_scale(scenario: Scenario, init_trajectory_m: np.ndarray,
+                     fixed_altitude_m: float | None = None,
+                     settings: CapacitySettings | None = None,
+                     project: Callable[[Scenario, np.ndarray], np.ndarray] | None = None
+                     ) -> CapacityResult:
+    """The capacity search: from each start on the coarse grid, then from the best of
+    them on the full grid.
+
+    Parameters
+    ----------
+    init_trajectory_m : (N, 3) start (m); with ``settings.tours`` also the tours through
+        the users in the other visiting orders (``initial_trajectories.TOURS``).
+    fixed_altitude_m : None, or the altitude of every slot (baseline CFA).
+    project : callable (scenario, trajectory) -> flyable trajectory (C9-C14), applied to
+        every resampled trajectory; default
+        ``initial_trajectories.project_flight_constraints`` at ``fixed_altitude_m``.
+
+    Returns
+    -------
+    CapacityResult: the full grid's solution; where that solve gave no point, the best
+    coarse solution resampled to N (projected) with its coarse scale.
+    """
+    settings = settings or CapacitySettings()
+    if project is None:
+        def project(sc: Scenario, tr: np.ndarray) -> np.ndarray:
+            return project_flight_constraints(sc, tr, fixed_altitude_m)
+    t0 = time.perf_counter()
+    nc = min(scenario.N, max(3, math.ceil(scenario.T_s / settings.coarse_slot_s - 1e-9)))
+    coarse = scenario.replace(N=nc) if nc < scenario.N else scenario
+    starts = [np.asarray(init_trajectory_m, dtype=float)]
+    if settings.tours:
+        starts += [initial_trajectory(scenario, fixed_altitude_m=fixed_altitude_m,
+                                      order=tour_order(scenario, name)) for name in TOURS]
+    iters = 0
+    best: tuple[float, np.ndarray, str, str] | None = None
+    for start in starts:
+        if nc < scenario.N:
+            start = project(coarse, resample_trajectory(start, nc))
+        status, c, traj, _, it, message = solve_capacity(coarse, start, fixed_altitude_m,
+                                                         settings)
+        iters += it
+        if best is None or (np.isfinite(c) and not c <= best[0]):
+            best = (c, traj, status, message)
+    coarse_scale, traj, status, message = best
+    scale = coarse_scale
+    if nc < scenario.N and np.isfinite(coarse_scale):
+        traj = project(scenario, resample_trajectory(traj, scenario.N))
+        if settings.fine:
+            status, fine_scale, ftraj, _, it, message = solve_capacity(
+                scenario, traj, fixed_altitude_m, settings)
+            iters += it
+            if np.isfinite(fine_scale):
+                traj, scale = ftraj, fine_scale
+    return CapacityResult(status, scale, coarse_scale, traj, iters,
+                          time.perf_counter() - t0, message)
