@@ -48,7 +48,7 @@ import numpy as np
 
 from irs_casadi.common import interrupt, validation
 from irs_casadi.common import vocabulary as vocab
-from irs_casadi.system import Scenario
+from irs_casadi.system import RateModel, Scenario
 
 from . import ipopt
 from .direct import flight_power_w, gain_expr, resample_trajectory
@@ -158,10 +158,10 @@ def solve_capacity(scenario: Scenario, init_trajectory_m: np.ndarray,
     share = opti.variable(act.size, N)
     opti.subject_to(opti.bounded(0.0, share, 1.0))                      # C3 relaxed
     opti.subject_to(ca.sum1(share) <= 1.0)                              # C1, C2 relaxed
-    snr = scenario.p_peak_w / scenario.noise_w
+    rates = RateModel(scenario.noise_w)
     for i, k in enumerate(act):
         f = gain_expr(scenario, fv.positions, int(k), vocab.ROLE_OMA)
-        rate = ca.log1p(snr * f) / np.log(2.0)            # peak-power OMA rate, C4
+        rate = rates.peak_capacity_bps_hz(f, scenario.p_peak_w)   # OMA at the peak, C4
         opti.subject_to(ca.sum2(share[i, :] * rate)
                         / (N * float(scenario.rmin[k])) >= scale)        # C5 x scale
     opti.minimize(-scale + settings.flight_weight_per_w * flight_power_w(scenario, fv))

@@ -200,7 +200,7 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
     traj0 = np.asarray(init_trajectory_m, dtype=float)
     opti = ca.Opti()
     fv = add_flight_constraints(opti, scenario, fixed_altitude_m=fixed_altitude_m)
-    cm = comm_model(opti, scenario, fv.positions, u1, u2, rate_margin_bps_hz)
+    cm = _comm_model(opti, scenario, fv.positions, u1, u2, rate_margin_bps_hz)
     fly = flight_power_w(scenario, fv)
     comm = cm.energy / N
     opti.minimize(fly + comm)
@@ -210,7 +210,7 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
         lo, hi = fv.trust_bounds(scenario, traj0, settings.trust_radius_m)
     fv.set_bounds(opti, lo, hi)
     fv.set_initial(opti, scenario, traj0)
-    s0 = set_start(opti, scenario, cm, traj0, schedule, rate_bps_hz)
+    s0 = _set_start(opti, scenario, cm, traj0, schedule, rate_bps_hz)
     ipopt.use_ipopt(opti, settings.options(extra=dict(settings.ipopt_extra)))
     out = ipopt.solve_opti(opti, limited=True)
     interrupt.check()
@@ -227,8 +227,8 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
 
 
 @dataclass
-class CommModel:
-    """The direct NLP's communication part: options, variables and energy.
+class _CommModel:
+    """The direct NLP's communication part: options, variables and energy (internal).
 
     ``S``, ``R1`` (n_opt, N): shares and first-user rates; ``R2``, ``W`` (n_noma, N) or
     None: second-user rates and the SIC stage-I epigraph of 1/f; ``energy``: the
@@ -244,13 +244,9 @@ class CommModel:
     energy: Any
 
 
-def comm_model(opti: ca.Opti, scenario: Scenario, T: Any, u1: np.ndarray, u2: np.ndarray,
-               rate_margin_bps_hz: float, scale: Any = 1.0) -> CommModel:
-    """Variables, C4 (peak power), C5 (R_min + margin) and the energy at positions T (3, N).
-
-    ``scale`` multiplies the right-hand side of C5 (average rate / (N target) >= scale):
-    1 for the direct NLP, a variable for the capacity search (``capacity``).
-    """
+def _comm_model(opti: ca.Opti, scenario: Scenario, T: Any, u1: np.ndarray, u2: np.ndarray,
+                rate_margin_bps_hz: float) -> _CommModel:
+    """Variables, C4 (peak power), C5 (R_min + margin) and the energy at positions T (3, N)."""
     N = scenario.N
     s2, p_peak = scenario.noise_w, scenario.p_peak_w
     n_opt = u1.size
@@ -296,8 +292,8 @@ def comm_model(opti: ca.Opti, scenario: Scenario, T: Any, u1: np.ndarray, u2: np
         rate_rows[k] = rate_rows[k] + ca.sum2(S[o, :] * R1[o, :])
     for k in np.flatnonzero(scenario.rmin > 0):
         target = scenario.rmin[k] + rate_margin_bps_hz
-        opti.subject_to(rate_rows[int(k)] / (N * target) >= scale)            # C5
-    return CommModel(u1, u2, S, R1, R2, W, energy)
+        opti.subject_to(rate_rows[int(k)] / (N * target) >= 1.0)              # C5
+    return _CommModel(u1, u2, S, R1, R2, W, energy)
 
 
 def flight_power_w(scenario: Scenario, fv: Any) -> Any:
@@ -308,7 +304,7 @@ def flight_power_w(scenario: Scenario, fv: Any) -> Any:
     return ca.sum2(power) / (scenario.N - 1)
 
 
-def set_start(opti: ca.Opti, scenario: Scenario, cm: CommModel, traj0: np.ndarray,
+def _set_start(opti: ca.Opti, scenario: Scenario, cm: _CommModel, traj0: np.ndarray,
                schedule: np.ndarray, rate_bps_hz: np.ndarray) -> np.ndarray:
     """Initial shares, rates and epigraph values of the binary start; returns the shares."""
     u1, u2 = cm.u1, cm.u2

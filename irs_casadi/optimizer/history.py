@@ -23,7 +23,7 @@ def objective(scenario: Scenario, traj: np.ndarray, sp1: SchedulingResult) -> di
 
 
 def record(history: list[dict[str, Any]], entry: dict[str, Any],
-            progress: Callable[[dict[str, Any]], None] | None) -> None:
+           progress: Callable[[dict[str, Any]], None] | None) -> None:
     """Append an entry to the history and report it to ``progress``."""
     history.append(entry)
     if progress:

@@ -129,13 +129,10 @@ def initial_design(scenario: Scenario, sp2_provider: GainProvider,
 def _phase1_progress(history: list[dict[str, Any]],
                      progress: Callable[[dict[str, Any]], None] | None
                      ) -> Callable[[dict[str, Any]], None]:
-    def record(entry: dict[str, Any]) -> None:
-        e = {**entry, "stage": "phase 1", "phase1_iteration": entry["iteration"],
-             "iteration": 0, "accepted": False}
-        history.append(e)
-        if progress:
-            progress(e)
-    return record
+    def phase1_entry(entry: dict[str, Any]) -> None:
+        record(history, {**entry, "stage": "phase 1", "phase1_iteration": entry["iteration"],
+                         "iteration": 0, "accepted": False}, progress)
+    return phase1_entry
 
 
 def _direct_start(scenario: Scenario, sp1_provider: GainProvider, traj: np.ndarray,
