@@ -116,3 +116,54 @@ def test_mumps_workspace_keeps_the_iterates() -> None:
         sols.append((out.iterations, np.asarray(out.sol.value(x))))
     assert sols[0][0] == sols[1][0]
     assert np.array_equal(sols[0][1], sols[1][1])
+
+
+def _convex_model() -> tuple[ca.Opti, ca.MX]:
+    """min (x0 - 2)^2 + (x1 - 1)^2 + exp(x2) over x0^2 + x1^2 <= 1 (upper-only row),
+    log(x2 + 3) - x0^2 >= -5 (lower-only, concave), x0 + x1 + x2 == 0.5 (equality),
+    -1 <= x2 <= 4 (simple bounds, not a row of IPOPT's NLP)."""
+    opti = ca.Opti()
+    x = opti.variable(3)
+    opti.minimize((x[0] - 2) ** 2 + (x[1] - 1) ** 2 + ca.exp(x[2]))
+    opti.subject_to(x[0] ** 2 + x[1] ** 2 <= 1)
+    opti.subject_to(ca.log(x[2] + 3) - x[0] ** 2 >= -5)
+    opti.subject_to(x[0] + x[1] + x[2] == 0.5)
+    opti.subject_to(opti.bounded(-1, x[2], 4))
+    return opti, x
+
+
+def test_sign_projected_hessian_drops_only_wrong_signed_curvature() -> None:
+    opti, _ = _convex_model()
+    hess = ipopt.sign_projected_hessian(opti)
+    assert hess.size1_in(3) == 3          # the three general rows; the bounds are simple
+    x0 = np.array([0.3, -0.2, 0.5])
+    d2 = {"f": np.diag([2.0, 2.0, np.exp(0.5)]),           # objective
+          "up": np.diag([2.0, 2.0, 0.0]),                   # x0^2 + x1^2
+          "lo": np.diag([-2.0, 0.0, -1.0 / (0.5 + 3) ** 2])}  # log(x2 + 3) - x0^2
+
+    def full(lam_f: float, y_up: float, y_lo: float) -> np.ndarray:
+        return np.triu(lam_f * d2["f"] + y_up * d2["up"] + y_lo * d2["lo"])
+
+    # multipliers of the rows (upper-only, lower-only, equality): right signs, all
+    # wrong, mixed; the projection keeps max(y_up, 0), min(y_lo, 0) and the equality's
+    for y_up, y_lo, y_eq in ((0.7, -0.4, 3.0), (-0.7, 0.4, -3.0), (-0.7, -0.4, 1.0)):
+        got = np.asarray(ca.DM(hess(x0, np.zeros(0), 1.5, [y_up, y_lo, y_eq])))
+        want = full(1.5, max(y_up, 0.0), min(y_lo, 0.0))
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+    # with the right signs it is the exact Hessian of the Lagrangian
+    exact = ca.hessian(1.5 * opti.f + ca.dot(ca.DM([0.7, -0.4, 3.0]), opti.g[:3]), opti.x)[0]
+    np.testing.assert_allclose(np.triu(np.asarray(ca.evalf(ca.substitute(
+        exact, opti.x, ca.DM(x0))))), full(1.5, 0.7, -0.4), rtol=1e-12)
+
+
+def test_sign_projected_hessian_solves_to_the_same_kkt_point() -> None:
+    sols = []
+    for project in (False, True):
+        opti, x = _convex_model()
+        ipopt.use_ipopt(opti, ipopt.ipopt_options(max_iter=200, tol=1e-10),
+                        hess_lag=ipopt.sign_projected_hessian(opti) if project else None)
+        out = ipopt.solve_opti(opti)
+        assert out.ok, out.status
+        sols.append(np.asarray(out.sol.value(x)))
+    np.testing.assert_allclose(sols[1], sols[0], atol=1e-7)
+    assert sols[0][0] ** 2 + sols[0][1] ** 2 == pytest.approx(1.0, abs=1e-8)   # row active

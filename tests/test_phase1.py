@@ -94,3 +94,34 @@ def test_settings_validate():
         restoration.RestorationSettings(max_iter=0)
     with pytest.raises(ValueError, match="recovery_shrink"):
         alternating.AlternatingSettings(recovery_shrink=1.0)
+
+
+def test_direct_nlp_with_the_sign_projected_hessian_reaches_the_same_point(scen_1khz,
+                                                                           monkeypatch):
+    # the default (project_hessian) and the exact Hessian: the same KKT point of the
+    # direct NLP (objective to 1e-9 relative), only the path differs
+    from irs_casadi.optimizer import ipopt
+    start = initial.straight_trajectory(scen_1khz)
+    passed = []
+    use = ipopt.use_ipopt
+    monkeypatch.setattr(ipopt, "use_ipopt",
+                        lambda opti, options, **kw: (passed.append(kw.get("hess_lag")),
+                                                     use(opti, options, **kw))[1])
+
+    def sp1(sc, tr):
+        return solve_scheduling(sc, gains.ExactGains(sc).gain_table(tr), OMA)
+
+    out = {}
+    for project in (False, True):
+        passed.clear()
+        res, _ = direct.coarse_trajectory(
+            scen_1khz, start, sp1, allow_noma=False, rate_margin_bps_hz=0.02,
+            settings=direct.DirectSettings(coarse_slots=50, project_hessian=project),
+            project=lambda sc, tr: initial.project_flight_constraints(sc, tr))
+        assert res.status == "solved", res.message
+        hess = [h for h in passed if h is not None]
+        assert len(hess) == (1 if project else 0)      # the direct NLP's solve only
+        out[project] = res
+    assert out[True].objective_w == pytest.approx(out[False].objective_w, rel=1e-9)
+    with pytest.raises(ValueError, match=r"^project_hessian"):
+        direct.DirectSettings(project_hessian=1)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -11,7 +12,7 @@ from scipy import optimize
 from irs_casadi.optimizer import scheduling as sp1
 from irs_casadi.optimizer.scheduling import dual as sp1_dual
 from irs_casadi.optimizer.scheduling import problem as sp1_problem
-from irs_casadi.system import noma, outage
+from irs_casadi.system import Schedule, noma, outage
 from irs_casadi.system.scenario import Scenario
 
 ROLES = ("sic", "nsic", "oma")
@@ -384,3 +385,68 @@ def test_result_does_not_depend_on_call_history(paper60):
     sp1.MODEL_CACHE.clear()
     b2 = sp1.solve_scheduling(sc, g_b)
     assert _same_result(b1, b2)
+
+
+@pytest.mark.parametrize("N", [120, 300])
+def test_sca_is_skipped_only_when_the_heuristic_is_certified(N):
+    # on the straight line at N = 120 / 300 the heuristic's allocation lies within
+    # 3.7e-5 / 3.2e-6 of the dual lower bound (< sca_gap_tol = 1e-4): the SCA is not run,
+    # and running it anyway (sca_gap_tol = 0, the paper's Algorithm 1) can gain at most
+    # that gap, since no schedule goes below the bound
+    sc = Scenario(N=N)
+    g = gain_table(sc, line(sc))
+    res = sp1.solve_scheduling(sc, g)
+    check_allocation(sc, g, res)
+    gap = (res.heuristic_comm_power_w - res.lower_bound_w) / res.heuristic_comm_power_w
+    assert 0 <= gap <= sp1.SchedulingSettings().sca_gap_tol
+    assert res.history == [] and "SCA not needed" in res.message
+    dual = sp1.solve_scheduling(sc, g, sp1.SchedulingSettings(method="dual"))
+    np.testing.assert_array_equal(res.schedule, dual.schedule)
+    np.testing.assert_array_equal(res.power_w, dual.power_w)
+    sca = sp1.solve_scheduling(sc, g, sp1.SchedulingSettings(sca_gap_tol=0.0))
+    check_allocation(sc, g, sca)
+    assert sca.history                                         # the SCA ran
+    assert sca.lower_bound_w <= sca.comm_power_w * (1 + 1e-9)
+    assert sca.comm_power_w >= res.comm_power_w * (1 - gap) * (1 - 1e-9)
+    with pytest.raises(ValueError, match=r"^sca_gap_tol"):
+        sp1.SchedulingSettings(sca_gap_tol=1.0)
+
+
+def test_water_level_solves_the_clipped_sum():
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        m = int(rng.integers(1, 40))
+        b = rng.normal(0.0, 3.0, m)
+        cap = rng.uniform(0.0, 6.0, m)
+        target = float(rng.uniform(0.01, 0.99) * cap.sum())
+        t = sp1_dual.water_level(b, cap, target)
+        assert np.clip(t + b, 0.0, cap).sum() == pytest.approx(target, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("bandwidth_hz, load", [(1.0, None), (1e6, 0.9)])
+def test_oma_fixed_schedule_value_matches_an_independent_solver(bandwidth_hz, load):
+    # the OMA fixed-schedule dual (one exact water-filling per user) against SLSQP on
+    # the per-slot rates; at 1 MHz R_min is 90 % of what the schedule allows at peak
+    # power, so peak power binds in some slots
+    rng = np.random.default_rng(3)
+    users = tuple((float(x), float(y), 0.0) for x, y in rng.uniform(0, 500, (3, 2)))
+    sc = Scenario(N=12, users_m=users, bandwidth_hz=bandwidth_hz)
+    g = gain_table(sc, line(sc))
+    pu = sc.p_peak_w / 10                      # the power unit of the normalized gains
+    saturated = 0
+    for _ in range(4):
+        sch = rng.permutation(np.arange(sc.N) % sc.K)
+        sched = np.stack([sch, sch], axis=1)
+        if load is not None:
+            cap = np.log2(1 + sc.p_peak_w * g["oma"][np.arange(sc.N), sch] / sc.noise_w)
+            sc = dataclasses.replace(sc, rmin_bps_hz=load * float(
+                np.min(np.bincount(sch, cap, sc.K))) / sc.N)
+        prob = sp1_problem.build_problem(sc, g, False)
+        val, lam, deficient = sp1_dual.fixed_value(
+            prob, prob.choice(Schedule.from_array(sched, sc.K)), pu, np.ones(sc.K))
+        assert deficient.size == 0 and np.all(lam > 0)
+        assert val * pu == pytest.approx(reference_power_w(sc, g, sched), rel=1e-6)
+        # slots at peak power: the price exceeds the slot's saturation price
+        a = pu * prob.gam_oma[np.arange(sc.N), sch]
+        saturated += int(np.sum(lam[sch] * a / np.log(2) > 1 + a * sc.p_peak_w / pu))
+    assert (saturated > 0) == (load is not None)

@@ -387,3 +387,35 @@ def test_bigm_optimizes_powers_like_the_affine_formulation() -> None:
     assert np.any(np.abs(big.power_w - p) > 1e-3 * p.max())     # the powers did move
     assert out["bigm", True] < out["bigm", False]                # and it paid off
     assert abs(out["bigm", True] - out["affine", True]) < 1e-3 * out["affine", True]
+
+
+@pytest.mark.parametrize("joint", [False, True])
+def test_sign_projected_hessian_gives_the_same_design(joint, monkeypatch) -> None:
+    # IPOPT with the sign-projected Hessian (default) and with the exact one reach the
+    # same SP2 design: only the search path differs (ipopt.sign_projected_hessian)
+    from irs_casadi.optimizer import ipopt
+    sc = Scenario(N=30, users_m=USERS2, bandwidth_hz=1e6) if not joint else Scenario(
+        N=30, users_m=USERS2)
+    prov = gains.ExactGains(sc)
+    init = bumped(sc)
+    sched, p = (noma_powers if joint else rr_powers)(sc, init, prov, 1.01 if not joint else 1.0)
+    passed = []
+    use = ipopt.use_ipopt
+
+    def spy(opti, options, **kw):
+        passed.append(kw.get("hess_lag"))
+        return use(opti, options, **kw)
+
+    monkeypatch.setattr(ipopt, "use_ipopt", spy)
+    out = {}
+    for project in (False, True):
+        passed.clear()
+        st = TrajectorySettings(project_hessian=project, optimize_power=joint)
+        res = solve_trajectory(sc, sched, p, prov, init, st)
+        assert res.status == "solved", res.message
+        assert passed and all((h is not None) == project for h in passed)
+        out[project] = res
+    assert out[True].fly_power_w == pytest.approx(out[False].fly_power_w, rel=1e-6)
+    assert_flyable(sc, out[True].trajectory_m)
+    with pytest.raises(ValueError, match=r"^project_hessian"):
+        TrajectorySettings(project_hessian="yes")

@@ -10,6 +10,10 @@ and an explicit cache of built Opti models.
 - ``solve_opti`` solves an Opti, never raises for a solver failure, reports the status,
   iteration count and wall time, and calls ``interrupt.check()`` after the solve (a
   Ctrl-C that IPOPT swallowed surfaces as KeyboardInterrupt, not as a failure).
+- ``sign_projected_hessian`` builds the Hessian of the Lagrangian with every one-sided
+  inequality's multiplier projected onto its dual-feasible sign, for ``use_ipopt``'s
+  ``hess_lag`` (a search-direction change, not a tolerance: at every KKT point it is
+  the exact Hessian).
 - ``ModelCache`` is a small LRU of built models keyed on the problem structure. It
   holds models only: no warm-start state is carried between calls by the cache; a
   caller that re-uses a model for an unrelated problem resets its initial values and
@@ -25,6 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from irs_casadi.common import interrupt, validation
 
@@ -127,17 +132,65 @@ class IpoptSettings:
 PROJECTION_SETTINGS = IpoptSettings(ipopt_max_iter=3000, ipopt_tol=1e-9)
 
 
+def sign_projected_hessian(opti: ca.Opti) -> ca.Function:
+    """Hessian of the Lagrangian of ``opti``'s NLP with sign-projected multipliers.
+
+    IPOPT keeps the multiplier y_i of a general constraint free during the iterations;
+    on a convex model a row g_i <= ub with y_i < 0 (or g_i >= lb with y_i > 0) adds
+    negative curvature, and IPOPT then regularizes the Newton matrix for many
+    iterations (the first SP2 solve of the default run: 121 IPOPT iterations, most of
+    them regularized; docs/performance.md). This Hessian takes max(y_i, 0) for rows
+    with only an upper bound and min(y_i, 0) for rows with only a lower bound (rows
+    with two bounds or equalities keep y_i). At every KKT point the multipliers have
+    those signs already, so it equals the exact Hessian there: the KKT conditions,
+    tolerances and stopping tests are IPOPT's own; only the path changes.
+
+    For the NLP that ``use_ipopt`` attaches (``detect_simple_bounds`` on): its rows are
+    the ones ``casadi.detect_simple_bounds`` keeps as general constraints. Build it
+    after the last constraint is added; bounds are classified by their values at
+    parameters 0 (an infinite bound is a constant).
+
+    Returns
+    -------
+    casadi.Function (x, p, lam_f, lam_g) -> upper triangle of the Hessian, the
+    ``hess_lag`` plugin option of IPOPT.
+    """
+    x, p, g = opti.x, opti.p, opti.g
+    keep, *_ = ca.detect_simple_bounds(x, p, g, opti.lbg, opti.ubg)
+    keep = [int(i) for i in keep]
+    bounds = ca.Function("bounds", [p], [opti.lbg, opti.ubg])
+    lb, ub = (np.asarray(ca.DM(b), dtype=float).reshape(-1)[keep]
+              for b in bounds(np.zeros(p.numel())))
+    upper = np.isfinite(ub) & ~np.isfinite(lb)
+    lower = np.isfinite(lb) & ~np.isfinite(ub)
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", len(keep))
+    lam = (ca.DM(upper.astype(float)) * ca.fmax(lam_g, 0)
+           + ca.DM(lower.astype(float)) * ca.fmin(lam_g, 0)
+           + ca.DM((~upper & ~lower).astype(float)) * lam_g)
+    lagrangian = lam_f * opti.f
+    if keep:
+        lagrangian = lagrangian + ca.dot(lam, g[keep])
+    hess = ca.triu(ca.hessian(lagrangian, x)[0])
+    return ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hess],
+                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+
+
 def use_ipopt(opti: ca.Opti, options: Mapping[str, Any], *, expand: bool = False,
-              plugin: Mapping[str, Any] | None = None) -> None:
+              plugin: Mapping[str, Any] | None = None,
+              hess_lag: ca.Function | None = None) -> None:
     """Attach IPOPT with ``options`` (from ``ipopt_options``) to ``opti``.
 
     Plugin options: no timing print, simple bounds detected, ``expand`` (never for a
-    model that contains a network, CASADI-NOTES), then ``plugin`` applied last.
-    Calling it again rebuilds the solver.
+    model that contains a network, CASADI-NOTES), ``hess_lag`` (e.g.
+    :func:`sign_projected_hessian`) as IPOPT's Hessian of the Lagrangian, then
+    ``plugin`` applied last. Calling it again rebuilds the solver.
     """
     opts: dict[str, Any] = {"print_time": False, "detect_simple_bounds": True}
     if expand:
         opts["expand"] = True
+    if hess_lag is not None:
+        opts["hess_lag"] = hess_lag
     if plugin:
         opts.update(dict(plugin))
     opti.solver("ipopt", opts, dict(options))

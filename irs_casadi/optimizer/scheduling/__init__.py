@@ -48,7 +48,9 @@ log2(1 + p f^oma / s2).
 Internally powers are in units of a reference power ``P_u`` (the heuristic's average
 communication power), gains as P_u f / s2 (with the literal 1 Hz bandwidth f / s2 is
 1e4..1e7 and powers are milliwatts); all reported values are SI.
-``method="dual"`` skips the SCA (steps 1-3 and 6 only).
+``method="dual"`` skips the SCA (steps 1-3 and 6 only); so does ``method="sca"`` when
+the heuristic's allocation is already certified within ``sca_gap_tol`` (default 1e-4) of
+the lower bound of step 2, since the SCA could then save at most that fraction.
 
 Modules (one concept each): ``settings`` (SchedulingSettings), ``result``
 (SchedulingResult), ``problem`` (normalized gains, options table), ``proofs``

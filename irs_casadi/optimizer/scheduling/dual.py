@@ -202,6 +202,55 @@ def dual_heuristic(prob: Problem, lam0_w: np.ndarray | None = None) -> DualSolut
                          bool(np.any(x0 >= lam_hi * (1 - 1e-9))))
 
 
+def water_level(b: np.ndarray, cap: np.ndarray, target: float) -> float:
+    """The level t with sum_n clip(t + b_n, 0, cap_n) = target (exact, piecewise linear).
+
+    The per-slot rates of one OMA user at price lambda are r_n = clip(log2(lambda a_n /
+    ln 2), 0, cap_n) (``option_response``); with t = log2(lambda) and b_n = log2(a_n /
+    ln 2) their sum is continuous, piecewise linear and non-decreasing in t, with
+    breakpoints -b_n (slot n starts) and cap_n - b_n (slot n saturates at peak power).
+    Requires 0 < target < sum(cap) (the caller checks the peak capacity first).
+    """
+    lo = np.sort(-b)
+    hi = np.sort(cap - b)
+    cb_lo = np.concatenate([[0.0], np.cumsum(b[np.argsort(-b)])])
+    cb_hi = np.concatenate([[0.0], np.cumsum((b - cap)[np.argsort(cap - b)])])
+    pts = np.sort(np.concatenate([lo, hi]))
+
+    def parts(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        i = np.searchsorted(lo, t, side="right")          # slots rising (or saturated)
+        j = np.searchsorted(hi, t, side="right")          # slots saturated
+        return (i - j).astype(float), cb_lo[i] - cb_hi[j]     # f(t) = slope t + offset
+
+    slope, off = parts(pts)
+    f = slope * pts + off
+    k = int(np.searchsorted(f, target, side="left"))      # first breakpoint with f >= target
+    k = min(max(k, 1), len(pts) - 1)
+    sl, of = parts(np.array([0.5 * (pts[k - 1] + pts[k])]))   # the segment [pts[k-1], pts[k]]
+    if sl[0] <= 0:
+        return float(pts[k])
+    return float((target - of[0]) / sl[0])
+
+
+def _oma_fixed_value(prob: Problem, u1: np.ndarray, a: np.ndarray,
+                     xp: float) -> tuple[float, np.ndarray]:
+    """Optimal average power and prices of an OMA schedule: one water-filling per user.
+
+    Without NOMA slots the fixed-schedule dual separates over the users, each a 1-D
+    concave problem in its own price; :func:`water_level` solves it exactly."""
+    lam = np.zeros(prob.K)
+    total = 0.0
+    cap_all = UNIT_RATES.peak_capacity_bps_hz(a, xp)
+    b_all = np.log2(a / LN2)
+    for k in np.flatnonzero(prob.rmin > 0):
+        mine = u1 == k
+        t = water_level(b_all[mine], cap_all[mine], prob.N * float(prob.rmin[k]))
+        r = np.clip(t + b_all[mine], 0.0, cap_all[mine])
+        total += float(np.sum(UNIT_RATES.slot_power_w(r, 0.0, a[mine], a[mine])[0]))
+        lam[k] = float(np.exp2(t))
+    return total / prob.N, lam
+
+
 def fixed_value(prob: Problem, choice: np.ndarray, p_unit: float,
                  lam0: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """Optimal average power (units p_unit) of a fixed schedule, by its dual.
@@ -225,6 +274,9 @@ def fixed_value(prob: Problem, choice: np.ndarray, p_unit: float,
     short = np.flatnonzero(cap < prob.N * prob.rmin * (1.0 + 1e-9))
     if short.size:
         return float("inf"), lam0, short
+    if not np.any(nom):
+        value, lam = _oma_fixed_value(prob, u1, a, xp)
+        return value, lam, np.zeros(0, dtype=int)
     lam_hi = PRICE_LIMIT
 
     def fun(x: np.ndarray) -> tuple[float, np.ndarray]:

@@ -49,6 +49,13 @@ class SchedulingSettings(IpoptSettings):
         of 9 options per slot at K = 3 and 7 of 100 at K = 10).
     gap_tol : if the returned power exceeds the dual lower bound by more than this
         fraction, a local search over the schedule runs (small N per user, OMA-only).
+    sca_gap_tol : the SCA (``method="sca"``) runs only when the heuristic's allocation
+        exceeds the dual lower bound by more than this fraction of its power. At or
+        below it the heuristic is certified optimal to that fraction: every schedule,
+        the SCA's included, needs at least the lower bound, and the SCA returns the
+        better of its rounding and the heuristic, so it could save at most this
+        fraction. 0 runs the SCA always (the paper's Algorithm 1 as written). Default
+        1e-4 (docs/deviations.md).
     local_search_evals : budget of exact fixed-schedule evaluations of that search.
     perspective_guard : delta in the perspective rates (s + delta) log2(1 + p~ a / (s + delta)),
         which keeps them smooth at s = 0 (relative rate error delta at s = 1).
@@ -71,6 +78,7 @@ class SchedulingSettings(IpoptSettings):
     max_options_per_slot: int | None = 16
     prune_margin: float | None = 0.3
     gap_tol: float = 1e-3
+    sca_gap_tol: float = 1e-4
     local_search_evals: int = 2000
     perspective_guard: float = 1e-7
     rate_margin_bps_hz: float = 1e-6
@@ -91,6 +99,9 @@ class SchedulingSettings(IpoptSettings):
                                or not pm >= 0):
             raise ValueError(f"prune_margin: must be None or a number >= 0, got "
                              f"{self.prune_margin!r}")
+        if isinstance(self.sca_gap_tol, bool) or not isinstance(self.sca_gap_tol, (int, float)) \
+                or not 0 <= self.sca_gap_tol < 1:
+            raise ValueError(f"sca_gap_tol: must lie in [0, 1), got {self.sca_gap_tol!r}")
         validation.integer("local_search_evals", self.local_search_evals, least=0)
         validation.integer("max_sca_iter", self.max_sca_iter)
         if isinstance(self.ipopt_print_level, bool) or self.ipopt_print_level not in range(13):

@@ -215,11 +215,15 @@ def solve_scheduling(scenario: Scenario, gains: dict[str, ArrayLike],
                                      f"{h.ps.message}; {ps_t.message}", **common))
         h.ps = ps_t
         common["heuristic_comm_power_w"] = ps_t.comm_power_w
-    if settings.method == "dual":
+    gap_h = (h.ps.comm_power_w - h.lower_w) / h.ps.comm_power_w
+    certified = settings.sca_gap_tol > 0 and gap_h <= settings.sca_gap_tol
+    if settings.method == "dual" or certified:
         ps, src = improve(prob, h.ps, "heuristic", dual, settings, h.p_unit, h.lower_w, timings)
         gap = (ps.comm_power_w - h.lower_w) / ps.comm_power_w
-        return done(result_from_power(ps, vocab.SOLVED, f"{src}; dual gap {gap:.2e}", h.relaxed_w,
-                                      source=src, **common))
+        skip = "" if settings.method == "dual" else \
+            f" <= sca_gap_tol {settings.sca_gap_tol:.0e}: SCA not needed"
+        return done(result_from_power(ps, vocab.SOLVED, f"{src}; dual gap {gap:.2e}{skip}",
+                                      h.relaxed_w, source=src, **common))
     return done(_sca_stage(prob, h, settings, warm, timings, common))
 
 

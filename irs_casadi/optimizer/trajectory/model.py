@@ -85,6 +85,7 @@ class SP2Model:
             self.merit = self.merit + (settings.comm_weight * self.p_unit / n) \
                 * ca.sum2(self.rates.xp)
         opti.minimize((n - 1) / p_scale * (self.merit + self.gain.penalty))
+        self._hess: ca.Function | None = None
         self._attach_solver(warm=False)
         self.solved_once = False
         self.last_sol: tuple[Any, Any] | None = None
@@ -107,8 +108,11 @@ class SP2Model:
             extra["mumps_pivtol"] = 1e-8
         extra.update(dict(st.ipopt_options))
         opts = st.options(warm=warm, extra=extra)
+        if st.project_hessian and self._hess is None:
+            self._hess = ipopt.sign_projected_hessian(self.opti)
         ipopt.use_ipopt(self.opti, opts, expand=bool(st.expand),
-                        plugin={"error_on_fail": False})
+                        plugin={"error_on_fail": False},
+                        hess_lag=self._hess if st.project_hessian else None)
         self.warm = warm
 
     def set_point(self, traj: np.ndarray, ev: Eval, du_dt: np.ndarray | None,
