@@ -29,9 +29,11 @@ def _sp1_work(res) -> int:
 
 
 def _sp1(offset_m: float):
+    # the SCA always (sca_gap_tol = 0): the work of both cases is compared stage by stage;
+    # by default the SCA is skipped where the heuristic is certified (users 1 m apart)
     s = _scenario(offset_m)
     return s, solve_scheduling(s, ExactGains(s).gain_table(initial_trajectory(s)),
-                               SchedulingSettings())
+                               SchedulingSettings(sca_gap_tol=0.0))
 
 
 def test_coincident_users_cost_subproblem_1_the_work_of_users_1_m_apart():
