@@ -132,9 +132,9 @@ def _convex_model() -> tuple[ca.Opti, ca.MX]:
     return opti, x
 
 
-def test_sign_projected_hessian_drops_only_wrong_signed_curvature() -> None:
+def test_sign_corrected_hessian_flips_only_wrong_signed_curvature() -> None:
     opti, _ = _convex_model()
-    hess = ipopt.sign_projected_hessian(opti)
+    hess = ipopt.sign_corrected_hessian(opti)
     assert hess.size1_in(3) == 3          # the three general rows; the bounds are simple
     x0 = np.array([0.3, -0.2, 0.5])
     d2 = {"f": np.diag([2.0, 2.0, np.exp(0.5)]),           # objective
@@ -145,10 +145,10 @@ def test_sign_projected_hessian_drops_only_wrong_signed_curvature() -> None:
         return np.triu(lam_f * d2["f"] + y_up * d2["up"] + y_lo * d2["lo"])
 
     # multipliers of the rows (upper-only, lower-only, equality): right signs, all
-    # wrong, mixed; the projection keeps max(y_up, 0), min(y_lo, 0) and the equality's
+    # wrong, mixed; the Hessian takes |y_up|, -|y_lo| and the equality's y (linear here)
     for y_up, y_lo, y_eq in ((0.7, -0.4, 3.0), (-0.7, 0.4, -3.0), (-0.7, -0.4, 1.0)):
         got = np.asarray(ca.DM(hess(x0, np.zeros(0), 1.5, [y_up, y_lo, y_eq])))
-        want = full(1.5, max(y_up, 0.0), min(y_lo, 0.0))
+        want = full(1.5, abs(y_up), -abs(y_lo))
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
     # with the right signs it is the exact Hessian of the Lagrangian
     exact = ca.hessian(1.5 * opti.f + ca.dot(ca.DM([0.7, -0.4, 3.0]), opti.g[:3]), opti.x)[0]
@@ -156,12 +156,12 @@ def test_sign_projected_hessian_drops_only_wrong_signed_curvature() -> None:
         exact, opti.x, ca.DM(x0))))), full(1.5, 0.7, -0.4), rtol=1e-12)
 
 
-def test_sign_projected_hessian_solves_to_the_same_kkt_point() -> None:
+def test_sign_corrected_hessian_solves_to_the_same_kkt_point() -> None:
     sols = []
     for project in (False, True):
         opti, x = _convex_model()
         ipopt.use_ipopt(opti, ipopt.ipopt_options(max_iter=200, tol=1e-10),
-                        hess_lag=ipopt.sign_projected_hessian(opti) if project else None)
+                        hess_lag=ipopt.sign_corrected_hessian(opti) if project else None)
         out = ipopt.solve_opti(opti)
         assert out.ok, out.status
         sols.append(np.asarray(out.sol.value(x)))

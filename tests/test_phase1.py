@@ -96,9 +96,9 @@ def test_settings_validate():
         alternating.AlternatingSettings(recovery_shrink=1.0)
 
 
-def test_direct_nlp_with_the_sign_projected_hessian_reaches_the_same_point(scen_1khz,
+def test_direct_nlp_with_the_sign_corrected_hessian_reaches_the_same_point(scen_1khz,
                                                                            monkeypatch):
-    # the default (project_hessian) and the exact Hessian: the same KKT point of the
+    # the default (sign_corrected_hessian) and the exact Hessian: the same KKT point of the
     # direct NLP (objective to 1e-9 relative), only the path differs
     from irs_casadi.optimizer import ipopt
     start = initial.straight_trajectory(scen_1khz)
@@ -116,12 +116,12 @@ def test_direct_nlp_with_the_sign_projected_hessian_reaches_the_same_point(scen_
         passed.clear()
         res, _ = direct.coarse_trajectory(
             scen_1khz, start, sp1, allow_noma=False, rate_margin_bps_hz=0.02,
-            settings=direct.DirectSettings(coarse_slots=50, project_hessian=project),
+            settings=direct.DirectSettings(coarse_slots=50, sign_corrected_hessian=project),
             project=lambda sc, tr: initial.project_flight_constraints(sc, tr))
         assert res.status == "solved", res.message
         hess = [h for h in passed if h is not None]
         assert len(hess) == (1 if project else 0)      # the direct NLP's solve only
         out[project] = res
     assert out[True].objective_w == pytest.approx(out[False].objective_w, rel=1e-9)
-    with pytest.raises(ValueError, match=r"^project_hessian"):
-        direct.DirectSettings(project_hessian=1)
+    with pytest.raises(ValueError, match=r"^sign_corrected_hessian"):
+        direct.DirectSettings(sign_corrected_hessian=1)

@@ -390,9 +390,9 @@ def test_bigm_optimizes_powers_like_the_affine_formulation() -> None:
 
 
 @pytest.mark.parametrize("joint", [False, True])
-def test_sign_projected_hessian_gives_the_same_design(joint, monkeypatch) -> None:
-    # IPOPT with the sign-projected Hessian (default) and with the exact one reach the
-    # same SP2 design: only the search path differs (ipopt.sign_projected_hessian)
+def test_sign_corrected_hessian_gives_the_same_design(joint, monkeypatch) -> None:
+    # IPOPT with the sign-corrected Hessian (default) and with the exact one reach the
+    # same SP2 design: only the search path differs (ipopt.sign_corrected_hessian)
     from irs_casadi.optimizer import ipopt
     sc = Scenario(N=30, users_m=USERS2, bandwidth_hz=1e6) if not joint else Scenario(
         N=30, users_m=USERS2)
@@ -410,12 +410,12 @@ def test_sign_projected_hessian_gives_the_same_design(joint, monkeypatch) -> Non
     out = {}
     for project in (False, True):
         passed.clear()
-        st = TrajectorySettings(project_hessian=project, optimize_power=joint)
+        st = TrajectorySettings(sign_corrected_hessian=project, optimize_power=joint)
         res = solve_trajectory(sc, sched, p, prov, init, st)
         assert res.status == "solved", res.message
         assert passed and all((h is not None) == project for h in passed)
         out[project] = res
     assert out[True].fly_power_w == pytest.approx(out[False].fly_power_w, rel=1e-6)
     assert_flyable(sc, out[True].trajectory_m)
-    with pytest.raises(ValueError, match=r"^project_hessian"):
-        TrajectorySettings(project_hessian="yes")
+    with pytest.raises(ValueError, match=r"^sign_corrected_hessian"):
+        TrajectorySettings(sign_corrected_hessian="yes")

@@ -67,23 +67,23 @@ class DirectSettings(ipopt.IpoptSettings):
         faster).
     trust_radius_m : |t - t_start|_inf bound of the positions (m), None: the flight box.
     ipopt_extra : further IPOPT options as (name, value) pairs.
-    project_hessian : give IPOPT the Hessian with sign-projected multipliers
-        (``ipopt.sign_projected_hessian``; the exact Hessian at every KKT point). On by
-        default: on the 1 kHz OMA binding case the NLP converged in 52 IPOPT iterations
-        instead of stopping at the 500-iteration limit (docs/performance.md).
+    sign_corrected_hessian : give IPOPT the Hessian with sign-corrected multipliers
+        (``ipopt.sign_corrected_hessian``; the exact Hessian at every KKT point). On by
+        default (docs/performance.md: IPOPT iterations of the direct NLP on the binding
+        cases).
     """
 
     coarse_slots: int = 100
     noma_options: bool = False
     trust_radius_m: float | None = None
     ipopt_extra: tuple[tuple[str, Any], ...] = ()
-    project_hessian: bool = True
+    sign_corrected_hessian: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
         validation.integer("coarse_slots", self.coarse_slots, 3)
         validation.flag("noma_options", self.noma_options)
-        validation.flag("project_hessian", self.project_hessian)
+        validation.flag("sign_corrected_hessian", self.sign_corrected_hessian)
         r = self.trust_radius_m
         if r is not None and (isinstance(r, bool) or not isinstance(r, (int, float))
                               or not r > 0):
@@ -218,8 +218,8 @@ def solve_direct(scenario: Scenario, init_trajectory_m: np.ndarray, schedule: np
     fv.set_initial(opti, scenario, traj0)
     s0 = _set_start(opti, scenario, cm, traj0, schedule, rate_bps_hz)
     ipopt.use_ipopt(opti, settings.options(extra=dict(settings.ipopt_extra)),
-                    hess_lag=ipopt.sign_projected_hessian(opti)
-                    if settings.project_hessian else None)
+                    hess_lag=ipopt.sign_corrected_hessian(opti)
+                    if settings.sign_corrected_hessian else None)
     out = ipopt.solve_opti(opti, limited=True)
     interrupt.check()
     wall = time.perf_counter() - t0

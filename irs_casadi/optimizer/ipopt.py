@@ -10,10 +10,10 @@ and an explicit cache of built Opti models.
 - ``solve_opti`` solves an Opti, never raises for a solver failure, reports the status,
   iteration count and wall time, and calls ``interrupt.check()`` after the solve (a
   Ctrl-C that IPOPT swallowed surfaces as KeyboardInterrupt, not as a failure).
-- ``sign_projected_hessian`` builds the Hessian of the Lagrangian with every one-sided
-  inequality's multiplier projected onto its dual-feasible sign, for ``use_ipopt``'s
-  ``hess_lag`` (a search-direction change, not a tolerance: at every KKT point it is
-  the exact Hessian).
+- ``sign_corrected_hessian`` builds the Hessian of the Lagrangian with every one-sided
+  inequality's multiplier given its dual-feasible sign (|y_i| for an upper bound,
+  -|y_i| for a lower one), for ``use_ipopt``'s ``hess_lag`` (a search-direction change,
+  not a tolerance: at every KKT point it is the exact Hessian).
 - ``ModelCache`` is a small LRU of built models keyed on the problem structure. It
   holds models only: no warm-start state is carried between calls by the cache; a
   caller that re-uses a model for an unrelated problem resets its initial values and
@@ -132,18 +132,21 @@ class IpoptSettings:
 PROJECTION_SETTINGS = IpoptSettings(ipopt_max_iter=3000, ipopt_tol=1e-9)
 
 
-def sign_projected_hessian(opti: ca.Opti) -> ca.Function:
-    """Hessian of the Lagrangian of ``opti``'s NLP with sign-projected multipliers.
+def sign_corrected_hessian(opti: ca.Opti) -> ca.Function:
+    """Hessian of the Lagrangian of ``opti``'s NLP with sign-corrected multipliers.
 
     IPOPT keeps the multiplier y_i of a general constraint free during the iterations;
     on a convex model a row g_i <= ub with y_i < 0 (or g_i >= lb with y_i > 0) adds
     negative curvature, and IPOPT then regularizes the Newton matrix for many
     iterations (the first SP2 solve of the default run: 121 IPOPT iterations, most of
-    them regularized; docs/performance.md). This Hessian takes max(y_i, 0) for rows
-    with only an upper bound and min(y_i, 0) for rows with only a lower bound (rows
-    with two bounds or equalities keep y_i). At every KKT point the multipliers have
-    those signs already, so it equals the exact Hessian there: the KKT conditions,
-    tolerances and stopping tests are IPOPT's own; only the path changes.
+    them regularized; docs/performance.md). This Hessian takes |y_i| for rows with only
+    an upper bound and -|y_i| for rows with only a lower bound (CasADi's sign
+    convention: y_i >= 0 at an active upper bound); rows with two bounds and equalities
+    keep y_i. At every KKT point the multipliers have those signs already, so it equals
+    the exact Hessian there: the KKT conditions, tolerances and stopping tests are
+    IPOPT's own; only the path changes. (Clipping the wrong-signed multipliers to 0
+    instead removes curvature that nothing else supplies near the solution: measured at
+    N = 4000, an SP2 solve then took 170 iterations instead of 56.)
 
     For the NLP that ``use_ipopt`` attaches (``detect_simple_bounds`` on): its rows are
     the ones ``casadi.detect_simple_bounds`` keeps as general constraints. Build it
@@ -165,8 +168,8 @@ def sign_projected_hessian(opti: ca.Opti) -> ca.Function:
     lower = np.isfinite(lb) & ~np.isfinite(ub)
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", len(keep))
-    lam = (ca.DM(upper.astype(float)) * ca.fmax(lam_g, 0)
-           + ca.DM(lower.astype(float)) * ca.fmin(lam_g, 0)
+    lam = (ca.DM(upper.astype(float)) * ca.fabs(lam_g)
+           - ca.DM(lower.astype(float)) * ca.fabs(lam_g)
            + ca.DM((~upper & ~lower).astype(float)) * lam_g)
     lagrangian = lam_f * opti.f
     if keep:
@@ -183,7 +186,7 @@ def use_ipopt(opti: ca.Opti, options: Mapping[str, Any], *, expand: bool = False
 
     Plugin options: no timing print, simple bounds detected, ``expand`` (never for a
     model that contains a network, CASADI-NOTES), ``hess_lag`` (e.g.
-    :func:`sign_projected_hessian`) as IPOPT's Hessian of the Lagrangian, then
+    :func:`sign_corrected_hessian`) as IPOPT's Hessian of the Lagrangian, then
     ``plugin`` applied last. Calling it again rebuilds the solver.
     """
     opts: dict[str, Any] = {"print_time": False, "detect_simple_bounds": True}

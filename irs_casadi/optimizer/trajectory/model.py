@@ -108,11 +108,11 @@ class SP2Model:
             extra["mumps_pivtol"] = 1e-8
         extra.update(dict(st.ipopt_options))
         opts = st.options(warm=warm, extra=extra)
-        if st.project_hessian and self._hess is None:
-            self._hess = ipopt.sign_projected_hessian(self.opti)
+        if st.sign_corrected_hessian and self._hess is None:
+            self._hess = ipopt.sign_corrected_hessian(self.opti)
         ipopt.use_ipopt(self.opti, opts, expand=bool(st.expand),
                         plugin={"error_on_fail": False},
-                        hess_lag=self._hess if st.project_hessian else None)
+                        hess_lag=self._hess if st.sign_corrected_hessian else None)
         self.warm = warm
 
     def set_point(self, traj: np.ndarray, ev: Eval, du_dt: np.ndarray | None,

@@ -83,12 +83,12 @@ class TrajectorySettings(IpoptSettings):
     comm_weight : weight of the communication power in the joint objective.
     velocity_variables : keep the velocities as variables tied to the positions by C9
         (default; False substitutes v = diff(t)/tau, which IPOPT handled badly).
-    project_hessian : give IPOPT the Hessian of the Lagrangian with the multipliers of
-        one-sided inequalities projected onto their dual-feasible sign
-        (``ipopt.sign_projected_hessian``; equal to the exact Hessian at every KKT
+    sign_corrected_hessian : give IPOPT the Hessian of the Lagrangian with the
+        multipliers of one-sided inequalities given their dual-feasible sign
+        (``ipopt.sign_corrected_hessian``; equal to the exact Hessian at every KKT
         point, so tolerances and stopping tests are unchanged). On by default: the
-        default run's first SP2 solve 121 -> 43 IPOPT iterations (docs/performance.md);
-        False gives IPOPT the exact Hessian.
+        default run's SP2 IPOPT iterations 275 -> 193, the first solve 121 -> 39
+        (docs/performance.md); False gives IPOPT the exact Hessian.
     ipopt_max_iter, ipopt_tol, linear_solver, hsllib : IPOPT settings of each solve
         (``ipopt.IpoptSettings``; defaults 300 and 1e-6).
     ipopt_options : extra IPOPT options, a mapping or (name, value) pairs (stored as a
@@ -121,7 +121,7 @@ class TrajectorySettings(IpoptSettings):
     expand: bool = False
     warm_start: bool = False
     warm_start_steady: bool = True
-    project_hessian: bool = True
+    sign_corrected_hessian: bool = True
     ipopt_max_iter: int = 300
     ipopt_options: Any = field(default=())
 
@@ -175,7 +175,7 @@ class TrajectorySettings(IpoptSettings):
         if self.expand and self.formulation == vocab.FORMULATION_BIGM:
             raise ValueError("expand: must be false with formulation 'bigm' (CASADI-NOTES)")
         for name in ("flight_majorize", "curvature", "warm_start", "warm_start_steady",
-                     "velocity_variables", "optimize_power", "project_hessian"):
+                     "velocity_variables", "optimize_power", "sign_corrected_hessian"):
             set_(self, name, validation.flag(name, getattr(self, name)))
         opts = self.ipopt_options
         try:
