@@ -15,6 +15,10 @@ number.
     OMP_NUM_THREADS=1 python benchmarks/bench_scheduling.py
     OMP_NUM_THREADS=1 python benchmarks/bench_scheduling.py --sizes 250 500 --no-k10 \\
         --methods sca dual
+    OMP_NUM_THREADS=1 python benchmarks/bench_scheduling.py --sca-gap-tol 0   # the SCA always
+
+``--sca-gap-tol`` is ``SchedulingSettings.sca_gap_tol`` (default its default, 1e-4: the
+SCA is skipped where the heuristic is certified within it; 0 runs it always).
 """
 
 from __future__ import annotations
@@ -46,8 +50,10 @@ def gain_table(sc: Scenario, traj_m: np.ndarray) -> dict[str, np.ndarray]:
             for r in ROLES}
 
 
-def run_case(label: str, sc: Scenario, method: str, z_m: float) -> list[dict]:
-    settings = sp1.SchedulingSettings(method=method)
+def run_case(label: str, sc: Scenario, method: str, z_m: float,
+             sca_gap_tol: float | None = None) -> list[dict]:
+    settings = sp1.SchedulingSettings(method=method) if sca_gap_tol is None else \
+        sp1.SchedulingSettings(method=method, sca_gap_tol=sca_gap_tol)
     sp1.MODEL_CACHE.clear()
     rows = []
     warm = None
@@ -76,6 +82,8 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[250, 500, 1000, 2000])
     ap.add_argument("--methods", nargs="+", default=["sca"], choices=list(sp1.METHODS))
     ap.add_argument("--altitude-m", type=float, default=150.0)
+    ap.add_argument("--sca-gap-tol", type=float, default=None,
+                    help="SchedulingSettings.sca_gap_tol (0: the SCA always)")
     ap.add_argument("--no-k10", action="store_true", help="skip the K = 10 line")
     ap.add_argument("--no-mhz", action="store_true", help="skip the 1 MHz bandwidth line")
     args = ap.parse_args()
@@ -88,7 +96,7 @@ def main() -> None:
     rows = []
     for label, sc in cases:
         for method in args.methods:
-            rows.extend(run_case(label, sc, method, args.altitude_m))
+            rows.extend(run_case(label, sc, method, args.altitude_m, args.sca_gap_tol))
     head = (f"{'case':<20} {'N':>5} {'K':>3} {'method':<6} {'call':<5} {'wall_s':>7} "
             f"{'cpu_s':>7} {'sca_it':>6} {'ipopt_it':>8} {'comm_w':>11} {'gap':>9}  source")
     print(head)
