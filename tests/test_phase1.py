@@ -104,9 +104,12 @@ def test_direct_nlp_with_the_sign_corrected_hessian_reaches_the_same_point(scen_
     start = initial.straight_trajectory(scen_1khz)
     passed = []
     use = ipopt.use_ipopt
-    monkeypatch.setattr(ipopt, "use_ipopt",
-                        lambda opti, options, **kw: (passed.append(kw.get("hess_lag")),
-                                                     use(opti, options, **kw))[1])
+
+    def spy(opti, options, **kw):
+        passed.append(kw.get("hess_lag"))
+        return use(opti, options, **kw)
+
+    monkeypatch.setattr(ipopt, "use_ipopt", spy)
 
     def sp1(sc, tr):
         return solve_scheduling(sc, gains.ExactGains(sc).gain_table(tr), OMA)

@@ -394,11 +394,14 @@ def test_sign_corrected_hessian_gives_the_same_design(joint, monkeypatch) -> Non
     # IPOPT with the sign-corrected Hessian (default) and with the exact one reach the
     # same SP2 design: only the search path differs (ipopt.sign_corrected_hessian)
     from irs_casadi.optimizer import ipopt
-    sc = Scenario(N=30, users_m=USERS2, bandwidth_hz=1e6) if not joint else Scenario(
-        N=30, users_m=USERS2)
-    prov = gains.ExactGains(sc)
-    init = bumped(sc)
-    sched, p = (noma_powers if joint else rr_powers)(sc, init, prov, 1.01 if not joint else 1.0)
+    if joint:          # joint powers need a C4-feasible start: the minimal-power design
+        sc = Scenario(N=30, users_m=USERS2)
+        prov, init = gains.ExactGains(sc), bumped(sc)
+        sched, p = noma_powers(sc, init, prov, 1.0)
+    else:              # fixed powers where C5 binds
+        sc = Scenario(N=30, users_m=USERS2, bandwidth_hz=1e6)
+        prov, init = gains.ExactGains(sc), bumped(sc)
+        sched, p = rr_powers(sc, init, prov, 1.01)
     passed = []
     use = ipopt.use_ipopt
 

@@ -211,10 +211,10 @@ def water_level(b: np.ndarray, cap: np.ndarray, target: float) -> float:
     breakpoints -b_n (slot n starts) and cap_n - b_n (slot n saturates at peak power).
     Requires 0 < target < sum(cap) (the caller checks the peak capacity first).
     """
-    lo = np.sort(-b)
-    hi = np.sort(cap - b)
-    cb_lo = np.concatenate([[0.0], np.cumsum(b[np.argsort(-b)])])
-    cb_hi = np.concatenate([[0.0], np.cumsum((b - cap)[np.argsort(cap - b)])])
+    o_lo, o_hi = np.argsort(-b), np.argsort(cap - b)
+    lo, hi = -b[o_lo], (cap - b)[o_hi]
+    cb_lo = np.concatenate([[0.0], np.cumsum(b[o_lo])])
+    cb_hi = np.concatenate([[0.0], np.cumsum((b - cap)[o_hi])])
     pts = np.sort(np.concatenate([lo, hi]))
 
     def parts(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
