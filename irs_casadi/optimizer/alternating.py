@@ -70,7 +70,6 @@ from .scheduling import SchedulingResult, SchedulingSettings, solve_scheduling
 from .stopping import MaxIterations, RelativeChange, StoppingRule, default_stopping, relative_tol
 from .trajectory import TrajectoryResult, TrajectorySettings, solve_trajectory
 
-
 # ---------------------------------------------------------------------- Algorithm 3
 #: stop reason of a run with ``AlternatingSettings.phase2`` off
 PHASE2_OFF = "phase 2 off: the first design (a feasibility probe)"

@@ -175,9 +175,10 @@ def feasibility_probe(options: Any) -> Any:
     """``options`` (``schemes.RunOptions``) for a probe of the bracket: Algorithm 3 stops
     at its first design (``AlternatingSettings.phase2`` off). A probe asks whether a
     certified design exists at a scale of the targets; phase 2 only lowers the power of
-    one it has (it accepts feasible steps only), so it cannot change the answer, and it
-    took most of a probe's time (on the calibrated K = 5 OMA run at 0.98 x R_min 10 of
-    14 s, every step rejected; docs/performance.md)."""
+    one it has (it accepts feasible steps only), so it cannot change the answer. It can
+    take most of a probe that reaches its scale (the calibrated K = 5 OMA run at
+    0.98 x R_min: 10 of 14 s, every step rejected); probes that find no design are
+    unchanged, so a bracket gains 5-11 % (docs/performance.md)."""
     return dataclasses.replace(options, alternating=dataclasses.replace(options.alternating,
                                                                         phase2=False))
 
