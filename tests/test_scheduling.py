@@ -282,6 +282,57 @@ def test_solver_failure_is_reported_not_hidden(paper60):
     assert "Maximum_Iterations_Exceeded" in res.message
 
 
+def _failing_first_sca_solves(monkeypatch, n_fail):
+    """Make the first ``n_fail`` IPOPT solves of SCA subproblems fail (a planted
+    "Infeasible_Problem_Detected"); returns the list of step-rule modes of every solve."""
+    import types
+
+    from irs_casadi.optimizer import ipopt
+    from irs_casadi.optimizer.scheduling import sca, solver
+
+    calls = []
+    attached = {"step_rules": True}
+    real_attach = sca.ScaModel.attach
+
+    def attach(self, step_rules):
+        attached["step_rules"] = step_rules
+        real_attach(self, step_rules)
+
+    def solve(opti):
+        calls.append(attached["step_rules"])
+        if len(calls) <= n_fail:
+            return ipopt.SolveOutcome(None, None, "Infeasible_Problem_Detected", 0, 0.0,
+                                      False)
+        return solver.solve(opti)
+
+    proxy = types.SimpleNamespace(**{k: getattr(solver, k) for k in dir(solver)
+                                     if not k.startswith("__")})
+    proxy.solve = solve
+    monkeypatch.setattr(sca, "solver", proxy)
+    monkeypatch.setattr(sca.ScaModel, "attach", attach)
+    return calls
+
+
+def test_a_failed_sca_subproblem_is_retried_with_ipopts_step_rules(paper60, monkeypatch):
+    """Every SCA subproblem contains a feasible point, so an IPOPT failure there is
+    retried once with IPOPT's default step rules; it is reported only if that fails too."""
+    sc, g = paper60
+    st = sp1.SchedulingSettings(sca_gap_tol=0.0)
+    calls = _failing_first_sca_solves(monkeypatch, 1)
+    res = sp1.solve_scheduling(sc, g, st)
+    assert res.status == "solved", res.message
+    assert calls[:2] == [True, False]          # the retry ran without SCA_STEP_OPTIONS
+    assert res.history[0]["retried_after"] == "Infeasible_Problem_Detected"
+    assert all("retried_after" not in h for h in res.history[1:])
+    check_allocation(sc, g, res)
+    monkeypatch.undo()
+    calls = _failing_first_sca_solves(monkeypatch, 2)
+    res = sp1.solve_scheduling(sc, g, st)
+    assert res.status == "solver_failure"
+    assert "retried with IPOPT's default step rules" in res.message
+    assert calls == [True, False]
+
+
 def test_peak_power_binds_with_1_mhz_bandwidth():
     sc = Scenario(N=80, bandwidth_hz=1e6, rmin_bps_hz=0.03)
     g = gain_table(sc, line(sc))

@@ -23,6 +23,7 @@ import numpy as np
 from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Schedule
 
+from .. import ipopt
 from . import solver
 from .dual import DualSolution
 from .power import PowerSolution
@@ -121,8 +122,36 @@ class ScaModel:
         reg = P_REGULARIZATION * self.eta * ca.sum1(p)
         self.objective = (self.eta * total + self.zeta * pen_up + reg) / N
         opti.minimize(self.objective)
-        solver.attach(opti, settings, warm=settings.warm_start, extra=solver.SCA_STEP_OPTIONS)
+        self.settings = settings
         self.opti = opti
+        self.attach(step_rules=True)
+
+    def attach(self, step_rules: bool) -> None:
+        """Attach IPOPT: with ``solver.SCA_STEP_OPTIONS`` (the default) or, for the retry
+        of a failed subproblem, with IPOPT's own step rules."""
+        solver.attach(self.opti, self.settings, warm=self.settings.warm_start,
+                      extra=solver.SCA_STEP_OPTIONS if step_rules else None)
+
+    def solve(self) -> tuple[ipopt.SolveOutcome, str | None]:
+        """One SCA subproblem: (the IPOPT outcome, the status of a failed first attempt
+        or None).
+
+        Every subproblem contains the previous iterate, which is feasible (the first:
+        the heuristic's allocation; majorization-minimization), so a failure is IPOPT's,
+        not the subproblem's: measured, the adaptive step rules of ``SCA_STEP_OPTIONS``
+        stopped at "Infeasible_Problem_Detected" from a feasible start on one machine's
+        BLAS (tests/test_phase1.py, docs/performance.md). A failed solve is retried once
+        from the same initial values with IPOPT's default step rules; a failure of the
+        retry too is reported (never hidden)."""
+        out = solver.solve(self.opti)
+        if out.ok:
+            return out, None
+        self.attach(step_rules=False)
+        try:
+            retry = solver.solve(self.opti)
+        finally:
+            self.attach(step_rules=True)
+        return retry, out.status
 
 
 def keep_mask(prob: Problem, dual: DualSolution, settings: SchedulingSettings,
@@ -229,14 +258,18 @@ def run_sca(prob: Problem, init: PowerSolution, dual: DualSolution,
         opti.set_value(model.s_lin, s_lin)
         if model.nn:
             opti.set_value(model.y1_lin, y_lin)
-        out = solver.solve(opti)
+        out, first = model.solve()
         entry = {"iteration": it, "ipopt_status": out.status, "ipopt_iter": out.iterations,
                  "wall_time_s": time.perf_counter() - ti}
+        if first is not None:
+            entry["retried_after"] = first
         run.history.append(entry)
         if not out.ok:
             run.status = (vocab.INFEASIBLE if out.status in solver.INFEASIBLE_STATUSES
                           else vocab.SOLVER_FAILURE)
-            run.message = f"IPOPT: {out.status} in SCA iteration {it}"
+            run.message = f"IPOPT: {out.status} in SCA iteration {it}" + (
+                "" if first is None else
+                f" (retried with IPOPT's default step rules after {first})")
             break
         sol = out.sol
         run.s = np.clip(np.asarray(sol.value(model.s)).reshape(-1), 0.0, 1.0)
