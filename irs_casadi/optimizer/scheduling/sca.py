@@ -139,10 +139,11 @@ class ScaModel:
         Every subproblem contains the previous iterate, which is feasible (the first:
         the heuristic's allocation; majorization-minimization), so a failure is IPOPT's,
         not the subproblem's: measured, the adaptive step rules of ``SCA_STEP_OPTIONS``
-        stopped at "Infeasible_Problem_Detected" from a feasible start on one machine (the
-        same commit converged on another; tests/test_phase1.py, docs/performance.md). A failed solve is retried once
-        from the same initial values with IPOPT's default step rules; a failure of the
-        retry too is reported (never hidden)."""
+        stopped at "Infeasible_Problem_Detected" from a feasible start on one machine
+        (the same commit converged on another; tests/test_phase1.py,
+        docs/performance.md). A failed solve is retried once from the same initial
+        values with IPOPT's default step rules; a failure of the retry too is reported
+        (never hidden)."""
         out = solver.solve(self.opti)
         if out.ok:
             return out, None
