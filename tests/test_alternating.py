@@ -122,25 +122,3 @@ def test_alternating_objective_monotone_and_above_bound():
     assert accepted[-1] < accepted[0]
     sched = out.scheduling.schedule
     assert sched.shape == (s.N, 2) and np.issubdtype(sched.dtype, np.integer)
-
-
-def test_phase2_off_returns_the_first_design():
-    """``phase2=False`` (the feasibility bracket's probes) stops at iteration 0's design:
-    the same design the full run starts phase 2 from, and no outer iteration."""
-    s = small()
-    init = initial.initial_trajectory(s)
-    exact = gains.ExactGains(s)
-    full = alternating.alternate(s, exact, exact, init, alternating.AlternatingSettings(
-        stopping=alternating.MaxIterations(2)))
-    first = alternating.alternate(s, exact, exact, init,
-                                  alternating.AlternatingSettings(phase2=False))
-    assert first.status == full.status == "solved"
-    assert first.stop_reason == alternating.PHASE2_OFF
-    assert all(h["iteration"] == 0 for h in first.history)
-    start = [h for h in full.history if h["iteration"] == 0 and h.get("accepted")][-1]
-    assert first.objective_w["total_w"] == pytest.approx(start["objective"]["total_w"],
-                                                         rel=1e-12)
-    # phase 2 lowers the power of that design in the full run
-    assert full.objective_w["total_w"] < first.objective_w["total_w"]
-    with pytest.raises(ValueError, match="phase2"):
-        alternating.AlternatingSettings(phase2="no")

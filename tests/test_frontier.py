@@ -161,8 +161,6 @@ def test_exit5_bracket_probes_inherit_the_starts(monkeypatch: pytest.MonkeyPatch
 
     def fake_probe(scenario, scheme, options, realizations, seed):
         seen.append(options.starts)
-        # a probe asks for a design, not its least power: no phase 2
-        assert options.alternating.phase2 is False
         return frontier.NOT_REACHED, "no design", None
 
     monkeypatch.setattr(frontier, "probe_result", fake_probe)

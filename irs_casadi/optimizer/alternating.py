@@ -70,11 +70,8 @@ from .scheduling import SchedulingResult, SchedulingSettings, solve_scheduling
 from .stopping import MaxIterations, RelativeChange, StoppingRule, default_stopping, relative_tol
 from .trajectory import TrajectoryResult, TrajectorySettings, solve_trajectory
 
+
 # ---------------------------------------------------------------------- Algorithm 3
-#: stop reason of a run with ``AlternatingSettings.phase2`` off
-PHASE2_OFF = "phase 2 off: the first design (a feasibility probe)"
-
-
 @dataclass(frozen=True)
 class AlternatingSettings:
     """Settings of Algorithm 3 and of its two subproblems.
@@ -112,10 +109,6 @@ class AlternatingSettings:
         when the communication power is at least ``polish_comm_share`` of the total
         (where communication binds and the surrogate's errors steer subproblem 2 wrong;
         the literal Table II, milliwatts of comm power, skips it).
-    phase2 : run phase 2 (and the polish) after the first design; False returns
-        iteration 0's design (the start, the direct start, the capacity search's
-        trajectory or phase 1), as the feasibility bracket's probes do: they ask whether a
-        certified design exists at a scale of the targets, not what its least power is.
     """
 
     scheduling: SchedulingSettings = field(default_factory=SchedulingSettings)
@@ -135,12 +128,11 @@ class AlternatingSettings:
     direct: DirectSettings | None = field(default_factory=DirectSettings)
     direct_comm_fraction: float = 0.25
     capacity: CapacitySettings | None = field(default_factory=CapacitySettings)
-    phase2: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.stopping, StoppingRule):
             raise ValueError(f"stopping: expected a StoppingRule, got {self.stopping!r}")
-        for name in ("optimize_trajectory", "recovery", "polish", "phase2"):
+        for name in ("optimize_trajectory", "recovery", "polish"):
             validation.flag(name, getattr(self, name))
         for name in ("max_rejections", "polish_iterations"):
             validation.integer(name, getattr(self, name), least=0)
@@ -218,9 +210,7 @@ def alternate(scenario: Scenario, sp2_provider: GainProvider, sp1_provider: Gain
     obj = objective(scenario, traj, sp1)
     state = _Phase2(traj, sp1, obj, [obj["total_w"]], 0, [], t_start)
     stop_reason = "trajectory fixed by the scheme"
-    if settings.optimize_trajectory and not settings.phase2:
-        stop_reason = PHASE2_OFF
-    elif settings.optimize_trajectory:
+    if settings.optimize_trajectory:
         # a step the exact check does not confirm ends the surrogate phase (the exact-gain
         # polish takes over); on exact gains one retry with a smaller trust region
         worse = 0 if recovery.polish_applies(sp2_provider, settings, state.obj, "") else 1

@@ -7,10 +7,8 @@ scale s of the rate targets (s R_min for every user) that some design meets:
   the scheme (``schemes.run_scheme``) is solved *and* certified (``certify``); probes
   descend from the upper end (5 %, 10 %, 20 %, ... below the smallest scale not
   reached) until one is reached, then bisect; each probe a whole run on the scenario
-  with ``rmin_bps_hz`` scaled that stops at its first design (:func:`feasibility_probe`:
-  no phase 2, so the design at the certified end is feasible, not power-optimized);
-  after an exit 5 the first probe is just below the scale the run's capacity search
-  reached (``CAPACITY_DROP``);
+  with ``rmin_bps_hz`` scaled; after an exit 5 the first probe is just below the scale
+  the run's capacity search reached (``CAPACITY_DROP``);
 - the upper end, ``unreachable_scale``: the smallest scale proved unreachable for every
   trajectory: the cell-graph bound (``motion_bound.max_common_scale_upper_bound`` on
   grids of 100, 200 and 300 cells per side, blocks of 6 and 12 cells: a bracket is worth
@@ -171,18 +169,6 @@ def _timesharing_end(scenario: Scenario, hi: float) -> float:
                                                          top=top, steps=_TS_STEPS)
 
 
-def feasibility_probe(options: Any) -> Any:
-    """``options`` (``schemes.RunOptions``) for a probe of the bracket: Algorithm 3 stops
-    at its first design (``AlternatingSettings.phase2`` off). A probe asks whether a
-    certified design exists at a scale of the targets; phase 2 only lowers the power of
-    one it has (it accepts feasible steps only), so it cannot change the answer. It can
-    take most of a probe that reaches its scale (the calibrated K = 5 OMA run at
-    0.98 x R_min: 10 of 14 s, every step rejected); probes that find no design are
-    unchanged, so a bracket gains 5-11 % (docs/performance.md)."""
-    return dataclasses.replace(options, alternating=dataclasses.replace(options.alternating,
-                                                                        phase2=False))
-
-
 def probe(scenario: Scenario, scheme: str, options: Any, realizations: int,
           seed: int) -> tuple[str, str]:
     """(outcome, detail) of one full run at ``scenario``'s targets: REACHED (solved and
@@ -281,7 +267,7 @@ def feasibility_bracket(scenario: Scenario | str | None = None,
 
     def run(s: float) -> bool:
         left = time_budget_s - (time.perf_counter() - t0)
-        opts = feasibility_probe(run_options(**options, time_budget_s=max(left, 1.0)))
+        opts = run_options(**options, time_budget_s=max(left, 1.0))
         outcome, detail, result = probe_result(scaled(scen, s), scheme, opts, realizations,
                                                seed)
         state["solves"] += 1
