@@ -91,24 +91,22 @@ def slot_values(gr: motion_bound._Graph, sc: Scenario, lam: np.ndarray) -> np.nd
     value (``motion_bound``'s), with no power cost subtracted (p >= 0: still an upper
     bound). Not transmitting is worth 0.
     """
-    phi = gr.slot_values(lam)[0].reshape(-1)
-    oma = ~gr.noma
+    best = np.zeros(gr.a.shape[0])
+    oma, noma = ~gr.noma, gr.noma
     if oma.any():
         w = lam[gr.u1[oma]][None, :]
         a = gr.a[:, oma]
-        unit = sc.p_peak_w / sc.N
         with np.errstate(divide="ignore"):
             x = np.clip(w * sc.N / (sc.p_peak_w * math.log(2.0)) - 1.0 / a, 0.0, 1.0)
-        val = w * np.log2(1.0 + a * x) - unit * x
-        best = np.maximum(val.max(axis=1), 0.0)
-        if gr.noma.any():
-            w1 = lam[gr.u1[gr.noma]][None, :]
-            w2 = lam[np.maximum(gr.u2[gr.noma], 0)][None, :]
-            pv = timesharing.weighted_best_split(w1, w2, gr.a[:, gr.noma], gr.b[:, gr.noma],
-                                                 np.ones_like(w1, dtype=bool))[0]
-            best = np.maximum(best, pv.max(axis=1))
-        phi = best
-    return phi.reshape(gr.grid.shape)
+        val = w * np.log2(1.0 + a * x) - sc.p_peak_w / sc.N * x
+        best = np.maximum(best, val.max(axis=1))
+    if noma.any():
+        w1 = lam[gr.u1[noma]][None, :]
+        w2 = lam[gr.u2[noma]][None, :]
+        pv = timesharing.weighted_best_split(w1, w2, gr.a[:, noma], gr.b[:, noma],
+                                             np.ones_like(w1, dtype=bool))[0]
+        best = np.maximum(best, pv.max(axis=1))
+    return best.reshape(gr.grid.shape)
 
 
 def best_path_value(gr: motion_bound._Graph, phi: np.ndarray, costs: dict) -> float:
