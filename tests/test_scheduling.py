@@ -284,32 +284,31 @@ def test_solver_failure_is_reported_not_hidden(paper60):
 
 def _failing_first_sca_solves(monkeypatch, n_fail):
     """Make the first ``n_fail`` IPOPT solves of SCA subproblems fail (a planted
-    "Infeasible_Problem_Detected"); returns the list of step-rule modes of every solve."""
-    import types
-
+    "Infeasible_Problem_Detected"); returns the list of step-rule modes of every SCA
+    solve. Other solves (the power re-solves) run as they are."""
     from irs_casadi.optimizer import ipopt
     from irs_casadi.optimizer.scheduling import sca, solver
 
     calls = []
-    attached = {"step_rules": True}
-    real_attach = sca.ScaModel.attach
+    modes = {}                            # id(opti) of every SCA model -> its step rules
+    real_attach, real_solve = sca.ScaModel.attach, solver.solve
 
     def attach(self, step_rules):
-        attached["step_rules"] = step_rules
+        modes[id(self.opti)] = step_rules
         real_attach(self, step_rules)
 
     def solve(opti):
-        calls.append(attached["step_rules"])
+        if id(opti) not in modes:
+            return real_solve(opti)
+        calls.append(modes[id(opti)])
         if len(calls) <= n_fail:
             return ipopt.SolveOutcome(None, None, "Infeasible_Problem_Detected", 0, 0.0,
                                       False)
-        return solver.solve(opti)
+        return real_solve(opti)
 
-    proxy = types.SimpleNamespace(**{k: getattr(solver, k) for k in dir(solver)
-                                     if not k.startswith("__")})
-    proxy.solve = solve
-    monkeypatch.setattr(sca, "solver", proxy)
+    solver.MODEL_CACHE.clear()            # every SCA model is built (and attached) here
     monkeypatch.setattr(sca.ScaModel, "attach", attach)
+    monkeypatch.setattr(solver, "solve", solve)
     return calls
 
 
