@@ -40,6 +40,51 @@ def test_interfered_rate_and_threshold_are_inverse():
     np.testing.assert_allclose(big, np.log2(1 + p / p_i), rtol=1e-12)
 
 
+def test_small_rates_come_back_from_their_thresholds():
+    # log2(1 + x) rounds 1 + x and loses u / x of the rate; log1p keeps it, so the
+    # threshold of a small rate is its own gain to a few ulps
+    rng = np.random.default_rng(3)
+    p = 10.0 ** rng.uniform(-3, 0.5, 200)
+    g = NOISE_W * 10.0 ** rng.uniform(-9, -3, 200) / p          # SNR 1e-9 .. 1e-3
+    r = noma.rate_direct_bps_hz(p, g, NOISE_W)
+    np.testing.assert_allclose(noma.threshold_direct(r, p, NOISE_W), g, rtol=1e-13)
+    p_i = p * 10.0 ** rng.uniform(0, 3, 200)
+    r_i = noma.rate_interfered_bps_hz(p, p_i, g, NOISE_W)
+    np.testing.assert_allclose(noma.threshold_interfered(r_i, p, p_i, NOISE_W), g, rtol=1e-13)
+    # the CasADi form is the same formula
+    x = ca.SX.sym("x")
+    f = ca.Function("f", [x], [_math.log2_1p(x)])
+    np.testing.assert_allclose(float(f(1e-12)), np.log1p(1e-12) / LN2, rtol=1e-15)
+
+
+def test_design_nsic_gain_keeps_the_threshold_below_the_gain_near_saturation():
+    # the non-SIC user served near its ceiling log2(1 + p / p_i) with a strong
+    # interferer: the threshold's denominator cancels to p s2 / (p_i g), so the rate's
+    # rounding comes back amplified by p_i g / s2 (the certificate failed K = 8, T = 100 s
+    # NI at a relative outage excess of 1.5e-6 this way)
+    rng = np.random.default_rng(4)
+    n = 4000
+    p_peak = 4.0
+    p_i = rng.uniform(0.9, 0.999, n) * p_peak
+    p = p_peak - p_i
+    g = NOISE_W * 10.0 ** rng.uniform(5, 10, n) / p_i             # interferer SNR 1e5 .. 1e10
+    rm = noma.RateModel(NOISE_W)
+    raw = rm.effective_nsic_gain(g, 2.0 * g)
+    thr_raw = rm.threshold_interfered(rm.interfered_bps_hz(p, p_i, raw), p, p_i)
+    assert np.any(thr_raw > g * (1 + 1e-9))          # the plain gain overshoots
+    design = rm.design_nsic_gain(g, 2.0 * g, p_peak)
+    assert np.all(design < g)
+    r = rm.interfered_bps_hz(p, p_i, design)
+    assert np.all(rm.threshold_interfered(r, p, p_i) <= g)
+    # and what it costs: at most eta / ln 2 of the rate, far less near saturation
+    eta = 1.0 - design / g
+    assert np.all(eta <= noma.MAX_DESIGN_HEADROOM)
+    loss = rm.interfered_bps_hz(p, p_i, raw) - r
+    assert np.all(loss >= 0) and np.all(loss <= eta / LN2 * rm.interfered_bps_hz(p, p_i, raw))
+    # where the stage-I gain is the smaller one, it is the one rounded down
+    np.testing.assert_allclose(rm.design_nsic_gain(2.0 * g, g, p_peak), design, rtol=0)
+
+
 def test_threshold_edge_cases():
     assert noma.threshold_direct(0.0, 1.0, NOISE_W) == 0.0
     assert noma.threshold_direct(1.0, 0.0, NOISE_W) == np.inf

@@ -120,8 +120,11 @@ def check_allocation(sc: Scenario, g: dict[str, np.ndarray], res: sp1.Scheduling
     rate[n[nom], k[nom]] = np.log2(1 + pk * fk / s2)
     own = noma.rate_interfered_bps_hz(pj, pk, g["nsic"][n[nom], j[nom]], s2)
     stage1 = np.log2(1 + pj * fk / (pk * fk + s2))
-    rate[n[nom], j[nom]] = np.minimum(own, stage1)
-    np.testing.assert_allclose(res.rate_bps_hz, rate, rtol=1e-9, atol=1e-12)
+    # the design's non-SIC rate: at the stage-I min rounded down for the conditioning of
+    # its decoding threshold (noma.RateModel.design_nsic_gain), never above either rate
+    gd = noma.RateModel(s2).design_nsic_gain(g["nsic"][n[nom], j[nom]], fk, sc.p_peak_w)
+    rate[n[nom], j[nom]] = noma.rate_interfered_bps_hz(pj, pk, gd, s2)
+    np.testing.assert_allclose(res.rate_bps_hz, rate, rtol=1e-12, atol=1e-12)
     # SIC stage I: the SIC user decodes the non-SIC user's message first
     assert np.all(res.rate_bps_hz[n[nom], j[nom]] <= stage1 * (1 + 1e-12) + 1e-12)
     assert np.all(res.rate_bps_hz[n[nom], j[nom]] <= own * (1 + 1e-12) + 1e-12)
@@ -397,7 +400,10 @@ def test_sic_stage_one_limits_the_non_sic_rate():
     p0, p1, s2 = res.power_w[:, 0], res.power_w[:, 1], sc.noise_w
     stage1 = np.log2(1 + p1 * f0 / (p0 * f0 + s2))
     own = np.log2(1 + p1 * f1 / (p0 * f1 + s2))
-    np.testing.assert_allclose(res.rate_bps_hz[:, 1], stage1, rtol=1e-12)
+    # stage I binds (its gain rounded down by the design's headroom, 3e-9 here:
+    # noma.RateModel.design_nsic_gain)
+    assert np.all(res.rate_bps_hz[:, 1] <= stage1)
+    np.testing.assert_allclose(res.rate_bps_hz[:, 1], stage1, rtol=1e-9)
     assert np.all(own > stage1 + 0.01)              # own decoding alone would allow more
 
 

@@ -32,6 +32,16 @@ def log2(x: Any) -> Any:
     return ca.log(x) / LN2 if is_symbolic(x) else np.log2(x)
 
 
+def log2_1p(x: Any) -> Any:
+    """log2(1 + x), accurate for small x (``log1p``), dispatched on type.
+
+    ``log2(1.0 + x)`` loses about u / x of relative precision in the rounding of
+    1 + x; a rate written this way and inverted with ``expm1`` (the decoding
+    thresholds) would not return its own gain for small rates.
+    """
+    return ca.log1p(x) / LN2 if is_symbolic(x) else np.log1p(x) / LN2
+
+
 def exp(x: Any) -> Any:
     """Exponential, dispatched on type."""
     return ca.exp(x) if is_symbolic(x) else np.exp(x)

@@ -25,6 +25,11 @@ import numpy as np
 from irs_casadi.common import backend as _math
 
 LN2 = _math.LN2
+#: headroom of a design's non-SIC gain in unit roundoffs per unit of the interferer's SNR
+#: (``RateModel.design_nsic_gain``): the inverse loses a few tens of them (measured 40)
+DESIGN_HEADROOM_ULPS = 256.0
+#: the headroom never exceeds this relative amount (SNR above about 1.8e10, 102 dB)
+MAX_DESIGN_HEADROOM = 1e-3
 
 
 def _expm1(x: Any) -> Any:
@@ -54,14 +59,14 @@ class RateModel:
     # ------------------------------------------------------------------ rates
     def direct_bps_hz(self, p_w: Any, gain: Any) -> Any:
         """log2(1 + p g / s2): SIC user's own message (stage II) and OMA (eq. ``r_kn``)."""
-        return _math.log2(1.0 + p_w * gain / self.noise_w)
+        return _math.log2_1p(p_w * gain / self.noise_w)
 
     def interfered_bps_hz(self, p_w: Any, p_interf_w: Any, gain: Any) -> Any:
         """log2(1 + p g / (p_i g + s2)): non-SIC user, and stage I at the SIC user.
 
         Eq. ``r_kn_2`` (``p_w`` the non-SIC user's power, ``p_interf_w`` the SIC user's).
         """
-        return _math.log2(1.0 + p_w * gain / (p_interf_w * gain + self.noise_w))
+        return _math.log2_1p(p_w * gain / (p_interf_w * gain + self.noise_w))
 
     @staticmethod
     def effective_nsic_gain(f_nsic: Any, f_sic: Any) -> Any:
@@ -74,9 +79,29 @@ class RateModel:
             return ca.fmin(f_nsic, f_sic)
         return np.minimum(f_nsic, f_sic)
 
+    def design_nsic_gain(self, f_nsic: Any, f_sic: Any, p_peak_w: float) -> np.ndarray:
+        """The stage-I-limited gain a design's non-SIC rate is computed with (NumPy).
+
+        g = min(f_k'^nsic, f_k^sic) (:meth:`effective_nsic_gain`) rounded down by
+        eta = ``DESIGN_HEADROOM_ULPS`` u (1 + P_peak g / s2) (u the unit roundoff, at most
+        ``MAX_DESIGN_HEADROOM``). The inverse of :meth:`interfered_bps_hz`
+        (:meth:`threshold_interfered`, what the certificate evaluates) subtracts p_i (2^r - 1)
+        from p, which near the saturation r -> log2(1 + p / p_i) cancels to about
+        p s2 / (p_i g): a rounding of the rate comes back amplified by the interferer's SNR
+        p_i g / s2 <= P_peak g / s2 (measured: 1.5e-6 relative excess of the non-SIC outage
+        at a SIC-user SNR of 1.5e7, K = 8, T = 100 s). With the headroom the threshold stays
+        below f; the rate changes by about eta s2 / (p_i g) of itself near the saturation
+        and by at most eta / ln 2 elsewhere. Bounds for every trajectory keep using
+        :meth:`effective_nsic_gain`.
+        """
+        g = np.minimum(np.asarray(f_nsic, dtype=float), np.asarray(f_sic, dtype=float))
+        eta = np.minimum(DESIGN_HEADROOM_ULPS * np.finfo(float).eps
+                         * (1.0 + float(p_peak_w) * g / self.noise_w), MAX_DESIGN_HEADROOM)
+        return g * (1.0 - eta)
+
     def peak_capacity_bps_hz(self, gain: Any, p_peak_w: Any) -> Any:
         """log2(1 + g P_peak / s2): the largest rate of a user alone at peak power."""
-        return _math.log2(1.0 + gain * p_peak_w / self.noise_w)
+        return _math.log2_1p(gain * p_peak_w / self.noise_w)
 
     # ------------------------------------------------------------------ thresholds
     def threshold_direct(self, rate_bps_hz: Any, p_w: Any) -> np.ndarray:

@@ -107,7 +107,7 @@ def allocated_rates_bps_hz(scenario: Scenario, gains: dict[str, ArrayLike],
         fn = np.asarray(gains[vocab.ROLE_NSIC], dtype=float)
         a, b = n[nom], k1[nom]
         c = k2[nom]
-        g = rm.effective_nsic_gain(fn[a, c], fs[a, b])
+        g = rm.design_nsic_gain(fn[a, c], fs[a, b], scenario.p_peak_w)
         out[a, b] = rm.direct_bps_hz(p[a, b], fs[a, b])
         out[a, c] = rm.interfered_bps_hz(p[a, c], p[a, b], g)
     return out

@@ -71,9 +71,16 @@ class Problem:
 
 
 def stage_one_gain(g_nsic: np.ndarray, g_sic: np.ndarray,
-                   floor: float = STAGE_ONE_FLOOR) -> np.ndarray:
-    """Secondary gain of a NOMA option: the SIC stage-I min, floored at ``floor`` g_sic."""
-    return np.maximum(RateModel.effective_nsic_gain(g_nsic, g_sic), floor * g_sic)
+                   floor: float = STAGE_ONE_FLOOR, p_peak_w: float | None = None) -> np.ndarray:
+    """Secondary gain of a NOMA option: the SIC stage-I min, floored at ``floor`` g_sic.
+
+    With ``p_peak_w`` (W; the gains normalized by the noise, 1/W) it is the gain a
+    design's rates use (``RateModel.design_nsic_gain``: rounded down for the conditioning
+    of the decoding threshold); None: the plain min (the time-sharing bounds).
+    """
+    g = RateModel.effective_nsic_gain(g_nsic, g_sic) if p_peak_w is None \
+        else UNIT_RATES.design_nsic_gain(g_nsic, g_sic, p_peak_w)
+    return np.maximum(g, floor * g_sic)
 
 
 def normalized_gains(gains: dict[str, np.ndarray], noise_w: float, floor: float,
@@ -91,7 +98,8 @@ def normalized_gains(gains: dict[str, np.ndarray], noise_w: float, floor: float,
 
 
 def option_gains(g: dict[str, np.ndarray], opt_u1: np.ndarray, opt_u2: np.ndarray, *,
-                 oma_b_is_a: bool, stage_one_floor: float) -> tuple[np.ndarray, np.ndarray]:
+                 oma_b_is_a: bool, stage_one_floor: float,
+                 p_peak_w: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Primary and secondary gains (N, n_opt) of every slot and option.
 
     Parameters
@@ -102,6 +110,8 @@ def option_gains(g: dict[str, np.ndarray], opt_u1: np.ndarray, opt_u2: np.ndarra
     oma_b_is_a : the secondary gain of an OMA option is its primary gain (subproblem 1:
         1/b stays finite) instead of 0 (time sharing: no second user).
     stage_one_floor : relative floor of the NOMA secondary gain (``stage_one_gain``).
+    p_peak_w : None (bounds: the plain stage-I min), or the peak power (W) of a design's
+        secondary gain (``stage_one_gain``; ``g`` then normalized by the noise at 1 W).
 
     Returns
     -------
@@ -120,7 +130,7 @@ def option_gains(g: dict[str, np.ndarray], opt_u1: np.ndarray, opt_u2: np.ndarra
         a[:, n_oma:] = g[vocab.ROLE_SIC][:, k1]
         # stage I (PAPER-NOTES 5): the SIC user decodes k2's message with its own gain
         b[:, n_oma:] = stage_one_gain(g[vocab.ROLE_NSIC][:, k2], g[vocab.ROLE_SIC][:, k1],
-                                      stage_one_floor)
+                                      stage_one_floor, p_peak_w)
     return a, b
 
 
@@ -178,6 +188,6 @@ def build_problem(scenario: Scenario, gains: dict[str, np.ndarray],
         g[vocab.ROLE_SIC], g[vocab.ROLE_NSIC] = np.full((N, K), floor), np.full((N, K), floor)
     opt_u1, opt_u2 = option_users(rmin, allow_noma)
     gam_a, gam_b = option_gains(g, opt_u1, opt_u2, oma_b_is_a=True,
-                                stage_one_floor=STAGE_ONE_FLOOR)
+                                stage_one_floor=STAGE_ONE_FLOOR, p_peak_w=scenario.p_peak_w)
     return Problem(N, K, s2, scenario.p_peak_w, rmin, g[vocab.ROLE_SIC], g[vocab.ROLE_NSIC],
                    g[vocab.ROLE_OMA], opt_u1, opt_u2, gam_a, gam_b)
