@@ -61,6 +61,34 @@ def test_descent_from_the_upper_end_then_bisection(monkeypatch):
     assert b.certified_rmin_bps_hz == pytest.approx([3 * best] * 2)
     assert "lies between" in b.message() and "(certified design)" in b.message()
     assert b.to_dict()["certified_scale"] == b.certified_scale
+    # every probe is logged in the order run, with its outcome
+    assert [q["scale"] for q in b.probes] == pytest.approx(probes)
+    assert [q["outcome"] for q in b.probes] == [
+        frontier.REACHED if q <= 0.8 else frontier.NOT_REACHED for q in probes]
+    assert all(q["wall_time_s"] >= 0 for q in b.probes)
+    assert b.to_dict()["probes"] == b.probes
+
+
+def test_a_probe_whose_certificate_fails_names_the_failed_checks(monkeypatch):
+    from irs_casadi.certificate import evaluation
+    from irs_casadi.workflows import schemes
+
+    class _Res:
+        solver = {"status": "solved"}
+        certificate = None
+
+    class _Cert:
+        ok = False
+        failed = ("C7 non-SIC outage, analytic max", "C5 average rate")
+
+        def to_dict(self):
+            return {"ok": False}
+
+    monkeypatch.setattr(schemes, "run_scheme", lambda scen, scheme, opts: _Res())
+    monkeypatch.setattr(evaluation, "certify", lambda res, n_real, seed: _Cert())
+    outcome, detail, res = frontier.probe_result(ic.Scenario(**SMALL), "ps", None, 10, 0)
+    assert outcome == frontier.NOT_REACHED and res is None
+    assert detail == "certificate failed: C7 non-SIC outage, analytic max, C5 average rate"
 
 
 def test_start_scale_is_probed_first_and_failed_scale_bounds_the_search(monkeypatch):
@@ -138,6 +166,9 @@ def test_real_bracket_is_consistent():
     scen = ic.Scenario(**SMALL)
     b = ic.feasibility_bracket(scen, time_budget_s=120, rel_tol=0.05, realizations=200)
     assert b.certified_scale is not None and b.certified_scale <= b.unreachable_scale < 2.0
+    assert len(b.probes) == b.solves
+    assert max(q["scale"] for q in b.probes if q["outcome"] == frontier.REACHED) \
+        == b.certified_scale
     res = schemes.run_scheme(frontier.scaled(scen, b.certified_scale), "ps")
     assert res.solver["status"] == "solved"
     assert evaluation.certify(res, n_real=200).ok

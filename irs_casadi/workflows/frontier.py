@@ -81,6 +81,9 @@ class FeasibilityBracket:
         "probe: ..." or None).
     solves : number of probes (full runs); wall_time_s : total wall time (s).
     stop_reason : "rel_tol", "time budget", "no upper end" or "no certified design".
+    probes : list of {"scale", "outcome", "detail", "wall_time_s"}, one per probe in
+        the order run: what each full run gave ("reached", "unreachable" or "not
+        reached") and why (e.g. "certificate failed: C7 non-SIC outage, analytic max").
     """
 
     scheme: str
@@ -94,6 +97,7 @@ class FeasibilityBracket:
     solves: int
     wall_time_s: float
     stop_reason: str
+    probes: list[dict[str, Any]] = dataclasses.field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (inf becomes None), with ``message``."""
@@ -199,7 +203,7 @@ def probe_result(scenario: Scenario, scheme: str, options: Any, realizations: in
     cert = evaluation.certify(result, n_real=realizations, seed=seed)
     result.certificate = cert.to_dict()
     return (REACHED, "certified", result) if cert.ok else \
-        (NOT_REACHED, "certificate failed", None)
+        (NOT_REACHED, f"certificate failed: {', '.join(cert.failed)}", None)
 
 
 def _check(scenario: Any, scheme: str, time_budget_s: float, rel_tol: float,
@@ -264,13 +268,17 @@ def feasibility_bracket(scenario: Scenario | str | None = None,
     hi, proof = upper_end(scen, scheme)
     state = {"lo": None, "hi": hi, "fail": math.inf if failed_scale is None
              else float(failed_scale), "proof": proof, "solves": 0}
+    log: list[dict[str, Any]] = []
 
     def run(s: float) -> bool:
-        left = time_budget_s - (time.perf_counter() - t0)
+        t_probe = time.perf_counter()
+        left = time_budget_s - (t_probe - t0)
         opts = run_options(**options, time_budget_s=max(left, 1.0))
         outcome, detail, result = probe_result(scaled(scen, s), scheme, opts, realizations,
                                                seed)
         state["solves"] += 1
+        log.append({"scale": float(s), "outcome": outcome, "detail": str(detail),
+                    "wall_time_s": time.perf_counter() - t_probe})
         if outcome == REACHED and on_reached is not None:
             on_reached(s, result)
         if outcome == REACHED:
@@ -291,7 +299,7 @@ def feasibility_bracket(scenario: Scenario | str | None = None,
         unreachable_rmin_bps_hz=None if not math.isfinite(hi)
         else [float(hi * r) for r in scen.rmin],
         failed_scale=state["fail"], proof=state["proof"], solves=state["solves"],
-        wall_time_s=time.perf_counter() - t0, stop_reason=reason)
+        wall_time_s=time.perf_counter() - t0, stop_reason=reason, probes=log)
 
 
 def _bisect(run: Any, state: dict[str, Any], rel_tol: float, start: float | None,
