@@ -74,8 +74,8 @@ def test_a_probe_whose_certificate_fails_names_the_failed_checks(monkeypatch):
     from irs_casadi.workflows import schemes
 
     class _Res:
-        solver = {"status": "solved"}
-        certificate = None
+        def __init__(self):
+            self.solver, self.certificate = {"status": "solved"}, None
 
     class _Cert:
         ok = False
