@@ -12,6 +12,7 @@ from scipy import optimize
 from irs_casadi.optimizer import scheduling as sp1
 from irs_casadi.optimizer.scheduling import dual as sp1_dual
 from irs_casadi.optimizer.scheduling import problem as sp1_problem
+from irs_casadi.optimizer.scheduling import proofs as sp1_proofs
 from irs_casadi.system import Schedule, noma, outage
 from irs_casadi.system.scenario import Scenario
 
@@ -506,3 +507,26 @@ def test_oma_fixed_schedule_value_matches_an_independent_solver(bandwidth_hz, lo
         a = pu * prob.gam_oma[np.arange(sc.N), sch]
         saturated += int(np.sum(lam[sch] * a / np.log(2) > 1 + a * sc.p_peak_w / pu))
     assert (saturated > 0) == (load is not None)
+
+
+def test_proofs_bound_with_the_unrounded_secondary_gain():
+    # user 1 is reachable only as the non-SIC partner of user 0 (its OMA and SIC gains
+    # ~0), at an SNR of 1e10 where the design's rounding of the secondary gain
+    # (design_nsic_gain) costs 2e-5 of its rate. Alone, user 1 can reach 1 - 1e-6 of its
+    # peak rate in every slot: a proof from the rounded gains would say it cannot
+    sc = Scenario(N=2, users_m=((300.0, 150.0, 0.0), (50.0, 400.0, 0.0)))
+    f = 1e10 * sc.noise_w / sc.p_peak_w
+    weak = np.array([[f, 1e-40], [f, 1e-40]])
+    g = {"sic": weak, "nsic": np.full((2, 2), f), "oma": weak.copy()}
+    cap = float(noma.RateModel(sc.noise_w).peak_capacity_bps_hz(f, sc.p_peak_w))
+    sc = dataclasses.replace(sc, rmin_bps_hz=(1e-3, cap * (1 - 1e-6)))
+    prob = sp1_problem.build_problem(sc, g, allow_noma=True)
+    assert np.all(prob.for_bounds().gam_b >= prob.gam_b)
+    rounded = sp1_proofs.infeasibility(prob)
+    assert rounded is not None and "user 1" in rounded
+    assert sp1_proofs.infeasibility(prob.for_bounds()) is None
+    # jointly the targets are infeasible (user 0's message interferes): subproblem 1
+    # proves it with the time-sharing relaxation on the true gains, not with user 1 alone
+    res = sp1.solve_scheduling(sc, g)
+    assert res.status == "infeasible"
+    assert rounded not in res.message and "users [0, 1]" in res.message

@@ -10,6 +10,7 @@ later stage reads them from here.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,10 +43,20 @@ class Problem:
     opt_u2: np.ndarray        # (n_opt,) non-SIC user, -1 for OMA
     gam_a: np.ndarray         # (N, n_opt) primary gain / s2 (1/W)
     gam_b: np.ndarray         # (N, n_opt) secondary (stage-I-limited) gain / s2; = gam_a for OMA
+    #: (N, n_opt) the secondary gain without the design's rounding (``stage_one_gain``
+    #: with ``p_peak_w`` None): what the proofs bound with; None: ``gam_b``
+    gam_b_bound: np.ndarray | None = None
 
     @property
     def n_opt(self) -> int:
         return int(self.opt_u1.size)
+
+    def for_bounds(self) -> Problem:
+        """This problem with the secondary gains the proofs bound with (the plain
+        stage-I min, not the design's rounded-down one): an upper bound on the rates."""
+        if self.gam_b_bound is None:
+            return self
+        return dataclasses.replace(self, gam_b=self.gam_b_bound, gam_b_bound=None)
 
     def rates(self) -> RateModel:
         """The rate model in watts (noise ``noise_w``)."""
@@ -189,5 +200,7 @@ def build_problem(scenario: Scenario, gains: dict[str, np.ndarray],
     opt_u1, opt_u2 = option_users(rmin, allow_noma)
     gam_a, gam_b = option_gains(g, opt_u1, opt_u2, oma_b_is_a=True,
                                 stage_one_floor=STAGE_ONE_FLOOR, p_peak_w=scenario.p_peak_w)
+    _, gam_b_bound = option_gains(g, opt_u1, opt_u2, oma_b_is_a=True,
+                                  stage_one_floor=STAGE_ONE_FLOOR)
     return Problem(N, K, s2, scenario.p_peak_w, rmin, g[vocab.ROLE_SIC], g[vocab.ROLE_NSIC],
-                   g[vocab.ROLE_OMA], opt_u1, opt_u2, gam_a, gam_b)
+                   g[vocab.ROLE_OMA], opt_u1, opt_u2, gam_a, gam_b, gam_b_bound)

@@ -190,7 +190,7 @@ def solve_scheduling(scenario: Scenario, gains: dict[str, ArrayLike],
         return done(empty_result(N, K, vocab.SOLVED, "every R_min is 0: all slots idle",
                                  lower_bound_w=0.0, source="trivial"))
     t = time.perf_counter()
-    msg = infeasibility(prob)
+    msg = infeasibility(prob.for_bounds())   # a proof bounds with the unrounded gains
     timings["checks_s"] = time.perf_counter() - t
     if msg:
         return done(empty_result(N, K, vocab.INFEASIBLE, msg))
@@ -199,7 +199,7 @@ def solve_scheduling(scenario: Scenario, gains: dict[str, ArrayLike],
     dual = dual_heuristic(prob, _warm_prices(warm, K))
     timings["dual_s"] = time.perf_counter() - t
     if dual.saturated:
-        msg = infeasibility(prob, [dual.lam])
+        msg = infeasibility(prob.for_bounds(), [dual.lam])
         if msg:
             return done(empty_result(N, K, vocab.INFEASIBLE, msg))
     h = _heuristic(prob, dual, settings, timings)
