@@ -401,7 +401,7 @@ def test_sic_stage_one_limits_the_non_sic_rate():
     p0, p1, s2 = res.power_w[:, 0], res.power_w[:, 1], sc.noise_w
     stage1 = np.log2(1 + p1 * f0 / (p0 * f0 + s2))
     own = np.log2(1 + p1 * f1 / (p0 * f1 + s2))
-    # stage I binds (its gain rounded down by the design's headroom, 3e-9 here:
+    # stage I binds (its gain rounded down by the design's headroom, about 1e-9 here:
     # noma.RateModel.design_nsic_gain)
     assert np.all(res.rate_bps_hz[:, 1] <= stage1)
     np.testing.assert_allclose(res.rate_bps_hz[:, 1], stage1, rtol=1e-9)
