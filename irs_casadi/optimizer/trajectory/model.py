@@ -98,6 +98,11 @@ class SP2Model:
         # iteration (IPOPT's default 3x); the first SP2 solve spends most of its
         # iterations regularized (docs/performance.md, "SP2 IPOPT iterations")
         extra.update({"perturb_dec_fact": 0.1})
+        # iterative refinement only when IPOPT's residual test asks for it (default: at
+        # least one step per linear solve; residual_ratio_max unchanged): the same
+        # iterates, 7-13 % of a whole run at N = 1000 and 4000 (docs/performance.md,
+        # "Session 7")
+        extra["min_refinement_steps"] = 0
         if st.linear_solver == "mumps":
             extra["mumps_pivot_order"] = 2       # AMF: fastest ordering measured here
             # MUMPS's pivot threshold (not a convergence tolerance; IPOPT raises it up
