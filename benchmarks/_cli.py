@@ -1,8 +1,10 @@
-"""Shared by the benchmarks that time whole command-line runs: a checkout of a commit in
-a temporary git worktree, and one timed ``python -m irs_casadi.solve`` process."""
+"""Shared by the benchmarks: a checkout of a commit in a temporary git worktree, one timed
+``python -m irs_casadi.solve`` process, and the checks of their command lines (a list of
+numbers, result files that exist)."""
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import json
 import os
@@ -10,7 +12,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -46,3 +48,20 @@ def run_solve(tree: Path, args: list[str]) -> tuple[subprocess.CompletedProcess,
         path = Path(out) / "run" / "result.json"
         doc = json.loads(path.read_text()) if path.is_file() else {}
     return proc, wall, doc
+
+
+def number_list(ap: argparse.ArgumentParser, flag: str, text: str,
+                kind: Callable[[str], float] = float) -> list:
+    """The comma-separated numbers of ``flag`` (``ap.error``, exit 2, if one is not)."""
+    try:
+        return [kind(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        what = "integers" if kind is int else "numbers"
+        ap.error(f"{flag}: {what} separated by commas, got {text!r}")
+
+
+def existing_files(ap: argparse.ArgumentParser, paths: list[str]) -> None:
+    """``ap.error`` (exit 2) naming the first path that is not a file."""
+    missing = [p for p in paths if not Path(p).is_file()]
+    if missing:
+        ap.error(f"no such result file: {missing[0]}")

@@ -33,9 +33,9 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import numpy as np
+from _cli import existing_files, number_list
 
 from irs_casadi.optimizer import capacity, cell_gains, initial_trajectories, motion_bound
 from irs_casadi.optimizer.gains import ExactGains
@@ -105,13 +105,8 @@ def main() -> None:
     ap.add_argument("--cells", default="100,300",
                     help="cells per side of the path's column gain bounds (comma-separated)")
     args = ap.parse_args()
-    try:
-        cells = [int(c) for c in args.cells.split(",") if c.strip()]
-    except ValueError:
-        ap.error(f"--cells: integers separated by commas, got {args.cells!r}")
-    missing = [p for p in args.results if not Path(p).is_file()]
-    if missing:
-        ap.error(f"no such result file: {missing[0]}")
+    cells = number_list(ap, "--cells", args.cells, int)
+    existing_files(ap, args.results)
     rows = [gap_row(p, cells) for p in args.results]
     keys = [k for k in rows[0] if k not in ("result",)]
     print("| result | " + " | ".join(keys) + " |")

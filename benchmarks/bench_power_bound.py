@@ -38,9 +38,9 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from pathlib import Path
 
 import numpy as np
+from _cli import existing_files, number_list
 
 from irs_casadi.optimizer import motion_bound
 from irs_casadi.optimizer.scheduling import timesharing
@@ -217,15 +217,10 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=0,
                     help="rounds of per-user price searches after the scale search")
     args = ap.parse_args()
-    try:
-        blocks = [float(b) for b in args.block_cells.split(",") if b.strip()]
-    except ValueError:
-        ap.error(f"--block-cells: numbers separated by commas, got {args.block_cells!r}")
+    blocks = number_list(ap, "--block-cells", args.block_cells)
     if args.cells < 1 or not blocks or min(blocks) <= 0:
         ap.error("--cells and --block-cells: positive values")
-    missing = [p for p in args.results if not Path(p).is_file()]
-    if missing:
-        ap.error(f"no such result file: {missing[0]}")
+    existing_files(ap, args.results)
     rows = [row(p, args.cells, blocks, max(args.rounds, 0)) for p in args.results]
     keys = [k for k in rows[0] if k != "result"]
     print("| result | " + " | ".join(keys) + " |")

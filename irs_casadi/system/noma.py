@@ -94,7 +94,8 @@ class RateModel:
         and by at most eta / ln 2 elsewhere. Bounds for every trajectory keep using
         :meth:`effective_nsic_gain`.
         """
-        g = np.minimum(np.asarray(f_nsic, dtype=float), np.asarray(f_sic, dtype=float))
+        g = self.effective_nsic_gain(np.asarray(f_nsic, dtype=float),
+                                     np.asarray(f_sic, dtype=float))
         eta = np.minimum(DESIGN_HEADROOM_ULPS * np.finfo(float).eps
                          * (1.0 + float(p_peak_w) * g / self.noise_w), MAX_DESIGN_HEADROOM)
         return g * (1.0 - eta)
