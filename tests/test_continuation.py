@@ -98,6 +98,37 @@ def test_exit5_path_ends_certified_when_the_continuation_reaches_scale_1(monkeyp
     assert continuation.bracket_and_continue(failed, base, "ps", 60.0) is failed
 
 
+def test_exit5_path_ends_infeasible_when_the_bracket_proves_a_scale_below_1(monkeypatch):
+    """A fake run: solved iff the scale is <= 0.9; the bracket's upper end (its finer
+    grids) is 0.995: the run becomes "infeasible", the proof named, no continuation."""
+    base = ic.Scenario(N=20, bandwidth_hz=3e4, users_m=SIX[:2], rmin_bps_hz=3.0)
+    runs = []
+
+    def run_scheme(scen, scheme, options, progress=None):
+        s = float(scen.rmin[0] / 3.0)
+        runs.append(s)
+        return _fake_result(scen, vocabulary.SOLVED if s <= 0.9 else
+                            vocabulary.NO_FEASIBLE_DESIGN, options.init)
+
+    cert = types.SimpleNamespace(ok=True, to_dict=lambda: {"ok": True})
+    monkeypatch.setattr(schemes, "run_scheme", run_scheme)
+    monkeypatch.setattr(frontier, "upper_end", lambda scen, scheme: (0.995, "cell-graph bound"))
+    monkeypatch.setattr("irs_casadi.certificate.evaluation.certify", lambda r, **k: cert)
+    monkeypatch.setattr(schemes.multistart, "check_start", lambda name: None)
+    failed = _fake_result(base, vocabulary.NO_FEASIBLE_DESIGN, None)
+    out = continuation.bracket_and_continue(failed, base, "ps", 60.0)
+    assert out is failed and out.solver["status"] == vocabulary.INFEASIBLE
+    msg = out.solver["message"]
+    assert msg.startswith("cell-graph bound: even 0.995 x R_min (R_min = [2.985, 2.985]")
+    assert "continuation" not in out.solver and max(runs) < 0.995
+    assert out.solver["feasibility_bracket"]["unreachable_scale"] == 0.995
+    # an upper end above 1 leaves the run undecided (no design reached scale 1 here)
+    monkeypatch.setattr(frontier, "upper_end", lambda scen, scheme: (1.0001, "cell-graph bound"))
+    again = _fake_result(base, vocabulary.NO_FEASIBLE_DESIGN, None)
+    out = continuation.bracket_and_continue(again, base, "ps", 60.0)
+    assert out.solver["status"] == vocabulary.NO_FEASIBLE_DESIGN
+
+
 def test_tour_orders_are_permutations_and_differ():
     scen = ic.Scenario(users_m=SIX)
     paper = initial.visiting_order(scen)

@@ -24,6 +24,7 @@ from irs_casadi.optimizer import (
     gains,
     initial_trajectories,
     motion_bound,
+    path_families,
 )
 from irs_casadi.optimizer.scheduling import timesharing
 from irs_casadi.system import Scenario, outage
@@ -335,3 +336,79 @@ def test_smallest_refuted_scale_matches_a_hand_computed_capacity() -> None:
     top, steps = 4.0, 12
     got = timesharing.smallest_refuted_scale(sc, g, allow_noma=False, top=top, steps=steps)
     assert want <= got <= want + top / 2**steps
+
+
+#: three users and N = 40 where the bound of every path (a mixture of paths) lies 0.5-1.3 %
+#: above R_min = 4.08-4.11 and the branch and bound proves them unreachable
+#: (a seeded search over random scenarios, session 8)
+BRANCH3 = dict(users_m=((475.2, 72.1, 0.0), (474.3, 155.9, 0.0), (211.7, 413.9, 0.0)),
+               T_s=50.5, bandwidth_hz=588.1, N=40)
+
+
+def test_families_partition_the_cell_paths() -> None:
+    """At fixed prices the DP value of all paths is the larger of the values of the two
+    families split by a box at one anchor, each no larger than the whole."""
+    sc = Scenario(**BRANCH3, rmin_bps_hz=4.08)
+    lam = np.array([0.2, 0.5, 0.3])
+    whole = motion_bound._evaluate(motion_bound._Graph(sc, COARSE, True), lam)[0]
+    gr = motion_bound._Graph(sc, COARSE, True)
+    anchor = len(gr.lengths) // 2
+    box = np.zeros(gr.grid.shape, dtype=bool)
+    box[:20, :] = True
+    parts = [motion_bound._evaluate(motion_bound._Graph(sc, COARSE, True, masks={anchor: m}),
+                                    lam)[0] for m in (box, ~box)]
+    assert max(parts) == pytest.approx(whole, rel=1e-12)
+    assert min(parts) < whole                        # the split is not trivial here
+    # an empty family has no path
+    none = motion_bound._Graph(sc, COARSE, True, masks={anchor: np.zeros_like(box)})
+    assert not np.isfinite(motion_bound._evaluate(none, lam)[0])
+
+
+@pytest.mark.parametrize("box", [(0, 200, 0, 200), (3, 8, 10, 11), (5, 6, 0, 9), (0, 7, 0, 7)])
+def test_split_halves_partition_the_box(box: tuple) -> None:
+    i0, i1, j0, j1 = box
+    whole = np.zeros((210, 210), dtype=int)
+    whole[i0:i1, j0:j1] = 1
+    cover = np.zeros_like(whole)
+    halves = path_families.split_box(box)
+    for b0, b1, c0, c1 in halves:
+        assert b1 > b0 and c1 > c0                     # neither half is empty
+        cover[b0:b1, c0:c1] += 1
+    assert np.array_equal(cover, whole)                # disjoint, union the box
+
+
+def test_branch_and_bound_proves_what_the_bound_of_every_path_cannot() -> None:
+    sc = Scenario(**BRANCH3, rmin_bps_hz=4.08)
+    assert feasibility.rate_bound_proof(sc) is None
+    assert motion_bound.refined_bound(sc).scale > 1.01
+    res = path_families.branch_and_bound(sc, True, 1.0, time_budget_s=60.0)
+    assert res.proved and res.stop_reason == "proved" and res.closed >= 2 and res.splits
+    proof = feasibility.no_design_proof(sc, True, 60.0)
+    assert proof is not None and proof.name == "rate targets along every flyable path"
+    assert "families by the UAV's position at t = " in proof.message
+    assert "R_min = [4.08, 4.08, 4.08]" in proof.message
+
+
+def test_branch_and_bound_never_refutes_what_a_flyable_trajectory_supports() -> None:
+    """The capacity search's trajectory (flyable, OMA time-shared at peak power on the
+    exact gains) supports scale c; forced to split (``within`` large), the search
+    must not prove c unreachable, nor the targets of the small route search."""
+    from irs_casadi.optimizer import capacity
+
+    sc = Scenario(**BRANCH3, rmin_bps_hz=4.08)
+    cr = capacity.max_common_scale(sc, initial_trajectories.initial_trajectory(sc))
+    assert flight_constraints.is_flyable(sc, cr.trajectory_m) and cr.scale > 0.85
+    res = path_families.branch_and_bound(sc, True, cr.scale, time_budget_s=8.0,
+                                        within=1.0, min_box_m=60.0)
+    assert not res.proved and res.nodes > 1
+    assert res.stop_reason in ("time budget", "leaf open")
+
+
+def test_branch_proof_budget_is_validated_and_kept_within_the_run_budget() -> None:
+    from irs_casadi.optimizer import alternating
+    from irs_casadi.workflows import options
+
+    with pytest.raises(ValueError, match="branch_proof_s"):
+        alternating.AlternatingSettings(branch_proof_s=-1.0)
+    assert options.run_options(time_budget_s=5.0).alternating.branch_proof_s == 5.0
+    assert options.run_options().alternating.branch_proof_s == 30.0

@@ -104,6 +104,11 @@ class AlternatingSettings:
         gives a design; otherwise phase 1 runs (from the capacity trajectory when it
         reached scale 1, else from the start) and the scale reached is in the message.
         None: never.
+    branch_proof_s : when phase 1 found no design and no bound of every path proves the
+        targets unreachable: the cell-graph bound on the finest grids, then the
+        branch-and-bound proof within this wall-time budget (s)
+        (``feasibility.no_design_proof``: the paths split into families by the UAV's
+        position at some times); 0: neither.
     polish : after phase 2 on a surrogate, run up to ``polish_iterations`` more
         iterations with subproblem 2 driven by the exact gains (and their gradients)
         when the communication power is at least ``polish_comm_share`` of the total
@@ -128,6 +133,7 @@ class AlternatingSettings:
     direct: DirectSettings | None = field(default_factory=DirectSettings)
     direct_comm_fraction: float = 0.25
     capacity: CapacitySettings | None = field(default_factory=CapacitySettings)
+    branch_proof_s: float = 30.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.stopping, StoppingRule):
@@ -136,6 +142,9 @@ class AlternatingSettings:
             validation.flag(name, getattr(self, name))
         for name in ("max_rejections", "polish_iterations"):
             validation.integer(name, getattr(self, name), least=0)
+        v = self.branch_proof_s
+        if not (validation.is_number(v) and 0 <= v < float("inf")):
+            raise ValueError(f"branch_proof_s: must be a finite number >= 0, got {v!r}")
         v = self.recovery_shrink
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < 1:
             raise ValueError(f"recovery_shrink: must lie in (0, 1), got {v!r}")

@@ -236,6 +236,23 @@ def rate_bound_proof(scenario: Scenario, allow_noma: bool = True) -> Proof | Non
     return None if found is None else Proof(*found)
 
 
+def no_design_proof(scenario: Scenario, allow_noma: bool = True,
+                    time_budget_s: float = 30.0) -> Proof | None:
+    """For a run that found no design and whose :func:`rate_bound_proof` did not apply:
+    the cell-graph bound on the finest grids (``motion_bound.finest_settings``, down to
+    1.7 m cells), then the bound split into families of paths
+    (``path_families.branch_proof``, within ``time_budget_s`` seconds): a proof for every
+    trajectory, or None."""
+    if not np.any(scenario.rmin > 0) or flight_geometry_proof(scenario) is not None:
+        return None
+    from . import motion_bound, path_families
+
+    found = motion_bound.motion_proof(scenario, allow_noma, motion_bound.finest_settings())
+    if found is None:
+        found = path_families.branch_proof(scenario, allow_noma, time_budget_s)
+    return None if found is None else Proof(*found)
+
+
 def proofs(scenario: Scenario) -> list[Proof]:
     """Every proof of infeasibility for every trajectory that applies (empty: none)."""
     out = []

@@ -11,7 +11,10 @@ switches):
    trajectory; the scale it reached is part of the message when there is no design;
 4. *phase 1* (``restoration.restore_or_exact``).
 
-The outcome without a design is a :class:`NoDesign`; "infeasible" only with a proof.
+Where all of them end without a design, the proofs for every trajectory are tried again,
+then the finest grids and the branch-and-bound proof (``feasibility.no_design_proof``,
+within ``branch_proof_s``). The outcome without a design is a :class:`NoDesign`; "infeasible"
+only with a proof.
 """
 
 from __future__ import annotations
@@ -98,7 +101,7 @@ def initial_design(scenario: Scenario, sp2_provider: GainProvider,
                                             settings.trajectory, settings.phase1,
                                             _phase1_progress(history, progress))
         if not rest.ok:
-            proof = proof_for_every_trajectory()
+            proof = _proof_without_design(scenario, settings, proof_for_every_trajectory)
             if proof is not None:
                 return NoDesign(traj, sp1, vocab.INFEASIBLE, str(proof),
                                 "phase 1: infeasible for every trajectory")
@@ -117,6 +120,11 @@ def initial_design(scenario: Scenario, sp2_provider: GainProvider,
         return traj, sp1
     if sp1.status == vocab.INFEASIBLE and not settings.optimize_trajectory:
         status, msg = vocab.INFEASIBLE, f"on the scheme's fixed trajectory: {sp1.message}"
+    elif sp1.status in (vocab.INFEASIBLE, vocab.ROUNDING_FAILED) and \
+            (proof := _proof_without_design(scenario, settings,
+                                            proof_for_every_trajectory)) is not None:
+        return NoDesign(traj, sp1, vocab.INFEASIBLE, str(proof),
+                        "infeasible for every trajectory")
     elif sp1.status in (vocab.INFEASIBLE, vocab.ROUNDING_FAILED):
         status = vocab.NO_FEASIBLE_DESIGN
         msg = (f"no feasible design found (subproblem 1 on the trajectory reached; not a "
@@ -124,6 +132,17 @@ def initial_design(scenario: Scenario, sp2_provider: GainProvider,
     else:
         status, msg = sp1.status, sp1.message
     return NoDesign(traj, sp1, status, msg, "subproblem 1 failed")
+
+
+def _proof_without_design(scenario: Scenario, settings: AlternatingSettings,
+                          every: Callable[[], Any]) -> Any:
+    """No design at all: the proof for every trajectory (``every``, cached), else the
+    finest grids and the paths split into families (``feasibility.no_design_proof``)."""
+    proof = every()
+    if proof is None and settings.branch_proof_s > 0:
+        proof = feasibility.no_design_proof(scenario, settings.scheduling.allow_noma,
+                                            settings.branch_proof_s)
+    return proof
 
 
 def _phase1_progress(history: list[dict[str, Any]],

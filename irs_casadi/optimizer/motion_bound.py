@@ -140,8 +140,12 @@ class _Graph:
     """The cell graph of a scenario: grid, per-column option gains, blocks, footprints."""
 
     def __init__(self, scenario: Scenario, settings: MotionSettings, allow_noma: bool,
-                 gain_cache: dict[int, tuple] | None = None):
+                 gain_cache: dict[int, tuple] | None = None,
+                 masks: dict[int, np.ndarray] | None = None):
         self.h = _cell_m(scenario, settings)
+        #: {anchor index (1 .. blocks - 1): bool (nx, ny)}: the cells that anchor may be
+        #: rounded to (a family of paths, :func:`branch_and_bound`); absent: every cell
+        self.masks = dict(masks or {})
         cache = {} if gain_cache is None else gain_cache
         if settings.cells_per_side not in cache:   # the same cells for every block length
             grid = cell_gains.CellGrid.over_box(scenario, self.h)
@@ -221,6 +225,16 @@ class _Graph:
         return out
 
 
+def anchor_layout(scenario: Scenario, settings: MotionSettings
+                  ) -> tuple[tuple[int, int], list[int], float]:
+    """(grid shape (nx, ny), slots per block (blocks,), cell side (m)) of the cell graph
+    on the first grid of ``settings``: the anchors are slots 0, cumsum(blocks)."""
+    settings = settings.grids()[0]
+    h = _cell_m(scenario, settings)
+    grid = cell_gains.CellGrid.over_box(scenario, h)
+    return grid.shape, _block_lengths(scenario.N, _Graph.block_slots(scenario, settings)), h
+
+
 def _cell_m(scenario: Scenario, settings: MotionSettings) -> float:
     """Cell side (m): the longer side of the box over ``cells_per_side``."""
     side = float(max(scenario.tmax[0] - scenario.tmin[0], scenario.tmax[1] - scenario.tmin[1],
@@ -264,6 +278,8 @@ def _dp(gr: _Graph, phi: np.ndarray) -> tuple[float, list[np.ndarray]]:
         W = V + phi + sum((mr(i) for i in out), np.zeros_like(phi))
         hist.append(W)
         V = gr.maxf(W, L * gr.step) + sum((mr(i) for i in inn), np.zeros_like(phi))
+        if len(hist) in gr.masks:            # anchor len(hist): only its family's cells
+            V = np.where(gr.masks[len(hist)], V, _NEG)
     final = np.where(gr.end, V + phi, _NEG)
     hist.append(final)
     return float(final.max()), hist
@@ -318,7 +334,8 @@ def motion_bound(scenario: Scenario, allow_noma: bool = True,
                  settings: MotionSettings | None = None,
                  stop_below: float = -np.inf, stop_above: float = np.inf,
                  guide: tuple[np.ndarray, float, np.ndarray] | None = None,
-                 gain_cache: dict[int, tuple] | None = None) -> MotionBound:
+                 gain_cache: dict[int, tuple] | None = None,
+                 masks: dict[int, np.ndarray] | None = None) -> MotionBound:
     """The cell-graph bound on the largest common scale of the targets, at one grid.
 
     Parameters
@@ -328,6 +345,8 @@ def motion_bound(scenario: Scenario, allow_noma: bool = True,
         ``stop_below`` or the LP's lower bound is above ``stop_above`` (the answer to
         "is scale 1 proved?" is then known).
     gain_cache : {cells_per_side: (grid, column gain bounds)} shared between calls.
+    masks : {anchor index: bool (nx, ny)}: bound only the paths whose anchor positions
+        lie in those cells (a family of :func:`branch_and_bound`); None: every path.
     guide : (prices (K,), value, cuts (C, active users)) of a coarser grid: its best
         prices (evaluated first), P there, and its cuts. A finer grid's P is lower by
         about a common factor, so the coarser cuts enter the LP scaled by the ratio of
@@ -338,7 +357,7 @@ def motion_bound(scenario: Scenario, allow_noma: bool = True,
     settings = (settings or MotionSettings()).grids()[0]
     t_start = time.perf_counter()
     act = np.flatnonzero(scenario.rmin > 0)
-    gr = _Graph(scenario, settings, allow_noma, gain_cache)
+    gr = _Graph(scenario, settings, allow_noma, gain_cache, masks)
     empty = MotionBound(np.inf, np.inf, np.zeros(scenario.K), np.inf, 0, 0.0, gr.h, gr.S)
     if act.size == 0:
         return empty
@@ -407,6 +426,16 @@ def refined_bound(scenario: Scenario, allow_noma: bool = True,
     return dataclasses.replace(best, iters=iters, seconds=seconds)
 
 
+#: the finest grids the toolkit computes (1.7 m cells): the feasibility bracket's upper
+#: end and the proof of a run without a design (:func:`finest_settings`)
+FINEST_GRIDS = ((200, 6.0), (200, 12.0), (300, 6.0), (300, 12.0))
+
+
+def finest_settings() -> MotionSettings:
+    """The default first grid, then ``FINEST_GRIDS``."""
+    return MotionSettings(refine=FINEST_GRIDS)
+
+
 def _master(cuts: np.ndarray, need: np.ndarray, lower: float) -> tuple[np.ndarray, float]:
     """Kelley's LP: min z s.t. z >= cut . lambda, need . lambda = 1, lambda >= 0."""
     C, A = cuts.shape
@@ -452,3 +481,4 @@ def motion_proof(scenario: Scenario, allow_noma: bool = True,
             f" path of {res.cell_m:.3g} m cells (blocks of {res.block_slots} slots, moves"
             f" <= vmax tau per slot, altitude free, gains at their bounds over each cell);"
             f" even {res.scale:.4g} x R_min is out of reach; no trajectory is feasible")
+

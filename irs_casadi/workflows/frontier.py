@@ -60,7 +60,7 @@ def bracket_grids() -> Any:
     toolkit computes: 1.7 m cells)."""
     from irs_casadi.optimizer import motion_bound
 
-    return motion_bound.MotionSettings(refine=((200, 6.0), (200, 12.0), (300, 6.0), (300, 12.0)))
+    return motion_bound.finest_settings()
 
 
 @dataclasses.dataclass(frozen=True)

@@ -152,6 +152,9 @@ def run_options(*, formulation: str = DEFAULTS["formulation"],
         check_option(name, value)
     settings = alternating.AlternatingSettings(
         stopping=stopping_rule(max_iter, rel_tol, time_budget_s))
+    if time_budget_s is not None:     # the branch-and-bound proof keeps within the budget
+        settings = dataclasses.replace(
+            settings, branch_proof_s=min(settings.branch_proof_s, float(time_budget_s)))
     if ipopt_tol_factor != 1.0:
         settings = dataclasses.replace(
             settings,
