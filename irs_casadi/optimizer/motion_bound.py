@@ -24,6 +24,10 @@ positively homogeneous in lambda; the prices come from Kelley's cutting planes (
 over the rate vectors of the DP's best paths). The LP only *proposes* prices: every
 claimed number is the DP value recomputed at those prices, widened by ``SAFETY_RTOL``.
 
+Families of paths: with ``masks`` (anchor index -> cells) the DP keeps only the paths
+whose anchors lie in those cells; ``path_families`` splits the paths into such families
+(the bound above is one of a mixture of paths, which a family bound alone tightens).
+
 Tolerances, all on the side of "not proved": vmax widened by ``VMAX_RTOL`` (certified
 designs may exceed it by 1e-6), the box, start and end by ``cell_gains.POS_TOL_M``,
 set distances compared with a relative slack, gains rounded up (``cell_gains``).
@@ -144,7 +148,7 @@ class _Graph:
                  masks: dict[int, np.ndarray] | None = None):
         self.h = _cell_m(scenario, settings)
         #: {anchor index (1 .. blocks - 1): bool (nx, ny)}: the cells that anchor may be
-        #: rounded to (a family of paths, :func:`branch_and_bound`); absent: every cell
+        #: rounded to (a family of paths, ``path_families``); absent: every cell
         self.masks = dict(masks or {})
         cache = {} if gain_cache is None else gain_cache
         if settings.cells_per_side not in cache:   # the same cells for every block length
@@ -346,7 +350,8 @@ def motion_bound(scenario: Scenario, allow_noma: bool = True,
         "is scale 1 proved?" is then known).
     gain_cache : {cells_per_side: (grid, column gain bounds)} shared between calls.
     masks : {anchor index: bool (nx, ny)}: bound only the paths whose anchor positions
-        lie in those cells (a family of :func:`branch_and_bound`); None: every path.
+        lie in those cells (a family of ``path_families.branch_and_bound``); None:
+        every path.
     guide : (prices (K,), value, cuts (C, active users)) of a coarser grid: its best
         prices (evaluated first), P there, and its cuts. A finer grid's P is lower by
         about a common factor, so the coarser cuts enter the LP scaled by the ratio of
@@ -481,4 +486,3 @@ def motion_proof(scenario: Scenario, allow_noma: bool = True,
             f" path of {res.cell_m:.3g} m cells (blocks of {res.block_slots} slots, moves"
             f" <= vmax tau per slot, altitude free, gains at their bounds over each cell);"
             f" even {res.scale:.4g} x R_min is out of reach; no trajectory is feasible")
-
