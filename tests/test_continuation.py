@@ -63,6 +63,18 @@ def _fake_result(scenario, status, init):
                                  scenario=scenario, init=init, certificate=None)
 
 
+def _bracket_fake_run(monkeypatch, base, run_scheme, upper: float):
+    """(failed run, bracket_and_continue of it) with ``run_scheme`` faked, every design
+    certified and the bracket's upper end at ``upper``."""
+    cert = types.SimpleNamespace(ok=True, to_dict=lambda: {"ok": True})
+    monkeypatch.setattr(schemes, "run_scheme", run_scheme)
+    monkeypatch.setattr(frontier, "upper_end", lambda scen, scheme: (upper, "cell-graph bound"))
+    monkeypatch.setattr("irs_casadi.certificate.evaluation.certify", lambda r, **k: cert)
+    monkeypatch.setattr(schemes.multistart, "check_start", lambda name: None)
+    failed = _fake_result(base, vocabulary.NO_FEASIBLE_DESIGN, None)
+    return failed, continuation.bracket_and_continue(failed, base, "ps", 60.0)
+
+
 def test_exit5_path_ends_certified_when_the_continuation_reaches_scale_1(monkeypatch):
     """A fake run: solved iff the scale of the targets is <= 0.95, or, warm-started from
     a design, at most 0.06 above its scale; the bracket's design (~0.945) is continued
@@ -79,13 +91,7 @@ def test_exit5_path_ends_certified_when_the_continuation_reaches_scale_1(monkeyp
         return _fake_result(scen, vocabulary.SOLVED if ok else
                             vocabulary.NO_FEASIBLE_DESIGN, options.init)
 
-    cert = types.SimpleNamespace(ok=True, to_dict=lambda: {"ok": True})
-    monkeypatch.setattr(schemes, "run_scheme", run_scheme)
-    monkeypatch.setattr(frontier, "upper_end", lambda scen, scheme: (1.02, "cell-graph bound"))
-    monkeypatch.setattr("irs_casadi.certificate.evaluation.certify", lambda r, **k: cert)
-    monkeypatch.setattr(schemes.multistart, "check_start", lambda name: None)
-    failed = _fake_result(base, vocabulary.NO_FEASIBLE_DESIGN, None)
-    out = continuation.bracket_and_continue(failed, base, "ps", 60.0)
+    failed, out = _bracket_fake_run(monkeypatch, base, run_scheme, 1.02)
     assert out is not failed and out.solver["status"] == vocabulary.SOLVED
     assert out.scenario is base   # the full targets: the scenario itself
     rec = out.solver["continuation"]
@@ -110,13 +116,7 @@ def test_exit5_path_ends_infeasible_when_the_bracket_proves_a_scale_below_1(monk
         return _fake_result(scen, vocabulary.SOLVED if s <= 0.9 else
                             vocabulary.NO_FEASIBLE_DESIGN, options.init)
 
-    cert = types.SimpleNamespace(ok=True, to_dict=lambda: {"ok": True})
-    monkeypatch.setattr(schemes, "run_scheme", run_scheme)
-    monkeypatch.setattr(frontier, "upper_end", lambda scen, scheme: (0.995, "cell-graph bound"))
-    monkeypatch.setattr("irs_casadi.certificate.evaluation.certify", lambda r, **k: cert)
-    monkeypatch.setattr(schemes.multistart, "check_start", lambda name: None)
-    failed = _fake_result(base, vocabulary.NO_FEASIBLE_DESIGN, None)
-    out = continuation.bracket_and_continue(failed, base, "ps", 60.0)
+    failed, out = _bracket_fake_run(monkeypatch, base, run_scheme, 0.995)
     assert out is failed and out.solver["status"] == vocabulary.INFEASIBLE
     msg = out.solver["message"]
     assert msg.startswith("cell-graph bound: even 0.995 x R_min (R_min = [2.985, 2.985]")
