@@ -1,7 +1,7 @@
 """Benchmark of the edge of feasibility: random user scenarios, how many are decided.
 
-    OMP_NUM_THREADS=1 python benchmarks/bench_edge.py [--cases 48] [--seed 0] [--workers 2]
-        [--rev REV] [--json OUT.json]
+    OMP_NUM_THREADS=1 python benchmarks/bench_edge.py [--cases 48] [--seed 0[,1,...]]
+        [--workers 2] [--rev REV] [--json OUT.json]
 
 Each case is a seeded random scenario as a new user would bring one: K = 2..6 users placed
 uniformly in the 500 m x 500 m service area, T = 40-100 s, noise bandwidth 100-3000 Hz
@@ -10,6 +10,10 @@ by the default command line (``python -m irs_casadi.solve --no-plot --quiet ...`
 whole process. The table lists every case's exit status (0 certified, 3 proved infeasible,
 5 undecided: no design and no proof), its wall time and, where the result carries one, its
 feasibility bracket; the tally follows (issue 20 target: undecided <= 2.5 % of the cases).
+
+``--seed`` takes several seeds (e.g. ``0,1,2,7``): ``--cases`` cases of each, the tally
+per seed and over all (seed 0 is what sessions 4-7 measured; on other seeds the share
+undecided differed, docs/performance.md "Session 8").
 
 ``--rev REV`` runs the same cases with the code of commit REV (a temporary git worktree),
 so a change is measured on the same cases as the code before it.
@@ -32,7 +36,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from _cli import checkout, run_solve
+from _cli import checkout, number_list, run_solve
 
 SIDE_M = 500.0
 OUTCOMES = {0: "certified", 3: "proved infeasible", 5: "undecided"}
@@ -113,7 +117,7 @@ def bracket_width(row: dict) -> float | None:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cases", type=int, default=48, help="number of random cases (>= 40)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", default="0", help="seed(s) of the cases, comma-separated")
     p.add_argument("--workers", type=int, default=2, help="CLI processes at once")
     p.add_argument("--rev", default=None, help="run the code of this commit instead")
     p.add_argument("--json", type=Path, default=None, help="write every row here")
@@ -128,19 +132,28 @@ def main() -> None:
             if r["exit"] == 0 and r.get("reached_scale") is None:
                 r["reached_scale"] = 1.0
     else:
-        cases = make_cases(args.cases, args.seed)
+        cases = [{**c, "seed": seed} for seed in number_list(p, "--seed", args.seed, int)
+                 for c in make_cases(args.cases, seed)]
         with checkout(args.rev) as tree, ThreadPoolExecutor(args.workers) as pool:
             rows = list(pool.map(lambda c: solve(tree, c), cases))
-    print("| case | K | T [s] | B [Hz] | R_min | exit | outcome | wall [s] | total [W] | "
+    print("| seed | case | K | T [s] | B [Hz] | R_min | exit | outcome | wall [s] | total [W] | "
           "bracket width / R_min |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         w = bracket_width(r)
         total = "" if r["total_w"] is None else f"{r['total_w']:.4f}"
-        print(f"| {r['case']} | {len(r['users_m'])} | {r['T_s']} | {r['bandwidth_hz']} | "
-              f"{r['rmin_bps_hz']} | {r['exit']} | {OUTCOMES.get(r['exit'], 'error')} | "
-              f"{r['wall_s']:.1f} | {total} | {'' if w is None else f'{w:.3%}'} |")
+        print(f"| {r.get('seed', 0)} | {r['case']} | {len(r['users_m'])} | {r['T_s']} | "
+              f"{r['bandwidth_hz']} | {r['rmin_bps_hz']} | {r['exit']} | "
+              f"{OUTCOMES.get(r['exit'], 'error')} | {r['wall_s']:.1f} | {total} | "
+              f"{'' if w is None else f'{w:.3%}'} |")
     print()
+    seeds = sorted({r.get("seed", 0) for r in rows})
+    if len(seeds) > 1:
+        for seed in seeds:
+            mine = [r for r in rows if r.get("seed", 0) == seed]
+            print(f"seed {seed}: " + " / ".join(
+                f"{sum(1 for r in mine if r['exit'] == code)} {name}"
+                for code, name in OUTCOMES.items()) + f" of {len(mine)}")
     n = len(rows)
     for code, name in (*OUTCOMES.items(), (None, "error")):
         k = sum(1 for r in rows if (r["exit"] == code if code is not None
