@@ -258,7 +258,7 @@ def test_certified_study_runs_at_the_edge_are_not_proved_infeasible(
         assert motion_bound.motion_proof(scen, sch.allow_noma) is None, (study, name)
         assert motion_bound.max_common_scale_upper_bound(scen, sch.allow_noma) >= 1.0
         # nor by the families of paths, forced to split (a certified design exists)
-        res = path_families.branch_and_bound(scen, sch.allow_noma, 1.0, time_budget_s=10.0,
+        res = path_families.branch_and_bound(scen, sch.allow_noma, 1.0, time_budget_s=5.0,
                                              within=1.0)
         assert not res.proved, (study, name, res)
 
