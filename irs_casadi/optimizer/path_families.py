@@ -31,7 +31,7 @@ BRANCH_GRID = (200, 6.0)
 BRANCH_MIN_BOX_M = 30.0
 #: the root is split only when the cutting-plane LP puts the bound of every path within
 #: this of the target (relative): further off, splitting did not close the gap measured
-#: (bench_edge --seed 7, case 28 without C13: 6 % above, 900 families in 300 s, open)
+#: (bench_edge --seed 7, case 28 without C13: 7.7 % above, 953 families in 300 s, open)
 BRANCH_WITHIN = 0.02
 
 
