@@ -24,9 +24,8 @@ positively homogeneous in lambda; the prices come from Kelley's cutting planes (
 over the rate vectors of the DP's best paths). The LP only *proposes* prices: every
 claimed number is the DP value recomputed at those prices, widened by ``SAFETY_RTOL``.
 
-Families of paths: with ``masks`` (anchor index -> cells) the DP keeps only the paths
-whose anchors lie in those cells; ``path_families`` splits the paths into such families
-(the bound above is one of a mixture of paths, which a family bound alone tightens).
+With ``masks`` (anchor index -> cells) the DP keeps only the paths whose anchors lie in
+those cells: the families of ``path_families`` (a bound of each alone tightens this one).
 
 Tolerances, all on the side of "not proved": vmax widened by ``VMAX_RTOL`` (certified
 designs may exceed it by 1e-6), the box, start and end by ``cell_gains.POS_TOL_M``,
@@ -51,6 +50,8 @@ from .scheduling import option_users, timesharing
 
 VMAX_RTOL = 1e-5
 SAFETY_RTOL = 1e-6
+#: the name of the proofs along every flyable path (this module's and ``path_families``')
+PROOF_NAME = "rate targets along every flyable path"
 _NEG = -np.inf
 
 
@@ -479,10 +480,20 @@ def motion_proof(scenario: Scenario, allow_noma: bool = True,
     need = float(scenario.N * lam[act] @ scenario.rmin[act])
     got = res.value / float(res.prices[act].max())
     names = ", ".join(f"{k}: {lam[k]:.3g}" for k in act if lam[k] > 1e-4)
-    return ("rate targets along every flyable path",
-            f"users {[int(k) for k in act]}: R_min = {np.round(scenario.rmin[act], 4).tolist()}"
-            f" bit/s/Hz cannot be met: with weights {{{names}}} the weighted rate summed over"
-            f" the {scenario.N} slots is at most {got:.6g} < {need:.6g} required along every"
-            f" path of {res.cell_m:.3g} m cells (blocks of {res.block_slots} slots, moves"
-            f" <= vmax tau per slot, altitude free, gains at their bounds over each cell);"
+    return (PROOF_NAME,
+            f"{targets_text(scenario)} cannot be met: with weights {{{names}}} the weighted"
+            f" rate summed over the {scenario.N} slots is at most {got:.6g} < {need:.6g}"
+            f" required along every path of {relaxation_text(res.cell_m, res.block_slots)};"
             f" even {res.scale:.4g} x R_min is out of reach; no trajectory is feasible")
+
+
+def targets_text(scenario: Scenario) -> str:
+    """"users [...]: R_min = [...] bit/s/Hz" of the users with a target (proof messages)."""
+    act = np.flatnonzero(scenario.rmin > 0)
+    return f"users {act.tolist()}: R_min = {np.round(scenario.rmin[act], 4).tolist()} bit/s/Hz"
+
+
+def relaxation_text(cell_m: float, block_slots: int) -> str:
+    """What the cell graph relaxes, for proof messages."""
+    return (f"{cell_m:.3g} m cells (blocks of {block_slots} slots, moves <= vmax tau per"
+            f" slot, altitude free, gains at their bounds over each cell)")

@@ -185,18 +185,15 @@ def branch_proof(scenario: Scenario, allow_noma: bool = True,
     """(name, message) of the branch-and-bound proof (:func:`branch_and_bound` at scale
     1) when it shows the targets unreachable by every trajectory within the budget,
     else None."""
-    act = np.flatnonzero(scenario.rmin > 0)
-    if act.size == 0:
+    if not np.any(scenario.rmin > 0):
         return None
     res = branch_and_bound(scenario, allow_noma, 1.0, time_budget_s)
     if not res.proved:
         return None
     times = ", ".join(f"{t:.4g}" for t in res.splits) or "none"
-    return ("rate targets along every flyable path",
-            f"users {[int(k) for k in act]}: R_min = {np.round(scenario.rmin[act], 4).tolist()}"
-            f" bit/s/Hz cannot be met: the flyable paths split into {res.closed} families by"
-            f" the UAV's position at t = {times} s, and for each family the weighted rate"
-            f" summed over the {scenario.N} slots (its own weights; {res.cell_m:.3g} m cells,"
-            f" blocks of {res.block_slots} slots, moves <= vmax tau per slot, altitude free,"
-            f" gains at their bounds over each cell) is below the targets' ({res.nodes}"
-            f" families bounded); no trajectory is feasible")
+    return (motion_bound.PROOF_NAME,
+            f"{motion_bound.targets_text(scenario)} cannot be met: the flyable paths split"
+            f" into {res.closed} families by the UAV's position at t = {times} s, and for"
+            f" each family the weighted rate summed over the {scenario.N} slots (its own"
+            f" weights; {motion_bound.relaxation_text(res.cell_m, res.block_slots)}) is"
+            f" below the targets' ({res.nodes} families bounded); no trajectory is feasible")

@@ -111,16 +111,6 @@ def rescue(result: Any, scenario: Any, scheme: str, bracket: Any, design: Any,
     return found
 
 
-def proved_by_bracket(bracket: Any) -> str:
-    """The message of a run proved infeasible by its bracket's upper end (<= 1)."""
-    hi = float(bracket.unreachable_scale)
-    rmin = bracket.unreachable_rmin_bps_hz
-    return (f"{bracket.proof}: even {hi:.6g} x R_min (R_min = "
-            f"{[round(float(r), 4) for r in rmin]} bit/s/Hz) is proved unreachable for every "
-            f"trajectory (the feasibility bracket's upper end; every larger target is "
-            f"unreachable too), so the targets are; no trajectory is feasible")
-
-
 def bracket_and_continue(result: Any, scenario: Any, scheme: str,
                          budget_s: float | None, realizations: int = DEFAULTS["realizations"],
                          seed: int = DEFAULTS["seed"], **options: Any) -> Any:
@@ -128,19 +118,12 @@ def bracket_and_continue(result: Any, scenario: Any, scheme: str,
     then the continuation in R_min from the bracket's certified design towards the full
     targets (:func:`rescue`, within another ``budget_s`` seconds). Returns the
     certified Result at the full targets the continuation reached (solved, certificate
-    attached), else ``result`` (bracket and continuation steps recorded in it).
-
-    When the bracket's upper end is at most 1 (its finer grids, or a probe's proof, show
-    some scale s <= 1 of the targets unreachable for every trajectory; larger targets
-    are only harder), ``result`` becomes "infeasible" with that proof named, and no
-    continuation runs."""
+    attached), else ``result`` (bracket and continuation steps recorded in it); a
+    bracket whose upper end is at most 1 has made ``result`` "infeasible"
+    (``frontier.bracket_with_design``), and no continuation runs."""
     bracket, design = frontier.bracket_with_design(result, scenario, scheme, budget_s,
                                                    options)
-    if bracket is None:
-        return result
-    if bracket.unreachable_scale <= 1.0:
-        result.solver["status"] = vocabulary.INFEASIBLE
-        result.solver["message"] = proved_by_bracket(bracket)
+    if bracket is None or result.solver.get("status") == vocabulary.INFEASIBLE:
         return result
     kept = {k: v for k, v in options.items() if k in frontier.INHERITED}
     found = rescue(result, scenario, scheme, bracket, design, float(budget_s),

@@ -367,7 +367,10 @@ def attach_bracket(result: Any, scenario: Scenario, scheme: str, budget_s: float
                    **options: Any) -> FeasibilityBracket | None:
     """After a run that ended "no_feasible_design": compute the bracket within
     ``budget_s`` seconds (None or 0: off), the failed run's scale 1 not probed again,
-    and store it in ``result.solver["feasibility_bracket"]``."""
+    and store it in ``result.solver["feasibility_bracket"]``. When its upper end is at
+    most 1 (its finer grids, or a probe's proof, show some scale s <= 1 of the targets
+    unreachable for every trajectory; larger targets are only harder), the run becomes
+    "infeasible", its message naming that proof."""
     return bracket_with_design(result, scenario, scheme, budget_s, options)[0]
 
 
@@ -396,4 +399,16 @@ def bracket_with_design(result: Any, scenario: Scenario, scheme: str,
                                   start_scale=start_scale, failed_scale=1.0, on_reached=keep,
                                   **kept)
     result.solver["feasibility_bracket"] = bracket.to_dict()
+    if bracket.unreachable_scale <= 1.0:
+        result.solver["status"] = vocabulary.INFEASIBLE
+        result.solver["message"] = proved_by_bracket(bracket)
     return bracket, best.get("result")
+
+
+def proved_by_bracket(bracket: FeasibilityBracket) -> str:
+    """The message of a run proved infeasible by its bracket's upper end (<= 1)."""
+    rmin = bracket.unreachable_rmin_bps_hz or []
+    return (f"{bracket.proof}: even {bracket.unreachable_scale:.6g} x R_min (R_min = "
+            f"{[round(float(r), 4) for r in rmin]} bit/s/Hz) is proved unreachable for every "
+            f"trajectory (the feasibility bracket's upper end; every larger target is "
+            f"unreachable too), so the targets are; no trajectory is feasible")
