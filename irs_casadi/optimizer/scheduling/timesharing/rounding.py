@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy import optimize, sparse
 
+from irs_casadi.common import native_output
 from irs_casadi.common import vocabulary as vocab
 from irs_casadi.system import Scenario
 
@@ -196,12 +197,13 @@ def _rounding_milp(opt: Options, frac: np.ndarray, pairs_n: np.ndarray, pairs_o:
     bounds = optimize.Bounds(np.concatenate([np.zeros(C + Z), [-t_hi]]),
                              np.concatenate([np.ones(C + Z), [t_hi]]))
     cons = optimize.LinearConstraint(a_mat, lo, hi)
-    res = optimize.milp(c, constraints=cons, integrality=integrality, bounds=bounds,
-                        options={"time_limit": time_limit_s})
-    if res.x is None:   # HiGHS rejects a solution at 1e-6 row violation: retry unpresolved
+    with native_output.filtered_stdout():      # HiGHS's stray debug line
         res = optimize.milp(c, constraints=cons, integrality=integrality, bounds=bounds,
-                            options={"time_limit": time_limit_s,
-                                     "presolve": False})
+                            options={"time_limit": time_limit_s})
+        if res.x is None:   # HiGHS rejects a solution at 1e-6 row violation: retry unpresolved
+            res = optimize.milp(c, constraints=cons, integrality=integrality, bounds=bounds,
+                                options={"time_limit": time_limit_s,
+                                         "presolve": False})
     return res
 
 

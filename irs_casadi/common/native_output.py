@@ -1,0 +1,65 @@
+"""Stray output of native libraries, filtered from the process's standard output.
+
+The HiGHS inside scipy 1.17 (the MILP of subproblem 1's rounding) prints a leftover
+debug line, ``HighsMipSolverData::transformNewIntegerFeasibleSolution tmpSolver.run();``,
+from C++ straight to file descriptor 1 on some MIPs, whatever its output options
+(ERGO-Code/HiGHS issue 2783): in a CLI run it lands between the toolkit's own lines and
+reads like an error. :func:`filtered_stdout` runs a block with descriptor 1 sent to a
+temporary file and writes everything back except the listed lines when the block ends
+(also on an exception, e.g. Ctrl-C), so nothing else the block prints is lost; only its
+order relative to standard error within the block may change.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+from collections.abc import Iterable, Iterator
+
+#: the lines HiGHS prints on its own (compared without surrounding white space)
+HIGHS_STRAY_LINES: tuple[str, ...] = (
+    "HighsMipSolverData::transformNewIntegerFeasibleSolution tmpSolver.run();",
+)
+
+
+def _flush_stdout() -> None:
+    with contextlib.suppress(AttributeError, OSError, ValueError):
+        sys.stdout.flush()
+
+
+def _kept(data: bytes, drop: frozenset[str]) -> bytes:
+    """``data`` without the lines (their text stripped) in ``drop``."""
+    return b"".join(line for line in data.splitlines(keepends=True)
+                    if line.decode(errors="replace").strip() not in drop)
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+@contextlib.contextmanager
+def filtered_stdout(drop: Iterable[str] = HIGHS_STRAY_LINES) -> Iterator[None]:
+    """Run the block with native writes to descriptor 1 captured; on exit write them
+    back without the lines in ``drop``. Where descriptor 1 cannot be duplicated (closed),
+    the block runs unfiltered."""
+    drop = frozenset(s.strip() for s in drop)
+    _flush_stdout()            # what Python printed before the block goes out first
+    try:
+        saved = os.dup(1)
+    except OSError:
+        yield
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 1)
+        try:
+            yield
+        finally:
+            _flush_stdout()
+            os.dup2(saved, 1)
+            os.close(saved)
+            tmp.seek(0)
+            _write_all(1, _kept(tmp.read(), drop))
