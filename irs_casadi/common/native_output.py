@@ -17,6 +17,7 @@ import os
 import sys
 import tempfile
 from collections.abc import Iterable, Iterator
+from typing import Any
 
 #: the lines HiGHS prints on its own (compared without surrounding white space)
 HIGHS_STRAY_LINES: tuple[str, ...] = (
@@ -41,25 +42,40 @@ def _write_all(fd: int, data: bytes) -> None:
         view = view[os.write(fd, view):]
 
 
-@contextlib.contextmanager
-def filtered_stdout(drop: Iterable[str] = HIGHS_STRAY_LINES) -> Iterator[None]:
-    """Run the block with native writes to descriptor 1 captured; on exit write them
-    back without the lines in ``drop``. Where descriptor 1 cannot be duplicated (closed),
-    the block runs unfiltered."""
-    drop = frozenset(s.strip() for s in drop)
-    _flush_stdout()            # what Python printed before the block goes out first
+def _capture() -> tuple[int, Any] | None:
+    """(a duplicate of descriptor 1, a temporary file), or None where either fails."""
     try:
         saved = os.dup(1)
     except OSError:
+        return None
+    try:
+        return saved, tempfile.TemporaryFile()
+    except OSError:
+        os.close(saved)
+        return None
+
+
+@contextlib.contextmanager
+def filtered_stdout(drop: Iterable[str] = HIGHS_STRAY_LINES) -> Iterator[None]:
+    """Run the block with native writes to descriptor 1 captured; on exit write them
+    back without the lines in ``drop``. Where descriptor 1 cannot be duplicated (closed)
+    or no temporary file can be made, the block runs unfiltered; a standard output that
+    is gone by the end (a closed pipe) loses what the block printed, as it would have."""
+    drop = frozenset(s.strip() for s in drop)
+    _flush_stdout()            # what Python printed before the block goes out first
+    got = _capture()
+    if got is None:
         yield
         return
-    with tempfile.TemporaryFile() as tmp:
-        os.dup2(tmp.fileno(), 1)
+    saved, tmp = got
+    with tmp:
         try:
+            os.dup2(tmp.fileno(), 1)
             yield
         finally:
             _flush_stdout()
             os.dup2(saved, 1)
             os.close(saved)
             tmp.seek(0)
-            _write_all(1, _kept(tmp.read(), drop))
+            with contextlib.suppress(OSError):
+                _write_all(1, _kept(tmp.read(), drop))
