@@ -22,6 +22,7 @@ from collections.abc import Sequence
 
 from irs_casadi import __version__
 from irs_casadi.common import ExitStatus
+from irs_casadi.common.closed_stdout import tolerates_closed_stdout
 
 PROG = "irs-casadi"
 
@@ -47,6 +48,7 @@ def usage() -> str:
     return "\n".join(lines)
 
 
+@tolerates_closed_stdout
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the console script; returns the subcommand's exit status.
 

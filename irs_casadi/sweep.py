@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from irs_casadi.common import ExitStatus, vocabulary
+from irs_casadi.common.closed_stdout import tolerates_closed_stdout
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -41,6 +42,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+@tolerates_closed_stdout
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point; returns the exit status (``ExitStatus``)."""
     from irs_casadi.common import interrupt

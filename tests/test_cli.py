@@ -70,3 +70,35 @@ def test_train_without_torch_says_which_extra(monkeypatch: pytest.MonkeyPatch,
     monkeypatch.setattr(cli.importlib, "import_module", no_torch)
     assert cli.main(["train", "--help"]) == 2
     assert "irs-casadi[train]" in capsys.readouterr().err
+
+
+
+def _closed_reader(cmd: list[str], cwd: Path) -> tuple[int, str]:
+    """Run ``cmd`` with its standard output's reader gone before it prints."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=cwd)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    return proc.wait(timeout=300), err
+
+
+def test_a_closed_standard_output_ends_a_solve_without_a_traceback(tmp_path):
+    """``python -m irs_casadi.solve ... | head``: the result is written, then the first
+    print meets the closed pipe; exit 141 (as a tool stopped by SIGPIPE), no traceback."""
+    rc, err = _closed_reader([sys.executable, "-m", "irs_casadi.solve", "--no-plot",
+                              "--quiet", "--out", str(tmp_path / "r"), "N=40"], tmp_path)
+    assert rc == 141, err
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert json.loads((tmp_path / "r" / "result.json").read_text())["objective"]["total_w"] > 0
+
+
+def test_every_command_line_main_tolerates_a_closed_output(tmp_path):
+    from irs_casadi import cli, frontier, regression, solve, sweep, verify
+    from irs_casadi.common import ExitStatus
+
+    assert ExitStatus.OUTPUT_CLOSED == 141
+    for module in (cli, frontier, regression, solve, sweep, verify):
+        assert module.main.__wrapped__ is not None, module.__name__
+    code = ("import sys; from irs_casadi.common.closed_stdout import tolerates_closed_stdout;"
+            " sys.exit(tolerates_closed_stdout(lambda: print('x', flush=True) or 0)())")
+    rc, err = _closed_reader([sys.executable, "-c", code], tmp_path)
+    assert rc == 141 and "Traceback" not in err, err

@@ -18,7 +18,7 @@ _NAMES = {
     "SolverFailureError": "errors",
     "CertificateError": "errors",
 }
-_MODULES = ("backend", "errors", "interrupt", "native_output", "units", "validation",
-            "vocabulary")
+_MODULES = ("backend", "closed_stdout", "errors", "interrupt", "native_output", "units",
+            "validation", "vocabulary")
 
 __getattr__, __dir__, __all__ = lazy_surface(__name__, _NAMES, _MODULES)

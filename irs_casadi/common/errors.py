@@ -29,6 +29,9 @@ class ExitStatus(enum.IntEnum):
     NO_DESIGN = 5
     #: interrupted by Ctrl-C or SIGTERM (nothing written)
     INTERRUPTED = 130
+    #: standard output closed by its reader (e.g. ``| head``): printing stopped, as a
+    #: tool stopped by SIGPIPE (files already written stay)
+    OUTPUT_CLOSED = 141
 
 
 class OptimizationError(RuntimeError):
