@@ -21,8 +21,7 @@ import sys
 from collections.abc import Sequence
 
 from irs_casadi import __version__
-from irs_casadi.common import ExitStatus
-from irs_casadi.common.closed_stdout import tolerates_closed_stdout
+from irs_casadi.common import ExitStatus, closed_stdout
 
 PROG = "irs-casadi"
 
@@ -48,7 +47,7 @@ def usage() -> str:
     return "\n".join(lines)
 
 
-@tolerates_closed_stdout
+@closed_stdout.tolerates_closed_stdout
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the console script; returns the subcommand's exit status.
 

@@ -20,8 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi import solve
-from irs_casadi.common import ExitStatus
-from irs_casadi.common.closed_stdout import tolerates_closed_stdout
+from irs_casadi.common import ExitStatus, closed_stdout
 from irs_casadi.workflows import options
 
 #: the flag of each argument of ``feasibility_bracket``: a bad value names the flag
@@ -78,7 +77,7 @@ def _flagged(exc: ValueError) -> ValueError:
     return exc
 
 
-@tolerates_closed_stdout
+@closed_stdout.tolerates_closed_stdout
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")

@@ -17,12 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from irs_casadi.common import ExitStatus
-from irs_casadi.common.closed_stdout import tolerates_closed_stdout
+from irs_casadi.common import ExitStatus, closed_stdout
 from irs_casadi.workflows import regression
 
 
-@tolerates_closed_stdout
+@closed_stdout.tolerates_closed_stdout
 def main(argv: list[str] | None = None) -> int:
     """Check (default) or rewrite (--write) the stored references; --spread measures
     the reproducibility of each case and --retolerance stores the tolerances it implies."""

@@ -22,8 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from irs_casadi.common import ExitStatus, InfeasibleError, vocabulary
-from irs_casadi.common.closed_stdout import tolerates_closed_stdout
+from irs_casadi.common import ExitStatus, InfeasibleError, closed_stdout, vocabulary
 from irs_casadi.workflows import options, with_prefix
 
 DEFAULTS = options.DEFAULTS
@@ -161,7 +160,7 @@ def _fmt_progress(entry: dict[str, Any], t0: float) -> str:
             f"comm {obj['comm_w']:.6g} W  fly {obj['fly_w']:.6f} W{flag}")
 
 
-@tolerates_closed_stdout
+@closed_stdout.tolerates_closed_stdout
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")

@@ -15,8 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-from irs_casadi.common import ExitStatus, vocabulary
-from irs_casadi.common.closed_stdout import tolerates_closed_stdout
+from irs_casadi.common import ExitStatus, closed_stdout, vocabulary
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -42,7 +41,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-@tolerates_closed_stdout
+@closed_stdout.tolerates_closed_stdout
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point; returns the exit status (``ExitStatus``)."""
     from irs_casadi.common import interrupt

@@ -21,9 +21,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from irs_casadi.common import ExitStatus
+from irs_casadi.common import ExitStatus, closed_stdout
 from irs_casadi.common import vocabulary as vocab
-from irs_casadi.common.closed_stdout import tolerates_closed_stdout
 from irs_casadi.surrogate import (
     DTYPES,
     NETWORK_ROLES,
@@ -67,7 +66,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-@tolerates_closed_stdout
+@closed_stdout.tolerates_closed_stdout
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI entry point; returns the exit status (``ExitStatus``: OK, RUN_FAILED when a
     checked model misses its claims, BAD_INPUT)."""

@@ -30,8 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi.certificate import Certificate, Check, certify
-from irs_casadi.common import ExitStatus, interrupt, vocabulary
-from irs_casadi.common.closed_stdout import tolerates_closed_stdout
+from irs_casadi.common import ExitStatus, closed_stdout, interrupt, vocabulary
 from irs_casadi.results import Result
 from irs_casadi.system import Scenario, preset
 
@@ -105,7 +104,7 @@ def certify_against(result: Result, claimed: Scenario | None, **kwargs: Any) -> 
     return dataclasses.replace(cert, checks=(check, *cert.checks))
 
 
-@tolerates_closed_stdout
+@closed_stdout.tolerates_closed_stdout
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit status (0 ok, 4 a check failed, 2 bad input)."""
     args = _parser().parse_args(argv)

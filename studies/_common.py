@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi.common.closed_stdout import tolerates_closed_stdout
+from irs_casadi.common import closed_stdout
 from irs_casadi.common.storage import atomic_write_json
 from irs_casadi.results import provenance
 from irs_casadi.results.result import Result
@@ -76,7 +76,7 @@ def base_scenario(args: argparse.Namespace) -> Scenario:
     return Scenario().replace(**preset_overrides(args))
 
 
-@tolerates_closed_stdout
+@closed_stdout.tolerates_closed_stdout
 def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[str, Any]],
              draw: Callable[[dict[str, Any], Path], list[Path]],
              argv: Sequence[str] | None = None,
