@@ -102,3 +102,15 @@ def test_every_command_line_main_tolerates_a_closed_output(tmp_path):
             " sys.exit(tolerates_closed_stdout(lambda: print('x', flush=True) or 0)())")
     rc, err = _closed_reader([sys.executable, "-c", code], tmp_path)
     assert rc == 141 and "Traceback" not in err, err
+
+
+def test_a_broken_pipe_elsewhere_is_not_taken_for_a_closed_output():
+    """A broken pipe to something else (e.g. a worker) while standard output is fine is
+    a failure: re-raised, never exit 141."""
+    from irs_casadi.common import closed_stdout
+
+    def main():
+        raise BrokenPipeError(32, "pipe to a worker")
+
+    with pytest.raises(BrokenPipeError):
+        closed_stdout.tolerates_closed_stdout(main)()
