@@ -72,7 +72,6 @@ def test_train_without_torch_says_which_extra(monkeypatch: pytest.MonkeyPatch,
     assert "irs-casadi[train]" in capsys.readouterr().err
 
 
-
 def _closed_reader(cmd: list[str], cwd: Path) -> tuple[int, str]:
     """Run ``cmd`` with its standard output's reader gone before it prints."""
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=cwd)
@@ -89,14 +88,15 @@ def test_a_closed_standard_output_ends_a_solve_without_a_traceback(tmp_path):
     assert rc == 141, err
     assert "Traceback" not in err and "BrokenPipeError" not in err, err
     assert json.loads((tmp_path / "r" / "result.json").read_text())["objective"]["total_w"] > 0
+    assert not (tmp_path / "r" / ".lock").exists()      # the output folder is released
 
 
 def test_every_command_line_main_tolerates_a_closed_output(tmp_path):
-    from irs_casadi import cli, frontier, regression, solve, sweep, verify
+    from irs_casadi import cli, frontier, regression, solve, sweep, train, verify
     from irs_casadi.common import ExitStatus
 
     assert ExitStatus.OUTPUT_CLOSED == 141
-    for module in (cli, frontier, regression, solve, sweep, verify):
+    for module in (cli, frontier, regression, solve, sweep, train, verify):
         assert module.main.__wrapped__ is not None, module.__name__
     code = ("import sys; from irs_casadi.common.closed_stdout import tolerates_closed_stdout;"
             " sys.exit(tolerates_closed_stdout(lambda: print('x', flush=True) or 0)())")
