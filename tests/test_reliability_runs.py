@@ -126,3 +126,33 @@ def test_sigterm_stops_a_sweep_and_its_workers(tmp_path):
     assert not any(_alive(p) for p in workers), "a worker kept running"
     for rec in cache.glob("*/record.json"):   # only complete runs are recorded
         assert (rec.parent / "result.json").is_file()
+
+
+
+def test_a_signal_inside_a_finalizer_is_left_to_check():
+    """SIGTERM arriving while the garbage collector runs some ``__del__`` (seen in CI: a
+    Popen's): raised there, Python would print "Exception ignored ... Traceback" and drop
+    it. The handler only sets the flag; ``interrupt.check`` raises it afterwards, as for
+    a signal a solver swallowed."""
+    from irs_casadi.common import interrupt
+
+    seen = []
+
+    class Collected:
+        def __del__(self):
+            try:       # the handler as Python would call it, with the interrupted frame
+                interrupt._handler(signal.SIGTERM, sys._getframe())
+                seen.append("deferred")
+            except KeyboardInterrupt:
+                seen.append("raised inside __del__")
+
+    with interrupt.catching_sigint():
+        obj = Collected()
+        del obj
+        assert seen == ["deferred"] and interrupt.interrupted()
+        with pytest.raises(KeyboardInterrupt):
+            interrupt.check()
+        with pytest.raises(KeyboardInterrupt):       # outside a finalizer: raised at once
+            interrupt._FLAG.clear()
+            interrupt._handler(signal.SIGTERM, sys._getframe())
+    assert not interrupt.interrupted()   # the block's exit reset the flag

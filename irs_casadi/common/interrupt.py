@@ -9,7 +9,9 @@ for SIGINT and SIGTERM that sets a flag and raises ``KeyboardInterrupt``; ``chec
 same clean-up runs (no staging folder, no half-written result). Python runs the handler
 only between bytecodes, so a signal that arrives inside a long IPOPT solve takes effect
 when that solve returns; a second signal stops the process at once (the default action:
-the clean-up is then skipped).
+the clean-up is then skipped). A signal that arrives inside a finalizer (``__del__``,
+where Python would print the KeyboardInterrupt as "Exception ignored" and drop it) only
+sets the flag: ``check`` raises it, as for a signal a solver swallowed.
 """
 
 from __future__ import annotations
@@ -27,12 +29,26 @@ _FLAG = threading.Event()
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
+def _in_finalizer(frame: Any) -> bool:
+    """The interrupted code runs inside some object's ``__del__``."""
+    while frame is not None:
+        if frame.f_code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
+
+
 def _handler(signum: int, frame: Any) -> None:
     if _FLAG.is_set():   # a second signal: the user insists, stop at once (default action)
         signal.signal(signum, signal.SIG_DFL)
         os.kill(os.getpid(), signum)
         return
     _FLAG.set()
+    if _in_finalizer(frame):
+        # Python would print a KeyboardInterrupt raised inside __del__ (e.g. of a Popen
+        # the garbage collector collects at that moment) as "Exception ignored" and drop
+        # it: leave it to ``check``, as for a signal a solver swallowed
+        return
     raise KeyboardInterrupt
 
 
