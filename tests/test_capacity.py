@@ -67,6 +67,34 @@ def test_coarse_grid_then_full_grid():
     assert d["scale"] == res.scale and "trajectory_m" not in d
 
 
+THREE = ((300.0, 150.0, 0.0), (50.0, 400.0, 0.0), (450.0, 300.0, 0.0))
+
+
+@pytest.mark.parametrize("max_iter", [12, 20])
+def test_a_stopped_solve_gives_a_flyable_trajectory_and_the_scale_it_supports(max_iter):
+    """At IPOPT's iteration limit the last iterate may leave C9-C14 (at 20 iterations
+    here it does: C13; bench_edge seed 5 case 13 crashed on such a start): the
+    trajectory returned flies all the same, and its scale is one it supports, at most
+    its time-sharing capacity (the LP on the exact gains)."""
+    sc = ic.Scenario(N=60, bandwidth_hz=3e4, users_m=THREE)
+    status, scale, traj, share, _, message = capacity.solve_capacity(
+        sc, initial_trajectories.initial_trajectory(sc),
+        settings=capacity.CapacitySettings(ipopt_max_iter=max_iter))
+    assert status == vocabulary.SOLVER_FAILURE and "Maximum_Iterations" in message
+    assert flight_constraints.is_flyable(sc, traj)
+    assert np.isfinite(scale) and share.shape == (3, sc.N)
+    assert scale <= _path_capacity(sc, traj, 2.0) * (1 + 1e-4)
+
+
+def test_supported_scale_makes_the_shares_feasible():
+    """Shares are clipped to [0, 1] and each slot's scaled to sum at most 1."""
+    sc = ic.Scenario(N=2, users_m=((100.0, 0.0, 0.0), (0.0, 100.0, 0.0)), rmin_bps_hz=1.0)
+    rate = np.array([[2.0, 2.0], [4.0, 4.0]])
+    share = np.array([[1.5, -0.5], [1.5, 1.0]])      # slot 0: (1, 1) -> (0.5, 0.5)
+    assert capacity.supported_scale(sc, rate, share) == pytest.approx(min(0.5, 3.0))
+    assert np.isnan(capacity.supported_scale(sc, rate * np.nan, share))
+
+
 @pytest.mark.parametrize("kwargs, field", [({"coarse_slot_s": 0.0}, "coarse_slot_s"),
                                            ({"fine": 1}, "fine"),
                                            ({"flight_weight_per_w": -1.0},

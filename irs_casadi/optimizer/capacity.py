@@ -52,7 +52,7 @@ from irs_casadi.system import RateModel, Scenario
 
 from . import ipopt
 from .direct import flight_power_w, gain_expr, resample_trajectory
-from .flight_constraints import add_flight_constraints
+from .flight_constraints import add_flight_constraints, is_flyable
 from .initial_trajectories import (
     TOURS,
     initial_trajectory,
@@ -107,8 +107,8 @@ class CapacityResult:
     ----------
     status : "solved" (the last solve converged) or "solver_failure".
     scale : the common scale c of the targets reached on ``trajectory_m`` (time-shared
-        at peak power, exact gains, from the NLP's solution); nan when no solve gave a
-        point.
+        at peak power, exact gains, with the NLP's shares: :func:`supported_scale`);
+        nan when no solve gave a point.
     coarse_scale : c of the best coarse solve (nan when none gave a point; the full
         grid's c when the coarse grid is the full one).
     trajectory_m : (N, 3) positions (m), flyable (projected after resampling); the
@@ -147,6 +147,9 @@ def solve_capacity(scenario: Scenario, init_trajectory_m: np.ndarray,
     -------
     (status, scale c, (N, 3) trajectory (m), shares (K_active, N), IPOPT iterations,
     IPOPT status text); scale nan, the start and shares None when IPOPT gave no point.
+    The trajectory is flyable whatever IPOPT's outcome: a last iterate that leaves
+    C9-C14 is projected onto them (status "solver_failure"), or there is no point when
+    that fails; c is recomputed on it (:func:`supported_scale`).
     """
     settings = settings or CapacitySettings()
     N = scenario.N
@@ -159,9 +162,11 @@ def solve_capacity(scenario: Scenario, init_trajectory_m: np.ndarray,
     opti.subject_to(opti.bounded(0.0, share, 1.0))                      # C3 relaxed
     opti.subject_to(ca.sum1(share) <= 1.0)                              # C1, C2 relaxed
     rates = RateModel(scenario.noise_w)
+    rate_rows = []
     for i, k in enumerate(act):
         f = gain_expr(scenario, fv.positions, int(k), vocab.ROLE_OMA)
         rate = rates.peak_capacity_bps_hz(f, scenario.p_peak_w)   # OMA at the peak, C4
+        rate_rows.append(rate)
         opti.subject_to(ca.sum2(share[i, :] * rate)
                         / (N * float(scenario.rmin[k])) >= scale)        # C5 x scale
     opti.minimize(-scale + settings.flight_weight_per_w * flight_power_w(scenario, fv))
@@ -178,13 +183,56 @@ def solve_capacity(scenario: Scenario, init_trajectory_m: np.ndarray,
     out = ipopt.solve_opti(opti, limited=True)
     interrupt.check()
     sol = out.sol if out.ok else out.last
+    status = vocab.SOLVED if out.ok else vocab.SOLVER_FAILURE
     if sol is None:
         return (vocab.SOLVER_FAILURE, float("nan"), traj0, None, out.iterations,
                 f"IPOPT: {out.status}")
     share_v = np.asarray(sol.value(share), dtype=float).reshape(act.size, N)
-    return (vocab.SOLVED if out.ok else vocab.SOLVER_FAILURE, float(sol.value(scale)),
-            fv.trajectory(scenario, sol.value(fv.x)), share_v, out.iterations,
-            f"IPOPT: {out.status}")
+    traj = fv.trajectory(scenario, sol.value(fv.x))
+    message = f"IPOPT: {out.status}"
+    if not is_flyable(scenario, traj, fixed_altitude_m):
+        # IPOPT's last iterate (an iteration limit, a failed or an acceptable-level solve)
+        # may leave C9-C14 (seen: C13 exceeded by 2 m/s^2 after an iteration limit):
+        # the closest flyable trajectory instead, or no point at all
+        try:
+            traj = project_flight_constraints(scenario, traj, fixed_altitude_m)
+        except RuntimeError as exc:
+            return (vocab.SOLVER_FAILURE, float("nan"), traj0, None, out.iterations,
+                    f"{message}; its last iterate violates the flight constraints and "
+                    f"does not project onto them ({exc})")
+        status, message = vocab.SOLVER_FAILURE, f"{message}; last iterate projected onto C9-C14"
+    # the scale this trajectory supports with the NLP's shares made feasible (the NLP's
+    # c holds only to IPOPT's tolerance, and not at all at a failed iterate)
+    rate_v = np.asarray(opti.to_function("capacity_rates", [fv.x], [ca.vertcat(*rate_rows)])(
+        fv.interior(traj)), dtype=float).reshape(act.size, N)
+    return (status, supported_scale(scenario, rate_v, share_v), traj, share_v,
+            out.iterations, message)
+
+
+def supported_scale(scenario: Scenario, rate_bps_hz: np.ndarray, share: np.ndarray) -> float:
+    """Common scale of the targets reached with slot shares made feasible.
+
+    Parameters
+    ----------
+    rate_bps_hz : (K_active, N) peak-power OMA rates of the active users (bit/s/Hz).
+    share : (K_active, N) time shares (any values: clipped to [0, 1], and each slot's
+        shares scaled down to sum at most 1).
+
+    Returns
+    -------
+    min over active users of (1/N) sum_n share r / R_min (nan for non-finite rates, inf
+    without an active user).
+    """
+    act = np.flatnonzero(scenario.rmin > 0)
+    s = np.clip(np.nan_to_num(np.asarray(share, dtype=float), nan=0.0), 0.0, 1.0)
+    s = s / np.maximum(s.sum(axis=0, keepdims=True), 1.0)
+    r = np.asarray(rate_bps_hz, dtype=float)
+    if act.size == 0:
+        return float("inf")
+    if not np.all(np.isfinite(r)):
+        return float("nan")
+    avg = np.sum(s * r, axis=1) / scenario.N
+    return float(np.min(avg / scenario.rmin[act]))
 
 
 def max_common_scale(scenario: Scenario, init_trajectory_m: np.ndarray,
