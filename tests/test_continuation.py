@@ -97,7 +97,14 @@ def test_exit5_path_ends_certified_when_the_continuation_reaches_scale_1(monkeyp
     rec = out.solver["continuation"]
     assert rec["reached"] and rec["from_scale"] >= 0.94 and rec["steps"][-1]["scale"] == 1.0
     assert out.solver["start"].startswith("continuation in R_min")
-    assert out.solver["feasibility_bracket"]["certified_scale"] == rec["from_scale"]
+    # the bracket's certified end is the continuation's design at the full targets, not
+    # the probes' (a certified result never says its targets lie above what was certified)
+    b = out.solver["feasibility_bracket"]
+    assert b["certified_scale"] == 1.0 and b["certified_rmin_bps_hz"] == [3.0, 3.0]
+    assert failed.solver["feasibility_bracket"]["certified_scale"] == rec["from_scale"] < 1.0
+    assert b["failed_scale"] is None and b["unreachable_scale"] == 1.02
+    assert b["message"].startswith("R_min = 3 bit/s/Hz lies between 3 (certified design) "
+                                   "and 3.06 (proved unreachable")
     assert runs[-1] == (1.0, round(rec["from_scale"], 4))
     # without a design below scale 1 nothing changes
     monkeypatch.setattr(frontier, "bracket_with_design", lambda *a: (None, None))

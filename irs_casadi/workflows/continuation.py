@@ -91,7 +91,8 @@ def rescue(result: Any, scenario: Any, scheme: str, bracket: Any, design: Any,
     """After an exit-5 run whose bracket certified ``design`` at ``bracket.certified_scale``
     < 1: the continuation to scale 1 within ``budget_s`` seconds. Returns the certified
     Result at the full targets (``solver["continuation"]`` and ``solver["start"]`` say
-    how it was reached, the failed run's bracket kept), or None (the steps are recorded
+    how it was reached; the failed run's bracket with its certified end at scale 1,
+    :func:`reached_in_full`), or None (the steps are recorded
     in ``result.solver["continuation"]``)."""
     lo = bracket.certified_scale
     if design is None or lo is None or not lo < 1.0:
@@ -107,8 +108,24 @@ def rescue(result: Any, scenario: Any, scheme: str, bracket: Any, design: Any,
         return None
     found.solver["continuation"] = record
     found.solver["start"] = f"continuation in R_min from scale {lo:.4g}"
-    found.solver["feasibility_bracket"] = result.solver.get("feasibility_bracket")
+    found.solver["feasibility_bracket"] = reached_in_full(result.solver.get("feasibility_bracket"))
     return found
+
+
+def reached_in_full(bracket: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The failed run's bracket (dict) once the continuation's certified design reaches
+    the full targets: its certified end is scale 1 (the probes' failure at scale 1 no
+    longer bounds anything and is dropped), its message says so; the probes are kept."""
+    if not bracket:
+        return bracket
+    out = dict(bracket)
+    out["certified_scale"] = 1.0
+    out["certified_rmin_bps_hz"] = [float(r) for r in out["rmin_bps_hz"]]
+    failed = out.get("failed_scale")
+    if failed is not None and float(failed) <= 1.0:
+        out["failed_scale"] = None
+    out["message"] = frontier.bracket_message(out)
+    return out
 
 
 def bracket_and_continue(result: Any, scenario: Any, scheme: str,
