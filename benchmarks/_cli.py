@@ -8,6 +8,7 @@ import argparse
 import contextlib
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -65,3 +66,31 @@ def existing_files(ap: argparse.ArgumentParser, paths: list[str]) -> None:
     missing = [p for p in paths if not Path(p).is_file()]
     if missing:
         ap.error(f"no such result file: {missing[0]}")
+
+
+def case_options(ap: argparse.ArgumentParser, cases: int, cases_help: str) -> None:
+    """The options of the seeded random-case benchmarks: --cases, --seed, --workers,
+    --rev, --json."""
+    ap.add_argument("--cases", type=int, default=cases, help=cases_help)
+    ap.add_argument("--seed", default="0", help="seed(s) of the cases, comma-separated")
+    ap.add_argument("--workers", type=int, default=2, help="CLI processes at once")
+    ap.add_argument("--rev", default=None, help="run the code of this commit instead")
+    ap.add_argument("--json", type=Path, default=None, help="write every row here")
+
+
+def print_tally(rows: list[dict], outcomes: dict[int, str]) -> None:
+    """One line per outcome (exit status -> name), and "error" for every other status."""
+    n = len(rows)
+    for code, name in (*outcomes.items(), (None, "error")):
+        k = sum(1 for r in rows if (r["exit"] == code if code is not None
+                                    else r["exit"] not in outcomes))
+        print(f"{name}: {k} of {n} ({k / n:.1%})")
+
+
+def finish(rows: list[dict], code: str, json_path: Path | None) -> None:
+    """The wall-time line (median, max per case; which code ran) and the rows saved."""
+    times = [r["wall_s"] for r in rows]
+    print(f"wall time per case: median {statistics.median(times):.1f} s, max {max(times):.1f} s; "
+          f"code: {code}")
+    if json_path:
+        json_path.write_text(json.dumps(rows, indent=1))

@@ -36,7 +36,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from _cli import checkout, number_list, run_solve
+from _cli import case_options, checkout, finish, number_list, print_tally, run_solve
 
 SIDE_M = 500.0
 OUTCOMES = {0: "certified", 3: "proved infeasible", 5: "undecided"}
@@ -116,11 +116,7 @@ def bracket_width(row: dict) -> float | None:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--cases", type=int, default=48, help="number of random cases (>= 40)")
-    p.add_argument("--seed", default="0", help="seed(s) of the cases, comma-separated")
-    p.add_argument("--workers", type=int, default=2, help="CLI processes at once")
-    p.add_argument("--rev", default=None, help="run the code of this commit instead")
-    p.add_argument("--json", type=Path, default=None, help="write every row here")
+    case_options(p, 48, "number of random cases (>= 40)")
     p.add_argument("--soundness", action="store_true",
                    help="check the bound against every certified design")
     p.add_argument("--from-json", type=Path, default=None, metavar="ROWS",
@@ -154,11 +150,7 @@ def main() -> None:
             print(f"seed {seed}: " + " / ".join(
                 f"{sum(1 for r in mine if r['exit'] == code)} {name}"
                 for code, name in OUTCOMES.items()) + f" of {len(mine)}")
-    n = len(rows)
-    for code, name in (*OUTCOMES.items(), (None, "error")):
-        k = sum(1 for r in rows if (r["exit"] == code if code is not None
-                                    else r["exit"] not in OUTCOMES))
-        print(f"{name}: {k} of {n} ({k / n:.1%})")
+    print_tally(rows, OUTCOMES)
     undecided = [r for r in rows if r["exit"] == 5]
     widths = [w for r in undecided if (w := bracket_width(r)) is not None]
     if widths:
@@ -172,11 +164,7 @@ def main() -> None:
         print(f"soundness: {len(checked)} certified designs checked, {len(bad)} above the "
               f"bound (cases {[r['case'] for r in bad]}); smallest bound / reached - 1: "
               f"{margin:.2%}")
-    times = [r["wall_s"] for r in rows]
-    print(f"wall time per case: median {statistics.median(times):.1f} s, max {max(times):.1f} s; "
-          f"code: {args.from_json or args.rev or 'working tree'}")
-    if args.json:
-        args.json.write_text(json.dumps(rows, indent=1))
+    finish(rows, str(args.from_json or args.rev or 'working tree'), args.json)
 
 
 if __name__ == "__main__":

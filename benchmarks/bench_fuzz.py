@@ -35,13 +35,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from _cli import checkout, number_list, run_solve
+from _cli import case_options, checkout, finish, number_list, print_tally, run_solve
 
 SIDE_M = 500.0
 OUTCOMES = {0: "certified", 2: "bad input", 3: "proved infeasible", 5: "undecided"}
@@ -136,11 +135,7 @@ def solve(tree: Path, case: dict, check: bool) -> dict:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--cases", type=int, default=60, help="random command lines per seed")
-    p.add_argument("--seed", default="0", help="seed(s), comma-separated")
-    p.add_argument("--workers", type=int, default=2, help="CLI processes at once")
-    p.add_argument("--rev", default=None, help="run the code of this commit instead")
-    p.add_argument("--json", type=Path, default=None, help="write every row here")
+    case_options(p, 60, "random command lines per seed")
     p.add_argument("--soundness", action="store_true",
                    help="check the bound against every certified design's trajectory")
     args = p.parse_args()
@@ -158,11 +153,8 @@ def main() -> int:
               f"{OUTCOMES.get(r['exit'], 'error')} | {r['wall_s']:.1f} | "
               f"{'BAD' if r['bad'] else ''} |")
     print()
+    print_tally(rows, OUTCOMES)
     n = len(rows)
-    for code, name in (*OUTCOMES.items(), (None, "error")):
-        k = sum(1 for r in rows if (r["exit"] == code if code is not None
-                                    else r["exit"] not in OUTCOMES))
-        print(f"{name}: {k} of {n} ({k / n:.1%})")
     bad = [r for r in rows if r["bad"]]
     print(f"bad: {len(bad)} of {n}" + "".join(f"\n  seed {r['seed']} case {r['case']}: exit "
                                                f"{r['exit']}: {r['message']}" for r in bad))
@@ -176,11 +168,7 @@ def main() -> int:
               f"trajectory supports more than the bound "
               f"({[(r['seed'], r['case']) for r in unsound]}); smallest bound / supported - 1: "
               f"{margin:.2%}")
-    times = [r["wall_s"] for r in rows]
-    print(f"wall time per case: median {statistics.median(times):.1f} s, max {max(times):.1f} s; "
-          f"code: {args.rev or 'working tree'}")
-    if args.json:
-        args.json.write_text(json.dumps(rows, indent=1))
+    finish(rows, str(args.rev or 'working tree'), args.json)
     return 1 if bad or unsound else 0
 
 
