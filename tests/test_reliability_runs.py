@@ -1,5 +1,6 @@
 """Issue 18 (reliability) on sweeps and the executor: SIGTERM stops a sweep and its
-workers (exit 130), an unreachable Dask scheduler is bad input (exit 2, naming it), a
+workers (exit 130), a failed call or a signal stops a local pool without worker
+tracebacks, an unreachable Dask scheduler is bad input (exit 2, naming it), a
 point without a surrogate is refused up front, a failed run prints its reason, and an
 incomplete cache entry is recomputed."""
 
@@ -15,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from irs_casadi import solve, sweep
+from irs_casadi.common import interrupt
 from irs_casadi.workflows import executor, schemes, sweep_spec, sweeps
 
 BASE = {"N": 16, "users_m": [[300.0, 150.0, 0.0], [50.0, 400.0, 0.0]]}
@@ -156,3 +158,76 @@ def test_a_signal_inside_a_finalizer_is_left_to_check():
             interrupt._FLAG.clear()
             interrupt._handler(signal.SIGTERM, sys._getframe())
     assert not interrupt.interrupted()   # the block's exit reset the flag
+
+
+def _fails_or_sleeps(i: int) -> int:
+    if i == 0:
+        time.sleep(0.3)
+        raise RuntimeError("start 0 failed")
+    time.sleep(20.0)
+    return i
+
+
+def test_a_failing_call_stops_the_pool_without_worker_tracebacks(capfd):
+    """One call raises while another runs and a third worker idles: the error
+    propagates at once, and no worker prints the KeyboardInterrupt of being stopped."""
+    t0 = time.perf_counter()
+    with interrupt.catching_sigint(), pytest.raises(RuntimeError, match="start 0 failed"):
+        executor.run_calls(_fails_or_sleeps, [(0,), (1,)], "process", workers=3,
+                           dask_workers=1, ordered=False)
+    assert time.perf_counter() - t0 < 10.0
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+
+
+_POOL_SCRIPT = """
+import sys, time
+from irs_casadi.common import interrupt
+from irs_casadi.workflows import executor
+
+def call(i):
+    if i < 2:
+        time.sleep(60.0)
+    return i
+
+def body():
+    print("started", flush=True)
+    executor.run_calls(call, [(0,), (1,), (2,)], "process", workers=3, dask_workers=1,
+                       ordered=False)
+    return 0
+
+if __name__ == "__main__":
+    sys.exit(interrupt.run_interruptible(body))
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("to_group", [False, True], ids=["parent", "group"])
+def test_a_signal_stops_busy_and_idle_workers_quietly(tmp_path, sig, to_group):
+    """Ctrl-C or SIGTERM, to the process or its whole group (a terminal, a batch
+    scheduler), while two workers run and one idles: exit 130 with the one-line message,
+    no traceback, no worker left."""
+    script = tmp_path / "pool.py"
+    script.write_text(_POOL_SCRIPT)
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen([sys.executable, str(script)], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    assert proc.stdout.readline() == "started\n"
+    deadline = time.monotonic() + 30
+    while len(_children(proc.pid)) < 3:     # the pool's workers have started
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    time.sleep(0.5)                          # the third call is done: that worker idles
+    workers = _children(proc.pid)
+    if to_group:
+        os.killpg(proc.pid, sig)
+    else:
+        proc.send_signal(sig)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and err == "interrupted: nothing written\n", err
+    end = time.monotonic() + 10
+    while any(_alive(p) for p in workers) and time.monotonic() < end:
+        time.sleep(0.05)
+    assert not any(_alive(p) for p in workers), "a worker kept running"

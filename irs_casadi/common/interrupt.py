@@ -69,6 +69,41 @@ def catching_sigint() -> Iterator[None]:
         _FLAG.clear()
 
 
+#: a pool worker is running a call (``run_in_worker``); module state of that process only
+_worker_busy = False
+
+
+def _worker_handler(signum: int, frame: Any) -> None:
+    if _worker_busy:      # a call runs: stop it like Ctrl-C, so its clean-up runs
+        _handler(signum, frame)
+    elif signum == signal.SIGTERM:
+        # idle, waiting for the next call (the pool is being stopped): end at once and
+        # silently, not with a KeyboardInterrupt traceback of the pool's queue
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+    # an idle worker ignores SIGINT (Ctrl-C reaches the whole process group): the parent
+    # stops the pool, with SIGTERM
+
+
+def init_pool_worker() -> None:
+    """Initializer of a local process pool's workers (``executor``): SIGINT and SIGTERM
+    interrupt a running call like Ctrl-C (KeyboardInterrupt, its clean-up runs); an idle
+    worker ignores SIGINT and ends silently on SIGTERM."""
+    _FLAG.clear()
+    for s in SIGNALS:
+        signal.signal(s, _worker_handler)
+
+
+def run_in_worker(fn: Callable[..., Any], *args: Any) -> Any:
+    """``fn(*args)`` in a pool worker, marked busy for ``init_pool_worker``'s handler."""
+    global _worker_busy
+    _worker_busy = True
+    try:
+        return fn(*args)
+    finally:
+        _worker_busy = False
+
+
 def interrupted() -> bool:
     """True once SIGINT or SIGTERM arrived inside ``catching_sigint``."""
     return _FLAG.is_set()

@@ -10,7 +10,7 @@ import concurrent.futures as cf
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from irs_casadi.common import vocabulary
+from irs_casadi.common import interrupt, vocabulary
 
 #: the local Dask cluster (instead of a scheduler address)
 LOCAL = "local"
@@ -50,7 +50,8 @@ def run_calls(fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]], kind: st
     (KeyboardInterrupt: Ctrl-C, or SIGTERM inside ``interrupt.catching_sigint``) or any
     other exception stops the work first: the pending calls are cancelled and the pool's
     running workers stopped (SIGTERM, then SIGKILL after ``WORKER_STOP_GRACE_S``), the
-    Dask futures cancelled and a local cluster closed; nothing keeps running.
+    Dask futures cancelled and a local cluster closed; nothing keeps running. Pool
+    workers print nothing when stopped (``interrupt.init_pool_worker``).
 
     Raises
     ------
@@ -77,14 +78,19 @@ def run_calls(fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]], kind: st
 
 def _run_pool(fn: Callable[..., Any], calls: Sequence[tuple[Any, ...]], workers: int,
               ordered: bool, take: Callable[[int, Any], None]) -> None:
-    pool = cf.ProcessPoolExecutor(max_workers=workers)
+    pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=interrupt.init_pool_worker)
     try:
-        futures = {pool.submit(fn, *args): i for i, args in enumerate(calls)}
+        futures = {pool.submit(interrupt.run_in_worker, fn, *args): i
+                   for i, args in enumerate(calls)}
         done = futures if ordered else cf.as_completed(futures)
         for fut in done:
             take(futures[fut], fut.result())
-    except BaseException:
+    except BaseException as exc:
         _stop_pool(pool)
+        if interrupt.interrupted() and not isinstance(exc, KeyboardInterrupt):
+            # a signal to the whole process group also ends the workers: the pool may
+            # report itself broken before this process's own interrupt is raised
+            raise KeyboardInterrupt from exc
         raise
     pool.shutdown(wait=True)
 
