@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi import solve
-from irs_casadi.common import ExitStatus, closed_stdout
+from irs_casadi.common import ArgumentParser, ExitStatus, closed_stdout
 from irs_casadi.workflows import options
 
 #: the flag of each argument of ``feasibility_bracket``: a bad value names the flag
@@ -31,7 +31,7 @@ FLAGS = {"time_budget_s": "--time-budget", "rel_tol": "--bracket-tol",
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
-    p = solve._ArgParser(prog="python -m irs_casadi.frontier",
+    p = ArgumentParser(prog="python -m irs_casadi.frontier",
                          description="Feasibility bracket: the largest common scale of the "
                                      "rate targets reached by a certified design and the "
                                      "smallest proved unreachable for every trajectory.")

@@ -22,7 +22,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from irs_casadi.common import ExitStatus, InfeasibleError, closed_stdout, vocabulary
+from irs_casadi.common import (
+    ArgumentParser,
+    ExitStatus,
+    InfeasibleError,
+    closed_stdout,
+    vocabulary,
+)
 from irs_casadi.workflows import options, with_prefix
 
 DEFAULTS = options.DEFAULTS
@@ -36,11 +42,6 @@ FLAGS = {"formulation": "--formulation", "gain": "--gain", "sp2_power": "--sp2-p
          "seed": "--seed"}
 
 
-class _ArgParser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2
-        self.exit(ExitStatus.BAD_INPUT, f"{self.prog}: error: {message}\n")
-
-
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     """The flags naming the scenario and the scheme (``solve``, ``frontier``)."""
     p.add_argument("--config", type=Path, help="scenario TOML file (default: the paper's)")
@@ -52,7 +53,7 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
-    p = _ArgParser(prog="python -m irs_casadi.solve",
+    p = ArgumentParser(prog="python -m irs_casadi.solve",
                    description="Joint scheduling, power, 3D trajectory and IRS phase design "
                                "(paper's Algorithm 3) with certificate.")
     add_scenario_arguments(p)

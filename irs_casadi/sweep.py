@@ -15,11 +15,11 @@ import json
 import sys
 from pathlib import Path
 
-from irs_casadi.common import ExitStatus, closed_stdout, vocabulary
+from irs_casadi.common import ArgumentParser, ExitStatus, closed_stdout, vocabulary
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="python -m irs_casadi.sweep",
         description="Run a sweep file's runs (cached, resumable); the whole spec is "
                     "validated before any run starts.",

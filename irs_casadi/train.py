@@ -21,7 +21,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from irs_casadi.common import ExitStatus, closed_stdout
+from irs_casadi.common import ArgumentParser, ExitStatus, closed_stdout
 from irs_casadi.common import vocabulary as vocab
 from irs_casadi.surrogate import (
     DTYPES,
@@ -39,7 +39,7 @@ from irs_casadi.system import Scenario
 
 def _parser() -> argparse.ArgumentParser:
     d = TrainSettings()
-    p = argparse.ArgumentParser(prog="python -m irs_casadi.train",
+    p = ArgumentParser(prog="python -m irs_casadi.train",
                                 description="Train (or --check) outage-guaranteed gain surrogates.")
     p.add_argument("--role", default=vocab.ROLE_SIC, help="sic | nsic | oma | all (default sic)")
     p.add_argument("--samples", type=int, default=None,

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi.certificate import Certificate, Check, certify
-from irs_casadi.common import ExitStatus, closed_stdout, interrupt, vocabulary
+from irs_casadi.common import ArgumentParser, ExitStatus, closed_stdout, interrupt, vocabulary
 from irs_casadi.results import Result
 from irs_casadi.system import Scenario, preset
 
@@ -38,7 +38,7 @@ SCENARIO_CHECK = "scenario = claimed"
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="python -m irs_casadi.verify",
         description="Check a saved result against every constraint of the paper's problem, "
                     "recompute its objective and test its outage by Monte-Carlo.",

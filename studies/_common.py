@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi.common import closed_stdout
+from irs_casadi.common import ArgumentParser, closed_stdout
 from irs_casadi.common.storage import atomic_write_json
 from irs_casadi.results import provenance
 from irs_casadi.results.result import Result
@@ -40,7 +40,7 @@ DEFAULT_CACHE = Path("out") / "sweep-cache"
 def parser(name: str, doc: str, selectable: bool = True) -> argparse.ArgumentParser:
     """The common CLI of a study (``selectable``: its runs go through :func:`run`, so
     ``--only-status`` can select them)."""
-    p = argparse.ArgumentParser(prog=f"python -m studies.{name}", description=doc)
+    p = ArgumentParser(prog=f"python -m studies.{name}", description=doc)
     p.add_argument("--quick", action="store_true", help="small N and few points (< 2 min)")
     p.add_argument("--out", type=Path, default=None,
                    help=f"output folder (default studies/results/{name}[-quick])")

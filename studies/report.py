@@ -17,7 +17,6 @@ Units: powers in W (``_w``) unless a column says mW; speeds in m/s; lengths in m
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
 import math
@@ -28,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from irs_casadi.common import ArgumentParser
 from irs_casadi.common.storage import atomic_write
 from irs_casadi.system import flight
 from irs_casadi.system.scenario import Scenario
@@ -422,7 +422,7 @@ def report(results: Path = RESULTS_DIR, quick: bool = False) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI."""
-    p = argparse.ArgumentParser(prog="python -m studies.report",
+    p = ArgumentParser(prog="python -m studies.report",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("--results", type=Path, default=RESULTS_DIR,
                    help="folder of the study folders (default studies/results)")

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from irs_casadi.common import ArgumentParser
 from irs_casadi.common.storage import atomic_write_json
 from irs_casadi.results import provenance
 
@@ -76,7 +77,7 @@ STUDIES: tuple[Study, ...] = (
 
 def parser() -> argparse.ArgumentParser:
     """The CLI."""
-    p = argparse.ArgumentParser(prog="python -m studies.rerun",
+    p = ArgumentParser(prog="python -m studies.rerun",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("--preset", choices=(*REGIMES, "both"), default="both",
                    help="regime(s) to run (default both)")

@@ -114,3 +114,22 @@ def test_a_broken_pipe_elsewhere_is_not_taken_for_a_closed_output():
 
     with pytest.raises(BrokenPipeError):
         closed_stdout.tolerates_closed_stdout(main)()
+
+
+@pytest.mark.parametrize("module", ["irs_casadi.solve", "irs_casadi.frontier",
+                                    "irs_casadi.sweep", "irs_casadi.verify",
+                                    "irs_casadi.regression", "irs_casadi.train",
+                                    "studies.rmin", "studies.rerun", "studies.report"])
+def test_a_usage_error_is_one_line_and_exit_2(module, capsys):
+    """An unknown flag: "<prog>: error: ..." on one line naming it, exit status 2,
+    without argparse's usage block."""
+    import importlib
+
+    main = importlib.import_module(module).main
+    try:
+        rc = main(["--no-such-flag", "x"])
+    except SystemExit as exc:   # argparse exits; train returns the status
+        rc = exc.code
+    assert rc == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and ": error: " in err[0] and "--no-such-flag" in err[0], err

@@ -192,3 +192,28 @@ def test_compare_exact_entries_and_schema():
     assert regression.compare(ref, {"certificate.ok": False, "status": "solved"})
     with pytest.raises(ValueError, match="schema"):
         regression.compare({"schema": "x", "entries": {}}, {})
+
+
+@pytest.mark.parametrize("argv", [
+    ["{tmp}/nope"],                                     # no such folder
+    ["{tmp}/afile"],                                    # a file, not a folder
+    ["--write", "{tmp}/afile"],
+    ["--case", "ps_k2_exact", "--case", "nope", "{ref}"],   # one unknown case
+    ["--spread", "{tmp}/nope"],
+], ids=["missing", "file", "write-to-file", "unknown-case", "spread-missing"])
+def test_cli_bad_input_is_refused_before_any_solve(argv, tmp_path, capsys, monkeypatch):
+    """Exit 2 with one line naming what is wrong, and no case solved first."""
+    from irs_casadi import regression as cli
+
+    def no_solve(*a, **k):
+        raise AssertionError("a case was solved before the input was checked")
+
+    monkeypatch.setattr(regression, "solve_case", no_solve)
+    monkeypatch.setattr(regression, "spread", no_solve)
+    (tmp_path / "afile").write_text("x")
+    ref = Path(__file__).parent / "reference"
+    args = [a.format(tmp=tmp_path, ref=ref) for a in argv]
+    assert cli.main(args) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and err[0].startswith("error: "), err
+    assert "nope" in err[0] or "afile" in err[0], err

@@ -12,6 +12,7 @@ _NAMES = {
     "atomic_write_json": "storage",
     "jsonable": "storage",
     "ExitStatus": "errors",
+    "ArgumentParser": "errors",
     "OptimizationError": "errors",
     "InfeasibleError": "errors",
     "NoFeasibleDesignError": "errors",

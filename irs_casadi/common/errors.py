@@ -8,8 +8,9 @@ attaches the ``Result`` it produced, and every command line (``solve``, ``verify
 
 from __future__ import annotations
 
+import argparse
 import enum
-from typing import Any
+from typing import Any, NoReturn
 
 
 class ExitStatus(enum.IntEnum):
@@ -32,6 +33,15 @@ class ExitStatus(enum.IntEnum):
     #: standard output closed by its reader (e.g. ``| head``): printing stopped, as a
     #: tool stopped by SIGPIPE (files already written stay)
     OUTPUT_CLOSED = 141
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` whose usage errors are one line and exit 2
+    (``ExitStatus.BAD_INPUT``): "<prog>: error: <message>", without the usage block
+    (``--help`` shows it)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(ExitStatus.BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
 class OptimizationError(RuntimeError):
