@@ -84,6 +84,57 @@ def test_a_stopped_solve_gives_a_flyable_trajectory_and_the_scale_it_supports(ma
     assert flight_constraints.is_flyable(sc, traj)
     assert np.isfinite(scale) and share.shape == (3, sc.N)
     assert scale <= _path_capacity(sc, traj, 2.0) * (1 + 1e-4)
+    # the scale is that of the returned trajectory with the returned shares (rates from
+    # the NumPy gains of ExactGains; before the fix the rates came from a second solve)
+    assert scale == pytest.approx(capacity.supported_scale(sc, _exact_rates(sc, traj), share),
+                                  rel=1e-6)
+
+
+def _exact_rates(sc, traj):
+    """Peak-power OMA rates (K, N) of every user along a trajectory, NumPy."""
+    f = ExactGains(sc).gain_table(traj)["oma"]
+    return np.log2(1.0 + sc.p_peak_w * np.asarray(f).reshape(sc.N, sc.K).T / sc.noise_w)
+
+
+def test_trajectory_rates_are_the_rates_of_that_trajectory():
+    """``trajectory_rates`` on a trajectory no NLP produced equals the NumPy rates, and
+    ``best_shares`` reaches the time-sharing capacity there (the independent LP
+    bisection of ``timesharing.smallest_refuted_scale``, within its step)."""
+    sc = ic.Scenario(N=60, bandwidth_hz=3e4, users_m=THREE)
+    traj = initial_trajectories.initial_trajectory(sc)
+    traj[1:-1, :2] += 20.0 * np.sin(np.arange(1, sc.N - 1))[:, None]
+    traj = _project(sc, traj)
+    rates = capacity.trajectory_rates(sc, traj)
+    assert rates.shape == (3, sc.N)
+    np.testing.assert_allclose(rates, _exact_rates(sc, traj), rtol=1e-6)
+    c, share = capacity.best_shares(sc, rates)
+    assert share.shape == (3, sc.N) and np.all(share.sum(axis=0) <= 1.0 + 1e-9)
+    refuted = _path_capacity(sc, traj, 2.0)
+    assert refuted - 2.0 * 2.0**-14 <= c * (1 + 1e-4) and c <= refuted * (1 + 1e-4)
+    assert c > capacity.supported_scale(sc, rates, np.full((3, sc.N), 1.0 / 3)) * 1.05
+
+
+def test_the_search_never_ends_below_its_resampled_start(monkeypatch):
+    """A full-grid solve that ends lower than where it started (seen: Table II, K = 8,
+    T = 100 s, NI at 0.97 from 0.988) leaves the resampled coarse solution in place,
+    with its full-grid scale, and says so."""
+    sc = ic.Scenario(**SMALL)
+    real = capacity.solve_capacity
+
+    def worse_on_the_full_grid(scen, traj, *args, **kwargs):
+        out = real(scen, traj, *args, **kwargs)
+        if scen.N < sc.N:
+            return out
+        return (out[0], 0.5 * out[1], out[2], out[3], out[4], out[5])
+
+    monkeypatch.setattr(capacity, "solve_capacity", worse_on_the_full_grid)
+    res = capacity.max_common_scale(sc, initial_trajectories.initial_trajectory(sc),
+                                    project=_project,
+                                    settings=capacity.CapacitySettings(coarse_slot_s=5.0))
+    assert "below its start: the start kept" in res.message
+    want = capacity.best_shares(sc, capacity.trajectory_rates(sc, res.trajectory_m))[0]
+    assert res.scale == pytest.approx(want, rel=1e-9)
+    assert res.scale > 0.9 * res.coarse_scale
 
 
 def test_supported_scale_makes_the_shares_feasible():

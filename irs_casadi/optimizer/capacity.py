@@ -20,7 +20,10 @@ allowed) pairs the users on the trajectory found. (The rates are expressions of 
 positions, not variables with C4 rows as in the direct NLP: with rate variables the
 products s r made IPOPT take about 500 iterations on the coarse grid, measured.)
 It is solved by IPOPT on a coarse slot grid from the given start, resampled to N and
-solved again there (:func:`max_common_scale`). NOMA pairs are not in the NLP: with every
+solved again there (:func:`max_common_scale`); the full-grid solution is kept only when
+its scale is not below that of its start (the resampled coarse solution with its best
+shares, an LP: on Table II with K = 8, T = 100 s the full-grid solve ended at 0.973-0.987
+from starts at 0.988-0.990). NOMA pairs are not in the NLP: with every
 ordered pair at five fixed power splits (OMA and pair shares linear, rates smooth in the
 positions) bench_edge case 2 reached 0.958 instead of 0.950 x R_min, in 57 s at IPOPT's
 iteration limit instead of 1.7 s converged; with the split as a variable, 0.93 (measured,
@@ -45,6 +48,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from scipy import optimize, sparse
 
 from irs_casadi.common import interrupt, validation
 from irs_casadi.common import vocabulary as vocab
@@ -107,8 +111,9 @@ class CapacityResult:
     ----------
     status : "solved" (the last solve converged) or "solver_failure".
     scale : the common scale c of the targets reached on ``trajectory_m`` (time-shared
-        at peak power, exact gains, with the NLP's shares: :func:`supported_scale`);
-        nan when no solve gave a point.
+        at peak power, exact gains, with the NLP's shares: :func:`supported_scale`; with
+        the best shares, :func:`best_shares`, when the full-grid solve ended below its
+        resampled start and that start is kept); nan when no solve gave a point.
     coarse_scale : c of the best coarse solve (nan when none gave a point; the full
         grid's c when the coarse grid is the full one).
     trajectory_m : (N, 3) positions (m), flyable (projected after resampling); the
@@ -161,13 +166,9 @@ def solve_capacity(scenario: Scenario, init_trajectory_m: np.ndarray,
     share = opti.variable(act.size, N)
     opti.subject_to(opti.bounded(0.0, share, 1.0))                      # C3 relaxed
     opti.subject_to(ca.sum1(share) <= 1.0)                              # C1, C2 relaxed
-    rates = RateModel(scenario.noise_w)
-    rate_rows = []
+    rate_rows = peak_rates(scenario, fv.positions)                     # C4 at the peak
     for i, k in enumerate(act):
-        f = gain_expr(scenario, fv.positions, int(k), vocab.ROLE_OMA)
-        rate = rates.peak_capacity_bps_hz(f, scenario.p_peak_w)   # OMA at the peak, C4
-        rate_rows.append(rate)
-        opti.subject_to(ca.sum2(share[i, :] * rate)
+        opti.subject_to(ca.sum2(share[i, :] * rate_rows[i, :])
                         / (N * float(scenario.rmin[k])) >= scale)        # C5 x scale
     opti.minimize(-scale + settings.flight_weight_per_w * flight_power_w(scenario, fv))
     lo = np.asarray(scenario.tmin)[: fv.rows, None] * np.ones((1, N - 2))
@@ -203,10 +204,63 @@ def solve_capacity(scenario: Scenario, init_trajectory_m: np.ndarray,
         status, message = vocab.SOLVER_FAILURE, f"{message}; last iterate projected onto C9-C14"
     # the scale this trajectory supports with the NLP's shares made feasible (the NLP's
     # c holds only to IPOPT's tolerance, and not at all at a failed iterate)
-    rate_v = np.asarray(opti.to_function("capacity_rates", [fv.x], [ca.vertcat(*rate_rows)])(
-        fv.interior(traj)), dtype=float).reshape(act.size, N)
+    rate_v = trajectory_rates(scenario, traj)
     return (status, supported_scale(scenario, rate_v, share_v), traj, share_v,
             out.iterations, message)
+
+
+def peak_rates(scenario: Scenario, positions: Any) -> Any:
+    """Peak-power OMA rates (K_active, B) (bit/s/Hz) of the active users at CasADi
+    positions (3, B): C4 at P_peak on the exact outage-guaranteed OMA gains."""
+    rates = RateModel(scenario.noise_w)
+    return ca.vertcat(*[rates.peak_capacity_bps_hz(
+        gain_expr(scenario, positions, int(k), vocab.ROLE_OMA), scenario.p_peak_w)
+        for k in np.flatnonzero(scenario.rmin > 0)])
+
+
+def trajectory_rates(scenario: Scenario, trajectory_m: np.ndarray) -> np.ndarray:
+    """:func:`peak_rates` (K_active, N) along a NumPy trajectory (N, 3) (m).
+
+    A plain CasADi Function of the positions (``Opti.to_function`` of an NLP's rates
+    would re-solve the NLP from its input and give the rates at that other solution).
+    """
+    traj = np.asarray(trajectory_m, dtype=float)
+    pos = ca.MX.sym("positions", 3, traj.shape[0])
+    fn = ca.Function("capacity_rates", [pos], [peak_rates(scenario, pos)])
+    return np.asarray(fn(traj.T), dtype=float).reshape(-1, traj.shape[0])
+
+
+def best_shares(scenario: Scenario, rate_bps_hz: np.ndarray) -> tuple[float, np.ndarray]:
+    """The time shares of largest common scale on fixed rates (an LP, HiGHS):
+
+        maximize c  s.t.  (1/N) sum_n s[k, n] r[k, n] >= c R_min,k,  s >= 0,
+                          sum_k s[k, n] <= 1.
+
+    Parameters
+    ----------
+    rate_bps_hz : (K_active, N) peak-power OMA rates of the active users (bit/s/Hz).
+
+    Returns
+    -------
+    (c, shares (K_active, N)); c is recomputed from the shares (:func:`supported_scale`),
+    so an LP that fails gives the scale of equal shares, never more than they reach.
+    """
+    r = np.asarray(rate_bps_hz, dtype=float)
+    A, N = r.shape
+    act = np.flatnonzero(scenario.rmin > 0)
+    col = np.arange(A * N)
+    need = np.repeat(scenario.N * scenario.rmin[act], N)
+    users = sparse.csr_matrix((-r.ravel() / need, (np.repeat(np.arange(A), N), col)),
+                              shape=(A, A * N))
+    slots = sparse.csr_matrix((np.ones(A * N), (np.tile(np.arange(N), A), col)),
+                              shape=(N, A * N))
+    a_ub = sparse.bmat([[users, np.ones((A, 1))], [slots, None]], format="csr")
+    c = np.zeros(A * N + 1)
+    c[-1] = -1.0
+    res = optimize.linprog(c, A_ub=a_ub, b_ub=np.concatenate([np.zeros(A), np.ones(N)]),
+                           bounds=[(0.0, 1.0)] * (A * N) + [(None, None)], method="highs")
+    share = res.x[:-1].reshape(A, N) if res.status == 0 else np.full((A, N), 1.0 / A)
+    return supported_scale(scenario, r, share), share
 
 
 def supported_scale(scenario: Scenario, rate_bps_hz: np.ndarray, share: np.ndarray) -> float:
@@ -254,8 +308,9 @@ def max_common_scale(scenario: Scenario, init_trajectory_m: np.ndarray,
 
     Returns
     -------
-    CapacityResult: the full grid's solution; where that solve gave no point, the best
-    coarse solution resampled to N (projected) with its coarse scale.
+    CapacityResult: the full grid's solution; where that solve gave no point or ended
+    below its start, the best coarse solution resampled to N (projected) with its scale on
+    the full grid (:func:`best_shares`).
     """
     settings = settings or CapacitySettings()
     if project is None:
@@ -282,11 +337,17 @@ def max_common_scale(scenario: Scenario, init_trajectory_m: np.ndarray,
     scale = coarse_scale
     if nc < scenario.N and np.isfinite(coarse_scale):
         traj = project(scenario, resample_trajectory(traj, scenario.N))
+        # the resampled solution's own scale on the full grid (best shares): the search
+        # never ends below the start of its last solve
+        scale = best_shares(scenario, trajectory_rates(scenario, traj))[0]
         if settings.fine:
-            status, fine_scale, ftraj, _, it, message = solve_capacity(
+            fstatus, fine_scale, ftraj, _, it, fmessage = solve_capacity(
                 scenario, traj, fixed_altitude_m, settings)
             iters += it
-            if np.isfinite(fine_scale):
-                traj, scale = ftraj, fine_scale
+            if np.isfinite(fine_scale) and not fine_scale < scale:
+                traj, scale, status, message = ftraj, fine_scale, fstatus, fmessage
+            else:
+                message = (f"{message}; the full-grid solve ({fmessage}) ended at "
+                           f"{fine_scale:.4g}, below its start: the start kept")
     return CapacityResult(status, scale, coarse_scale, traj, iters,
                           time.perf_counter() - t0, message)
