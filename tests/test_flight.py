@@ -180,3 +180,22 @@ def test_projection_is_the_closest_flyable_trajectory():
     np.testing.assert_array_equal(flat[:, 2], 100.0)
     with pytest.raises(ValueError, match=r"^N"):
         flight_constraints.add_flight_constraints(ca.Opti(), Scenario(N=2))
+
+
+def test_a_start_that_does_not_project_becomes_the_straight_line_with_a_warning():
+    """amax = 1e-9 m/s^2: IPOPT cannot project the paper's tour onto C9-C14 (iteration
+    limit); the run starts from the straight line, which flies (no acceleration), says
+    so in its warnings, and its design is certified (before: exit 4, no design)."""
+    import irs_casadi as ic
+    from irs_casadi.optimizer import initial_trajectories as it
+
+    sc = Scenario(N=20, amax_mps2=1e-9)
+    with pytest.raises(RuntimeError, match="projection failed"):
+        it.initial_trajectory(sc)
+    traj, note = it.initial_or_straight(sc)
+    np.testing.assert_allclose(traj, it.straight_trajectory(sc))
+    assert "straight line" in note and "projection failed" in note
+    assert it.initial_or_straight(Scenario(N=20))[1] is None
+    res = ic.optimize(sc, gain="exact", max_iter=2, realizations=200)   # strict: certified
+    assert res.solver["status"] == "solved"
+    assert any("straight line" in w for w in res.solver["warnings"])

@@ -25,6 +25,7 @@ _NAMES = {
     "TimeBudget": "stopping",
     "alternate": "alternating",
     "default_stopping": "stopping",
+    "initial_or_straight": "initial_trajectories",
     "initial_trajectory": "initial_trajectories",
     "polyline_trajectory": "initial_trajectories",
     "project_flight_constraints": "initial_trajectories",

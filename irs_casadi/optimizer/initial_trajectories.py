@@ -207,3 +207,23 @@ def initial_trajectory(scenario: Scenario, altitude_m: float = 100.0,
     else:
         poly = straight
     return project_flight_constraints(scenario, poly, fixed_altitude_m)
+
+
+def initial_or_straight(scenario: Scenario, fixed_altitude_m: float | None = None
+                        ) -> tuple[np.ndarray, str | None]:
+    """(:func:`initial_trajectory`, None), or, when IPOPT cannot project the tour onto
+    C9-C14 while the straight line t0 -> tF at constant speed flies, (that line, a note
+    saying why) for the run's warnings. Seen: amax = 1e-9 m/s^2, where the projection
+    reaches IPOPT's iteration limit and the line (no acceleration at all) is the start
+    that flies. Raises the projection's RuntimeError when the line does not fly either.
+    """
+    try:
+        return initial_trajectory(scenario, fixed_altitude_m=fixed_altitude_m), None
+    except RuntimeError as exc:
+        line = straight_trajectory(scenario)
+        if fixed_altitude_m is not None:
+            line[:, 2] = fixed_altitude_m
+        if not is_flyable(scenario, line, fixed_altitude_m):
+            raise
+        return line, (f"start: the paper's tour could not be used ({exc}); started from "
+                      f"the straight line t0 -> tF, which flies")

@@ -34,7 +34,7 @@ from irs_casadi.optimizer import (
     alternating,
     feasibility,
     gains,
-    initial_trajectory,
+    initial_or_straight,
     straight_trajectory,
 )
 from irs_casadi.results import Result
@@ -189,14 +189,17 @@ def run_scheme(base: Scenario, scheme_name: str = vocabulary.SCHEME_PS,
                                      multistart.default_starts(options.starts, options.init),
                                      run_scheme, options.executor, options.dask_address,
                                      progress)
+    note = None
     if options.init is not None and scheme.optimize_trajectory:
         init = multistart.start_trajectory(scenario, options.init, scheme.fixed_altitude_m)
     elif scheme.straight:
         init = straight_trajectory(scenario)
     else:
-        init = initial_trajectory(scenario, fixed_altitude_m=scheme.fixed_altitude_m)
+        init, note = initial_or_straight(scenario, fixed_altitude_m=scheme.fixed_altitude_m)
     outcome = alternating.alternate(scenario, provider, gains.ExactGains(scenario), init,
                                     alt_settings, progress)
+    if note:
+        outcome.warnings.append(note)
     return build_result(scheme, scenario, options, outcome, time.perf_counter() - t0)
 
 
