@@ -22,7 +22,12 @@ so a change is measured on the same cases as the code before it.
 largest common scale its design reaches (min over users of the average rate over
 R_min, from result.json) must not exceed the cell-graph bound of the working tree on
 its finest grids (``frontier``'s, the tightest the toolkit computes); violations are
-counted and listed. ``--from-json ROWS.json`` reprints the table of an earlier run (and
+counted and listed.
+
+``--only SEED:CASE[,SEED:CASE...]`` runs only those cases (of ``--cases`` per seed), e.g.
+the undecided ones of an earlier run, before and after a change (with ``--rev``).
+
+``--from-json ROWS.json`` reprints the table of an earlier run (and
 checks its soundness) without solving; rows written before ``reached_scale`` existed
 count a certified design as reaching scale 1 (it meets R_min).
 """
@@ -121,15 +126,28 @@ def main() -> None:
                    help="check the bound against every certified design")
     p.add_argument("--from-json", type=Path, default=None, metavar="ROWS",
                    help="the rows of an earlier run (--json): no solve")
+    p.add_argument("--only", default=None, metavar="SEED:CASE[,...]",
+                   help="run only these cases, e.g. 9:4,0:2")
     args = p.parse_args()
+    only = None
+    if args.only is not None:
+        try:
+            only = {tuple(int(v) for v in item.split(":")) for item in args.only.split(",")
+                    if item.strip()}
+        except ValueError:
+            p.error(f"--only: SEED:CASE pairs separated by commas, got {args.only!r}")
+        if not only or any(len(k) != 2 for k in only):
+            p.error(f"--only: SEED:CASE pairs separated by commas, got {args.only!r}")
     if args.from_json is not None:
         rows = json.loads(args.from_json.read_text())
         for r in rows:
             if r["exit"] == 0 and r.get("reached_scale") is None:
                 r["reached_scale"] = 1.0
     else:
-        cases = [{**c, "seed": seed} for seed in number_list(p, "--seed", args.seed, int)
-                 for c in make_cases(args.cases, seed)]
+        seeds = sorted({k[0] for k in only}) if only else number_list(p, "--seed", args.seed,
+                                                                        int)
+        cases = [{**c, "seed": seed} for seed in seeds for c in make_cases(args.cases, seed)
+                 if only is None or (seed, c["case"]) in only]
         with checkout(args.rev) as tree, ThreadPoolExecutor(args.workers) as pool:
             rows = list(pool.map(lambda c: solve(tree, c), cases))
     print("| seed | case | K | T [s] | B [Hz] | R_min | exit | outcome | wall [s] | total [W] | "
