@@ -247,6 +247,8 @@ def best_shares(scenario: Scenario, rate_bps_hz: np.ndarray) -> tuple[float, np.
     """
     r = np.asarray(rate_bps_hz, dtype=float)
     A, N = r.shape
+    if A == 0 or not np.all(np.isfinite(r)):
+        return supported_scale(scenario, r, np.zeros_like(r)), np.zeros_like(r)
     act = np.flatnonzero(scenario.rmin > 0)
     col = np.arange(A * N)
     need = np.repeat(scenario.N * scenario.rmin[act], N)
@@ -347,7 +349,8 @@ def max_common_scale(scenario: Scenario, init_trajectory_m: np.ndarray,
             if np.isfinite(fine_scale) and not fine_scale < scale:
                 traj, scale, status, message = ftraj, fine_scale, fstatus, fmessage
             else:
-                message = (f"{message}; the full-grid solve ({fmessage}) ended at "
-                           f"{fine_scale:.4g}, below its start: the start kept")
+                ended = (f"ended at {fine_scale:.4g}, below its start" if np.isfinite(fine_scale)
+                         else "gave no point")
+                message = f"{message}; the full-grid solve ({fmessage}) {ended}: the start kept"
     return CapacityResult(status, scale, coarse_scale, traj, iters,
                           time.perf_counter() - t0, message)
