@@ -22,7 +22,7 @@ products s r made IPOPT take about 500 iterations on the coarse grid, measured.)
 It is solved by IPOPT on a coarse slot grid from the given start, resampled to N and
 solved again there (:func:`max_common_scale`); the full-grid solution is kept only when
 its scale is not below that of its start (the resampled coarse solution with its best
-shares, an LP: on Table II with K = 8, T = 100 s the full-grid solve ended at 0.973-0.987
+shares, an LP: on Table II with K = 8, T = 100 s the full-grid solve ended at 0.973-0.989
 from starts at 0.988-0.990). NOMA pairs are not in the NLP: with every
 ordered pair at five fixed power splits (OMA and pair shares linear, rates smooth in the
 positions) bench_edge case 2 reached 0.958 instead of 0.950 x R_min, in 57 s at IPOPT's
