@@ -137,9 +137,14 @@ def hover_polyline_trajectory(scenario: Scenario, waypoints_m: np.ndarray,
     return np.column_stack([np.interp(t, kt, kp[:, d]) for d in range(3)])
 
 
-def straight_trajectory(scenario: Scenario) -> np.ndarray:
-    """Straight line t0 -> tF at the constant speed D / ((N-1) tau) (baseline ST)."""
-    return polyline_trajectory(scenario, np.vstack([scenario.t0_m, scenario.tF_m]))
+def straight_trajectory(scenario: Scenario, fixed_altitude_m: float | None = None
+                        ) -> np.ndarray:
+    """Straight line t0 -> tF at the constant speed D / ((N-1) tau) (baseline ST), every
+    slot at ``fixed_altitude_m`` when given."""
+    line = polyline_trajectory(scenario, np.vstack([scenario.t0_m, scenario.tF_m]))
+    if fixed_altitude_m is not None:
+        line[:, 2] = fixed_altitude_m
+    return line
 
 
 def project_flight_constraints(scenario: Scenario, trajectory_m: np.ndarray,
@@ -195,9 +200,7 @@ def initial_trajectory(scenario: Scenario, altitude_m: float = 100.0,
         poly[:, 2] = fixed_altitude_m
     # When T is too short to fly through every user, pull the polyline towards the
     # straight line (which is flyable whenever the endpoints are reachable at all).
-    straight = straight_trajectory(scenario)
-    if fixed_altitude_m is not None:
-        straight[:, 2] = fixed_altitude_m
+    straight = straight_trajectory(scenario, fixed_altitude_m)
     for lam in np.linspace(1.0, 0.0, 11):
         cand = straight + lam * (poly - straight)
         speed = np.linalg.norm(flight.segment_velocities_mps(scenario, cand), axis=1)
@@ -220,9 +223,7 @@ def initial_or_straight(scenario: Scenario, fixed_altitude_m: float | None = Non
     try:
         return initial_trajectory(scenario, fixed_altitude_m=fixed_altitude_m), None
     except RuntimeError as exc:
-        line = straight_trajectory(scenario)
-        if fixed_altitude_m is not None:
-            line[:, 2] = fixed_altitude_m
+        line = straight_trajectory(scenario, fixed_altitude_m)
         if not is_flyable(scenario, line, fixed_altitude_m):
             raise
         return line, (f"start: the paper's tour could not be used ({exc}); started from "

@@ -117,10 +117,7 @@ def start_trajectory(scenario: Scenario, name: Any,
     """The flyable (N, 3) start trajectory (m) named ``name`` (module docstring)."""
     check_start(name)
     if name == STRAIGHT:
-        traj = initial.straight_trajectory(scenario)
-        if fixed_altitude_m is not None:
-            traj[:, 2] = fixed_altitude_m
-        return traj
+        return initial.straight_trajectory(scenario, fixed_altitude_m)
     if name == PAPER:
         return initial.initial_trajectory(scenario, fixed_altitude_m=fixed_altitude_m)
     if isinstance(name, str) and name in TOUR_STARTS:
