@@ -34,6 +34,10 @@ from irs_casadi.system.scenario import Scenario
 from irs_casadi.workflows import sweep_spec, sweeps
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
+#: the feasibility bracket's budget, and the continuation's, of a study run that ends
+#: with no design (s each; ``irs_casadi.solve``'s default is 180 s): at N = 500-1000 a
+#: bracket probe takes 70-200 s, and 180 s fitted one or two (docs/performance.md)
+BRACKET_BUDGET_S = 300.0
 DEFAULT_CACHE = Path("out") / "sweep-cache"
 
 
@@ -158,11 +162,14 @@ def _subset(args: argparse.Namespace, committed: Path, out: Path) -> dict[str, A
 
 def run(specs: Sequence[sweeps.RunSpec], args: argparse.Namespace) -> list[sweeps.RunRecord]:
     """Execute specs with the executor the CLI asked for (cached by input hash); with
-    ``--only-status`` only those whose tags match a selected row."""
+    ``--only-status`` only those whose tags match a selected row. A spec without its
+    own ``bracket_budget_s`` gets :data:`BRACKET_BUDGET_S`."""
     subset = getattr(args, "subset", None)
     if subset is not None:
         specs = [s for s in specs if _tag_key(s.tags) in subset["tags"]]
     executor = "dask" if args.dask else ("serial" if args.serial else "process")
+    specs = [dataclasses.replace(s, options={"bracket_budget_s": BRACKET_BUDGET_S,
+                                             **dict(s.options)}) for s in specs]
     base = preset_overrides(args)
     if base:   # the spec's own overrides win over the preset's
         specs = [dataclasses.replace(s, scenario={**base, **dict(s.scenario)}) for s in specs]

@@ -111,6 +111,39 @@ def test_exit5_path_ends_certified_when_the_continuation_reaches_scale_1(monkeyp
     assert continuation.bracket_and_continue(failed, base, "ps", 60.0) is failed
 
 
+def test_a_certified_step_below_1_raises_the_brackets_certified_end(monkeypatch):
+    """A fake run: solved iff the scale is <= 0.95 cold, or warm-started at most 0.02
+    above its start and never above 0.975: the continuation does not reach 1, and the
+    bracket's certified end is its highest certified step, not the probes' (~0.95)."""
+    base = ic.Scenario(N=20, bandwidth_hz=3e4, users_m=SIX[:2], rmin_bps_hz=3.0)
+
+    def run_scheme(scen, scheme, options, progress=None):
+        s = float(scen.rmin[0] / 3.0)
+        warm = getattr(options.init, "scenario", None)
+        from_s = 0.0 if warm is None else float(warm.rmin[0] / 3.0)
+        ok = s <= 0.95 + 1e-9 or (warm is not None and s - from_s <= 0.02 and s <= 0.975)
+        return _fake_result(scen, vocabulary.SOLVED if ok else
+                            vocabulary.NO_FEASIBLE_DESIGN, options.init)
+
+    seen = []
+    raised = continuation.certified_end_raised
+    monkeypatch.setattr(continuation, "certified_end_raised",
+                        lambda b, s: seen.append(dict(b)) or raised(b, s))
+    failed, out = _bracket_fake_run(monkeypatch, base, run_scheme, 1.02)
+    assert out is failed and out.solver["status"] == vocabulary.NO_FEASIBLE_DESIGN
+    failed_scale_before, probes_before = seen[0]["failed_scale"], seen[0]["probes"]
+    rec = out.solver["continuation"]
+    steps = [st["scale"] for st in rec["steps"] if st["outcome"] == "certified"]
+    assert not rec["reached"] and steps and max(steps) > rec["from_scale"]
+    b = out.solver["feasibility_bracket"]
+    assert b["certified_scale"] == max(steps) <= 0.975 and b["certified_by"] == "continuation"
+    assert b["certified_rmin_bps_hz"] == [3.0 * max(steps)] * 2
+    # the probes failed between 0.95 and that step: no longer an upper end of anything
+    assert failed_scale_before < b["certified_scale"] and b["failed_scale"] is None
+    assert b["unreachable_scale"] == 1.02 and b["probes"] == probes_before
+    assert f"{3.0 * max(steps):.4g} (certified design)" in b["message"]
+
+
 def test_exit5_path_ends_infeasible_when_the_bracket_proves_a_scale_below_1(monkeypatch):
     """A fake run: solved iff the scale is <= 0.9; the bracket's upper end (its finer
     grids) is 0.995: the run becomes "infeasible", the proof named, no continuation."""

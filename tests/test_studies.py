@@ -348,3 +348,30 @@ def test_frontier_quick_brackets_contain_their_probes(tmp_path: Path) -> None:
     bw = sorted((r for r in data["rows"] if r["axis"] == "bandwidth"), key=lambda r: r["x"])
     assert bw[1]["unreachable_rmin_bps_hz"] <= bw[0]["unreachable_rmin_bps_hz"]
     check_pngs(out, ["frontier.png"])
+
+
+def test_study_runs_get_the_studies_bracket_budget(monkeypatch, tmp_path):
+    """A spec without its own ``bracket_budget_s`` runs with the studies' budget
+    (``_common.BRACKET_BUDGET_S``, not the CLI's default); one with its own keeps it."""
+    import argparse
+
+    from irs_casadi.workflows.options import DEFAULTS
+    from studies import _common
+
+    seen = []
+
+    def fake_run_sweep(specs, cache, **kw):
+        seen.extend(specs)
+        return [sweeps.RunRecord(key=str(i), spec=s.to_dict(), status="solved")
+                for i, s in enumerate(specs)]
+
+    monkeypatch.setattr(sweeps, "run_sweep", fake_run_sweep)
+    specs = [sweeps.RunSpec(scenario={"N": 40}, scheme="ps", options={"gain": "exact"}),
+             sweeps.RunSpec(scenario={"N": 40}, scheme="oma",
+                            options={"bracket_budget_s": 12.0})]
+    args = argparse.Namespace(subset=None, dask=None, serial=True, cache=tmp_path,
+                              workers=1, preset=None)
+    _common.run(specs, args)
+    assert _common.BRACKET_BUDGET_S != DEFAULTS["bracket_budget_s"]
+    assert [s.options.get("bracket_budget_s") for s in seen] == [_common.BRACKET_BUDGET_S, 12.0]
+    assert seen[0].options["gain"] == "exact"

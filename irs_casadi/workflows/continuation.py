@@ -92,8 +92,9 @@ def rescue(result: Any, scenario: Any, scheme: str, bracket: Any, design: Any,
     < 1: the continuation to scale 1 within ``budget_s`` seconds. Returns the certified
     Result at the full targets (``solver["continuation"]`` and ``solver["start"]`` say
     how it was reached; the failed run's bracket with its certified end at scale 1,
-    :func:`reached_in_full`), or None (the steps are recorded
-    in ``result.solver["continuation"]``)."""
+    :func:`certified_end_raised`), or None (the steps are recorded in
+    ``result.solver["continuation"]``, and a step certified above ``bracket``'s certified
+    end raises that end of ``result.solver["feasibility_bracket"]``)."""
     lo = bracket.certified_scale
     if design is None or lo is None or not lo < 1.0:
         return None
@@ -105,24 +106,32 @@ def rescue(result: Any, scenario: Any, scheme: str, bracket: Any, design: Any,
               "wall_time_s": time.perf_counter() - t0}
     if found is None:
         result.solver["continuation"] = record
+        top = max((st["scale"] for st in steps if st["outcome"] == "certified"), default=lo)
+        if top > lo:   # a certified step above the probes' certified end
+            result.solver["feasibility_bracket"] = certified_end_raised(
+                result.solver.get("feasibility_bracket"), top)
         return None
     found.solver["continuation"] = record
     found.solver["start"] = f"continuation in R_min from scale {lo:.4g}"
-    found.solver["feasibility_bracket"] = reached_in_full(result.solver.get("feasibility_bracket"))
+    found.solver["feasibility_bracket"] = certified_end_raised(
+        result.solver.get("feasibility_bracket"), 1.0)
     return found
 
 
-def reached_in_full(bracket: dict[str, Any] | None) -> dict[str, Any] | None:
-    """The failed run's bracket (dict) once the continuation's certified design reaches
-    the full targets: its certified end is scale 1 (the probes' failure at scale 1 no
-    longer bounds anything and is dropped), its message says so; the probes are kept."""
+def certified_end_raised(bracket: dict[str, Any] | None,
+                         scale: float) -> dict[str, Any] | None:
+    """The failed run's bracket (dict) once a continuation step was solved and certified
+    at ``scale`` (above the probes' certified end; 1: the full targets): its certified end
+    is ``scale`` (``certified_by``: "continuation"), a probe's failure at or below it no
+    longer bounds anything and is dropped, its message says so; the probes are kept."""
     if not bracket:
         return bracket
     out = dict(bracket)
-    out["certified_scale"] = 1.0
-    out["certified_rmin_bps_hz"] = [float(r) for r in out["rmin_bps_hz"]]
+    out["certified_scale"] = float(scale)
+    out["certified_rmin_bps_hz"] = [float(scale * r) for r in out["rmin_bps_hz"]]
+    out["certified_by"] = "continuation"
     failed = out.get("failed_scale")
-    if failed is not None and float(failed) <= 1.0:
+    if failed is not None and float(failed) <= scale:
         out["failed_scale"] = None
     out["message"] = frontier.bracket_message(out)
     return out
