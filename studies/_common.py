@@ -36,7 +36,8 @@ from irs_casadi.workflows import sweep_spec, sweeps
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 #: the feasibility bracket's budget, and the continuation's, of a study run that ends
 #: with no design (s each; ``irs_casadi.solve``'s default is 180 s): at N = 500-1000 a
-#: bracket probe takes 70-200 s, and 180 s fitted one or two (docs/performance.md)
+#: bracket probe takes 70-200 s alone and up to 600 s under a study rerun's load, and
+#: 180 s fitted one or two (docs/performance.md, sessions 12 and 13)
 BRACKET_BUDGET_S = 300.0
 DEFAULT_CACHE = Path("out") / "sweep-cache"
 
@@ -168,11 +169,11 @@ def run(specs: Sequence[sweeps.RunSpec], args: argparse.Namespace) -> list[sweep
     if subset is not None:
         specs = [s for s in specs if _tag_key(s.tags) in subset["tags"]]
     executor = "dask" if args.dask else ("serial" if args.serial else "process")
-    specs = [dataclasses.replace(s, options={"bracket_budget_s": BRACKET_BUDGET_S,
-                                             **dict(s.options)}) for s in specs]
     base = preset_overrides(args)
-    if base:   # the spec's own overrides win over the preset's
-        specs = [dataclasses.replace(s, scenario={**base, **dict(s.scenario)}) for s in specs]
+    # the spec's own overrides win over the preset's, its own options over the studies'
+    specs = [dataclasses.replace(s, scenario={**base, **dict(s.scenario)},
+                                 options={"bracket_budget_s": BRACKET_BUDGET_S,
+                                          **dict(s.options)}) for s in specs]
     records = sweeps.run_sweep(specs, args.cache, executor=executor, workers=args.workers,
                                dask_address=args.dask)
     # A cached record carries the tags of whichever spec first computed it (another
