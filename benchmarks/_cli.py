@@ -1,6 +1,7 @@
 """Shared by the benchmarks: a checkout of a commit in a temporary git worktree, one timed
-``python -m irs_casadi.solve`` process, and the checks of their command lines (a list of
-numbers, result files that exist)."""
+``python -m irs_casadi.solve`` process, and the checks of their command lines (the parser
+whose usage errors are one line and exit 2, counts that must be positive, a commit that
+exists, a list of numbers, result files that exist), all before any heavy work."""
 
 from __future__ import annotations
 
@@ -17,6 +18,47 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def parser(description: str | None = None) -> argparse.ArgumentParser:
+    """The benchmarks' command-line parser: ``irs_casadi.common.ArgumentParser`` (a usage
+    error is one line, "<prog>: error: <message>", exit status 2)."""
+    from irs_casadi.common import ArgumentParser
+
+    return ArgumentParser(description=description)
+
+
+def positive_int(text: str) -> int:
+    """An argparse ``type``: an integer >= 1 (a count of runs, cases, workers, sizes)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def nonnegative_int(text: str) -> int:
+    """An argparse ``type``: an integer >= 0 (a seed, a number of extra rounds)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
+def check_commit(ap: argparse.ArgumentParser, flag: str, rev: str | None) -> None:
+    """``ap.error`` (exit 2) unless ``rev`` (when given) names a commit of this repository,
+    checked before anything is checked out or run."""
+    if rev is None:
+        return
+    proc = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", "--quiet",
+                           f"{rev}^{{commit}}"], capture_output=True, text=True)
+    if proc.returncode != 0 or rev.startswith("-"):
+        ap.error(f"{flag}: no commit {rev!r} in {REPO}")
 
 
 @contextlib.contextmanager
@@ -61,6 +103,15 @@ def number_list(ap: argparse.ArgumentParser, flag: str, text: str,
         ap.error(f"{flag}: {what} separated by commas, got {text!r}")
 
 
+def seed_list(ap: argparse.ArgumentParser, text: str) -> list[int]:
+    """The comma-separated seeds of ``--seed``: at least one, each an integer >= 0
+    (``ap.error``, exit 2, otherwise)."""
+    seeds = number_list(ap, "--seed", text, int)
+    if not seeds or min(seeds) < 0:
+        ap.error(f"--seed: integers >= 0 separated by commas, got {text!r}")
+    return seeds
+
+
 def existing_files(ap: argparse.ArgumentParser, paths: list[str]) -> None:
     """``ap.error`` (exit 2) naming the first path that is not a file."""
     missing = [p for p in paths if not Path(p).is_file()]
@@ -71,9 +122,9 @@ def existing_files(ap: argparse.ArgumentParser, paths: list[str]) -> None:
 def case_options(ap: argparse.ArgumentParser, cases: int, cases_help: str) -> None:
     """The options of the seeded random-case benchmarks: --cases, --seed, --workers,
     --rev, --json."""
-    ap.add_argument("--cases", type=int, default=cases, help=cases_help)
+    ap.add_argument("--cases", type=positive_int, default=cases, help=cases_help)
     ap.add_argument("--seed", default="0", help="seed(s) of the cases, comma-separated")
-    ap.add_argument("--workers", type=int, default=2, help="CLI processes at once")
+    ap.add_argument("--workers", type=positive_int, default=2, help="CLI processes at once")
     ap.add_argument("--rev", default=None, help="run the code of this commit instead")
     ap.add_argument("--json", type=Path, default=None, help="write every row here")
 

@@ -14,7 +14,6 @@ Machine and numbers: docs/performance.md ("Where communication binds").
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
@@ -22,6 +21,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from _cli import parser, positive_int
 
 USERS7 = "[[300,150,0],[50,400,0],[100,450,0],[200,100,0],[150,350,0],[400,400,0],[100,250,0]]"
 
@@ -61,10 +62,10 @@ def run_case(args: list[str], realizations: int) -> tuple[int, float | None, flo
 
 def main(argv: list[str] | None = None) -> int:
     """Print the table; exit status 0."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = parser(__doc__.splitlines()[0])
     p.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     p.add_argument("--columns", nargs="+", default=["default"], choices=list(COLUMNS))
-    p.add_argument("--realizations", type=int, default=1000,
+    p.add_argument("--realizations", type=positive_int, default=1000,
                    help="Monte-Carlo realizations of the certificate (as the CLI default)")
     a = p.parse_args(argv)
     head = "| case | target (W) | " + " | ".join(

@@ -31,11 +31,10 @@ asserts its last three links on random flyable routes.
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
-from _cli import existing_files, number_list
+from _cli import existing_files, number_list, parser
 
 from irs_casadi.optimizer import capacity, cell_gains, initial_trajectories, motion_bound
 from irs_casadi.optimizer.gains import ExactGains
@@ -100,12 +99,14 @@ def gap_row(path: str, cells: list[int]) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = parser(__doc__.split("\n\n")[0])
     ap.add_argument("results", nargs="+", help="result.json files of certified designs")
     ap.add_argument("--cells", default="100,300",
                     help="cells per side of the path's column gain bounds (comma-separated)")
     args = ap.parse_args()
     cells = number_list(ap, "--cells", args.cells, int)
+    if not cells or min(cells) < 1:
+        ap.error(f"--cells: integers >= 1 separated by commas, got {args.cells!r}")
     existing_files(ap, args.results)
     rows = [gap_row(p, cells) for p in args.results]
     keys = [k for k in rows[0] if k not in ("result",)]

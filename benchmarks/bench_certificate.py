@@ -32,13 +32,13 @@ result, e.g. the default run's: the best of ``--repeat`` calls per sampler.
 
 from __future__ import annotations
 
-import argparse
 import os
 import resource
 import sys
 import time
 
 import numpy as np
+from _cli import parser, positive_int
 
 from irs_casadi.certificate import binomial_test as outage_test
 from irs_casadi.certificate import evaluation, outage_analytic, outage_monte_carlo
@@ -167,15 +167,15 @@ def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[500, 1000])
-    ap.add_argument("--realizations", type=int, default=1000)
-    ap.add_argument("--repeat", type=int, default=1)
+    ap = parser(__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=positive_int, nargs="+", default=[500, 1000])
+    ap.add_argument("--realizations", type=positive_int, default=1000)
+    ap.add_argument("--repeat", type=positive_int, default=1)
     ap.add_argument("--outage-test", action="store_true",
                     help="measure the outage test's false-failure rate and power")
-    ap.add_argument("--designs", type=int, default=243,
+    ap.add_argument("--designs", type=positive_int, default=243,
                     help="designs per outage level with --outage-test (default 243)")
-    ap.add_argument("--simulated", type=int, default=20000,
+    ap.add_argument("--simulated", type=positive_int, default=20000,
                     help="simulated replications with --outage-test (0: none)")
     ap.add_argument("--sampler", choices=("aggregate", "elements", "both"), default="aggregate",
                     help="the Monte-Carlo's channel sampler (both: one run each)")

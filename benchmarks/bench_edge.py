@@ -34,14 +34,22 @@ count a certified design as reaching scale 1 (it meets R_min).
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from _cli import case_options, checkout, finish, number_list, print_tally, run_solve
+from _cli import (
+    case_options,
+    check_commit,
+    checkout,
+    finish,
+    parser,
+    print_tally,
+    run_solve,
+    seed_list,
+)
 
 SIDE_M = 500.0
 OUTCOMES = {0: "certified", 3: "proved infeasible", 5: "undecided"}
@@ -120,7 +128,7 @@ def bracket_width(row: dict) -> float | None:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = parser(__doc__.splitlines()[0])
     case_options(p, 48, "number of random cases (>= 40)")
     p.add_argument("--soundness", action="store_true",
                    help="check the bound against every certified design")
@@ -129,6 +137,9 @@ def main() -> None:
     p.add_argument("--only", default=None, metavar="SEED:CASE[,...]",
                    help="run only these cases, e.g. 9:4,0:2")
     args = p.parse_args()
+    check_commit(p, "--rev", args.rev)
+    if args.from_json is not None and not args.from_json.is_file():
+        p.error(f"--from-json: no such file: {args.from_json}")
     only = None
     if args.only is not None:
         try:
@@ -139,13 +150,18 @@ def main() -> None:
         if not only or any(len(k) != 2 for k in only):
             p.error(f"--only: SEED:CASE pairs separated by commas, got {args.only!r}")
     if args.from_json is not None:
-        rows = json.loads(args.from_json.read_text())
+        try:
+            rows = json.loads(args.from_json.read_text())
+            if not isinstance(rows, list) or not all(isinstance(r, dict) and "exit" in r
+                                                     for r in rows):
+                raise ValueError("expected the list of rows written by --json")
+        except ValueError as exc:
+            p.error(f"--from-json: {args.from_json}: {str(exc).splitlines()[0]}")
         for r in rows:
             if r["exit"] == 0 and r.get("reached_scale") is None:
                 r["reached_scale"] = 1.0
     else:
-        seeds = sorted({k[0] for k in only}) if only else number_list(p, "--seed", args.seed,
-                                                                        int)
+        seeds = sorted({k[0] for k in only}) if only else seed_list(p, args.seed)
         cases = [{**c, "seed": seed} for seed in seeds for c in make_cases(args.cases, seed)
                  if only is None or (seed, c["case"]) in only]
         with checkout(args.rev) as tree, ThreadPoolExecutor(args.workers) as pool:

@@ -33,14 +33,22 @@ counted, listed and make the exit status 1.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from _cli import case_options, checkout, finish, number_list, print_tally, run_solve
+from _cli import (
+    case_options,
+    check_commit,
+    checkout,
+    finish,
+    parser,
+    print_tally,
+    run_solve,
+    seed_list,
+)
 
 SIDE_M = 500.0
 OUTCOMES = {0: "certified", 2: "bad input", 3: "proved infeasible", 5: "undecided"}
@@ -134,14 +142,13 @@ def solve(tree: Path, case: dict, check: bool) -> dict:
 
 
 def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = parser(__doc__.splitlines()[0])
     case_options(p, 60, "random command lines per seed")
     p.add_argument("--soundness", action="store_true",
                    help="check the bound against every certified design's trajectory")
     args = p.parse_args()
-    seeds = number_list(p, "--seed", args.seed, int)
-    if args.cases < 1 or args.workers < 1 or not seeds:
-        p.error("--cases, --workers: at least 1; --seed: at least one seed")
+    check_commit(p, "--rev", args.rev)
+    seeds = seed_list(p, args.seed)
     cases = [make_case(s, i) for s in seeds for i in range(args.cases)]
     with checkout(args.rev) as tree, ThreadPoolExecutor(args.workers) as pool:
         rows = list(pool.map(lambda c: solve(tree, c, args.soundness), cases))

@@ -6,13 +6,13 @@ run with ``OMP_NUM_THREADS=1 python benchmarks/bench_gains.py [--pairs 100000] [
 
 from __future__ import annotations
 
-import argparse
 import os
 import platform
 import time
 
 import numpy as np
 import scipy
+from _cli import nonnegative_int, parser, positive_int
 
 from irs_casadi.system import outage
 from irs_casadi.system.scenario import Scenario
@@ -28,11 +28,11 @@ def _best_time_s(fn, repeat: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--pairs", type=int, default=100_000)
-    parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
+    ap = parser(__doc__.splitlines()[0])
+    ap.add_argument("--pairs", type=positive_int, default=100_000)
+    ap.add_argument("--repeat", type=positive_int, default=3)
+    ap.add_argument("--seed", type=nonnegative_int, default=0)
+    args = ap.parse_args()
 
     s = Scenario()
     rng = np.random.default_rng(args.seed)

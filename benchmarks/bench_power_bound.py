@@ -35,12 +35,11 @@ within 5 % of the designs on the bench_binding rows; this measures whether it is
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 
 import numpy as np
-from _cli import existing_files, number_list
+from _cli import existing_files, nonnegative_int, number_list, parser, positive_int
 
 from irs_casadi.optimizer import motion_bound
 from irs_casadi.optimizer.scheduling import timesharing
@@ -209,19 +208,19 @@ def row(path: str, cells: int, blocks: list[float], rounds: int) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = parser(__doc__.split("\n\n")[0])
     ap.add_argument("results", nargs="+", help="result.json files of certified designs")
-    ap.add_argument("--cells", type=int, default=100, help="cells per side (default 100)")
+    ap.add_argument("--cells", type=positive_int, default=100, help="cells per side (default 100)")
     ap.add_argument("--block-cells", default="6,24",
                     help="block lengths in cells, comma-separated (default 6,24)")
-    ap.add_argument("--rounds", type=int, default=0,
+    ap.add_argument("--rounds", type=nonnegative_int, default=0,
                     help="rounds of per-user price searches after the scale search")
     args = ap.parse_args()
     blocks = number_list(ap, "--block-cells", args.block_cells)
-    if args.cells < 1 or not blocks or min(blocks) <= 0:
-        ap.error("--cells and --block-cells: positive values")
+    if not blocks or min(blocks) <= 0:
+        ap.error(f"--block-cells: positive numbers separated by commas, got {args.block_cells!r}")
     existing_files(ap, args.results)
-    rows = [row(p, args.cells, blocks, max(args.rounds, 0)) for p in args.results]
+    rows = [row(p, args.cells, blocks, args.rounds) for p in args.results]
     keys = [k for k in rows[0] if k != "result"]
     print("| result | " + " | ".join(keys) + " |")
     print("|---" * (len(keys) + 1) + "|")

@@ -24,11 +24,11 @@ the targets (s R_min reachable by some design):
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import time
 
 import numpy as np
+from _cli import parser
 
 from irs_casadi.optimizer import feasibility, initial_trajectories, motion_bound
 from irs_casadi.optimizer.scheduling import timesharing
@@ -133,7 +133,7 @@ def cases(quick: bool) -> dict[str, tuple[Scenario, bool]]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 100 cases only")
     args = ap.parse_args()
     print(f"{'case':28s} {'lower':>8s} {'upper':>8s} {'gap':>7s} {'wall':>7s} {'cpu':>7s} "

@@ -23,10 +23,10 @@ SCA is skipped where the heuristic is certified within it; 0 runs it always).
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
+from _cli import parser, positive_int
 
 from irs_casadi.optimizer import scheduling as sp1
 from irs_casadi.system import outage
@@ -78,8 +78,8 @@ def run_case(label: str, sc: Scenario, method: str, z_m: float,
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[250, 500, 1000, 2000])
+    ap = parser(__doc__.split("\n")[0])
+    ap.add_argument("--sizes", type=positive_int, nargs="+", default=[250, 500, 1000, 2000])
     ap.add_argument("--methods", nargs="+", default=["sca"], choices=list(sp1.METHODS))
     ap.add_argument("--altitude-m", type=float, default=150.0)
     ap.add_argument("--sca-gap-tol", type=float, default=None,

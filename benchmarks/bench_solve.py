@@ -34,7 +34,7 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from _cli import REPO, checkout, run_solve
+from _cli import REPO, check_commit, checkout, parser, positive_int, run_solve
 
 from irs_casadi.certificate import evaluation
 from irs_casadi.optimizer import alternating
@@ -108,19 +108,41 @@ def against(rev: str, cases: list[str], repeats: int) -> None:
                   f"{h['outer']} / {o['outer']} | {exits} |", flush=True)
 
 
+def parse_cases(ap: argparse.ArgumentParser, text: str) -> list[str]:
+    """The cases of ``--cases``: 'default' or scenario overrides separated by spaces, each
+    checked as ``python -m irs_casadi.solve`` checks them (``ap.error``, exit 2, naming the
+    first bad case) before anything runs."""
+    from irs_casadi.solve import check_overrides
+
+    cases = [c.strip() for c in text.split(",") if c.strip()]
+    if not cases:
+        ap.error(f"--cases: 'default' or overrides separated by spaces, got {text!r}")
+    for case in cases:
+        if case == "default":
+            continue
+        try:
+            check_overrides(case.split())
+            Scenario().with_overrides(case.split())
+        except ValueError as exc:
+            ap.error(f"--cases: {case!r}: {exc}")
+    return cases
+
+
 def main() -> None:
     """Print the benchmark tables."""
-    p = argparse.ArgumentParser()
+    p = parser()
     p.add_argument("--quick", action="store_true", help="skip N = 2000 and N = 1000, T = 100")
     p.add_argument("--skip-bigm", action="store_true")
     p.add_argument("--against", metavar="REV", help="compare whole CLI runs with commit REV")
-    p.add_argument("--repeats", type=int, default=3, help="runs per side and case (--against)")
+    p.add_argument("--repeats", type=positive_int, default=3,
+                   help="runs per side and case (--against)")
     p.add_argument("--cases", default="default,N=2000",
                    help="comma-separated cases for --against: 'default' or overrides "
                         "separated by spaces, e.g. 'N=1000,N=4000'")
     args = p.parse_args()
     if args.against:
-        against(args.against, [c.strip() for c in args.cases.split(",")], args.repeats)
+        check_commit(p, "--against", args.against)
+        against(args.against, parse_cases(p, args.cases), args.repeats)
         return
     head = ("| case | wall [s] | outer iters | total [W] | comm [W] | fly [W] | fly bound [W] "
             "| status |")

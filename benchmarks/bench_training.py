@@ -14,7 +14,6 @@ printed because the machine is shared (2 cores).
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -22,6 +21,7 @@ import time
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
+from _cli import parser, positive_int
 
 from irs_casadi import surrogate as sur
 from irs_casadi.surrogate import training
@@ -53,11 +53,11 @@ def _one(role_key: str, settings: training.TrainSettings) -> dict[str, float | s
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print the table."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = parser(__doc__.splitlines()[0])
     p.add_argument("--roles", default="sic", help="comma list of sic, nsic, ni (no IRS)")
     p.add_argument("--quick", action="store_true", help="40k samples, 30 epochs")
-    p.add_argument("--samples", type=int, default=None)
-    p.add_argument("--epochs", type=int, default=None)
+    p.add_argument("--samples", type=positive_int, default=None)
+    p.add_argument("--epochs", type=positive_int, default=None)
     args = p.parse_args(argv)
     d = training.TrainSettings()
     samples = args.samples or (40_000 if args.quick else d.samples)

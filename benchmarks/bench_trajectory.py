@@ -40,12 +40,12 @@ comparable between runs), wall time, IPOPT iterations per SCA step and the fligh
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import time
 
 import numpy as np
+from _cli import parser, positive_int
 from scipy.optimize import nnls
 
 from irs_casadi.optimizer import alternating as alt
@@ -241,20 +241,20 @@ def default_run_table(n: int, variants: list[str]) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 250/500 and bigm N = 10 only")
     ap.add_argument("--alternating", action="store_true",
                     help="only: Algorithm 3 (schemes.run_scheme, 'ps', surrogate gains) with "
                          "fixed-power and joint-power subproblem 2")
     ap.add_argument("--formulations", action="store_true",
                     help="only: affine vs big-M with fixed and optimized powers")
-    ap.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 40, 60],
+    ap.add_argument("--sizes", type=positive_int, nargs="+", default=[10, 20, 40, 60],
                     help="N of --formulations")
-    ap.add_argument("--box-max-n", type=int, default=10,
+    ap.add_argument("--box-max-n", type=positive_int, default=10,
                     help="largest N of the big-M rows with box bounds (--formulations)")
     ap.add_argument("--default-run", action="store_true",
                     help="only: replay the default run's first SP2 call with --variants")
-    ap.add_argument("--n", type=int, default=500, help="N of --default-run (T = 50 s)")
+    ap.add_argument("--n", type=positive_int, default=500, help="N of --default-run (T = 50 s)")
     ap.add_argument("--variants", default="base,warm_start,expand",
                     help="comma-separated: base and boolean TrajectorySettings fields")
     args = ap.parse_args()
