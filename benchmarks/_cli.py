@@ -17,37 +17,20 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from irs_casadi.common import ArgumentParser, validation
+
 REPO = Path(__file__).resolve().parents[1]
 
 
 def parser(description: str | None = None) -> argparse.ArgumentParser:
     """The benchmarks' command-line parser: ``irs_casadi.common.ArgumentParser`` (a usage
     error is one line, "<prog>: error: <message>", exit status 2)."""
-    from irs_casadi.common import ArgumentParser
-
     return ArgumentParser(description=description)
 
 
-def positive_int(text: str) -> int:
-    """An argparse ``type``: an integer >= 1 (a count of runs, cases, workers, sizes)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
-
-
-def nonnegative_int(text: str) -> int:
-    """An argparse ``type``: an integer >= 0 (a seed, a number of extra rounds)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
+#: argparse ``type``s: a count (>= 1), a seed or a number of extra rounds (>= 0)
+positive_int = validation.int_arg(1)
+nonnegative_int = validation.int_arg(0)
 
 
 def check_commit(ap: argparse.ArgumentParser, flag: str, rev: str | None) -> None:

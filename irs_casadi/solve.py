@@ -26,6 +26,7 @@ from irs_casadi.common import (
     ArgumentParser,
     ExitStatus,
     InfeasibleError,
+    check_output_folder,
     closed_stdout,
     vocabulary,
 )
@@ -195,33 +196,6 @@ def _flagged(exc: ValueError) -> ValueError:
     return ValueError(f"{FLAGS[name]}:{rest}") if sep and name in FLAGS else exc
 
 
-def check_out_dir(out: Path) -> None:
-    """Check that ``out`` can receive a result, before any heavy work.
-
-    ValueError (naming ``--out``) when ``out`` is a file, a ``.json`` path, or lies in a
-    folder this process cannot write. Creates nothing.
-    """
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out: {out} is a file; give a folder (result.json is written "
-                         f"inside it)")
-    if out.suffix == ".json":
-        raise ValueError(f"--out: {out} looks like a file name; give the folder (result.json "
-                         f"is written inside it)")
-    probe = out
-    while not probe.exists():
-        if probe.parent == probe:
-            break
-        probe = probe.parent
-    if not probe.is_dir():
-        raise ValueError(f"--out: {probe} is not a folder")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".write-probe-", dir=probe)
-    except OSError as exc:
-        raise ValueError(f"--out: cannot write in {probe} ({exc.strerror})") from None
-    os.close(fd)
-    os.unlink(tmp)
-
-
 def _run(args: argparse.Namespace) -> int:
     from irs_casadi.optimizer import feasibility
     from irs_casadi.workflows import resources, schemes
@@ -233,7 +207,7 @@ def _run(args: argparse.Namespace) -> int:
         options = _run_options(args)
         scheme = schemes.get_scheme(args.scheme)
         resources.check_size(scheme.scenario(scenario))
-        check_out_dir(out)
+        check_output_folder(out, "--out", "result.json")
         check_budget("--bracket-budget", args.bracket_budget)
     except ValueError as exc:
         print(f"error: {_one_line(exc)}", file=sys.stderr)

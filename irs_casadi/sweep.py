@@ -15,7 +15,14 @@ import json
 import sys
 from pathlib import Path
 
-from irs_casadi.common import ArgumentParser, ExitStatus, closed_stdout, vocabulary
+from irs_casadi.common import (
+    ArgumentParser,
+    ExitStatus,
+    check_output_folder,
+    closed_stdout,
+    validation,
+    vocabulary,
+)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -30,7 +37,8 @@ def _parser() -> argparse.ArgumentParser:
                "cached)")
     p.add_argument("spec", type=Path, help="sweep TOML file")
     p.add_argument("--cache", type=Path, default=Path("out/sweep-cache"))
-    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--workers", type=validation.int_arg(1), default=None,
+                   help="local process-pool size (default 2)")
     p.add_argument("--dask", default=None, metavar="ADDRESS|local")
     p.add_argument("--serial", action="store_true")
     p.add_argument("--preset", default=None, metavar="NAME",
@@ -51,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         specs = sweep_spec.specs_from_toml(args.spec, preset=args.preset,
                                            continuation=args.continuation)
+        check_output_folder(args.cache, "--cache", "a folder per run")
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return ExitStatus.BAD_INPUT

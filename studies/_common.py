@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from irs_casadi.common import ArgumentParser, closed_stdout
-from irs_casadi.common.storage import atomic_write_json
+from irs_casadi.common import ArgumentParser, closed_stdout, interrupt, validation
+from irs_casadi.common.storage import atomic_write_json, check_output_folder
 from irs_casadi.results import provenance
 from irs_casadi.results.result import Result
 from irs_casadi.system.scenario import Scenario
@@ -52,7 +52,8 @@ def parser(name: str, doc: str, selectable: bool = True) -> argparse.ArgumentPar
     p.add_argument("--from", dest="from_data", type=Path, default=None, metavar="DATA",
                    help="redraw from a saved data.json without recomputing")
     p.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="run cache folder")
-    p.add_argument("--workers", type=int, default=None, help="local process-pool size")
+    p.add_argument("--workers", type=validation.int_arg(1), default=None,
+                   help="local process-pool size")
     p.add_argument("--serial", action="store_true", help="run in this process")
     p.add_argument("--dask", default=None, metavar="ADDRESS|local",
                    help="run on a Dask cluster (scheduler address, or 'local')")
@@ -100,13 +101,16 @@ def main_for(name: str, doc: str, compute: Callable[[argparse.Namespace], dict[s
         default_out = Path(f"{default_out}-{args.preset.removeprefix('paper_')}")
     out = args.out or Path(f"{default_out}{suffix}")
     try:
+        check_output_folder(out, "--out", "data.json and the figures")
         args.subset = _subset(args, Path(f"{default_out}{suffix}") / "data.json", out)
         if args.from_data is not None:
             data = load_data(args.from_data)
         else:
             preset_overrides(args)     # an unknown preset is bad input before any solve
+            check_output_folder(args.cache, "--cache", "a folder per run")
             commit = provenance.git_commit()   # the code that computes, read before it runs
-            data = compute(args)
+            with interrupt.catching_sigint():  # SIGTERM as Ctrl-C: the workers are stopped
+                data = compute(args)
             data.setdefault("preset", args.preset)
             data["commit"] = commit
             if args.subset is not None:

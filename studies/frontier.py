@@ -63,8 +63,8 @@ def bracket_point(overrides: dict[str, Any], scheme: str, budget_s: float) -> di
 
 def compute(args: argparse.Namespace) -> dict[str, Any]:
     """Bracket every point of both axes."""
-    n = args.slots or (40 if args.quick else 100)
-    budget = args.budget or (40.0 if args.quick else 120.0)
+    n = args.slots if args.slots is not None else (40 if args.quick else 100)
+    budget = args.budget if args.budget is not None else (40.0 if args.quick else 120.0)
     validation.positive("--budget", budget)
     validation.integer("--slots", n, least=2)
     schemes.get_scheme(args.scheme)          # ValueError naming it, before any solve

@@ -36,12 +36,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from irs_casadi.common import ArgumentParser
-from irs_casadi.common.storage import atomic_write_json
+from irs_casadi.common import ArgumentParser, interrupt, validation
+from irs_casadi.common.storage import atomic_write_json, check_output_folder
 from irs_casadi.results import provenance
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 REPO_ROOT = Path(__file__).resolve().parents[1]
+#: how long a study may take to stop its workers after the rerun's SIGTERM (s)
+STUDY_STOP_GRACE_S = 60.0
 #: the regimes: preset name -> suffix of the output folder
 REGIMES: dict[str, str] = {"paper": "", "paper_calibrated": "-calibrated"}
 
@@ -84,7 +86,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="every study's --quick form")
     p.add_argument("--dask", default=None, metavar="ADDRESS|local",
                    help="run each study's sweeps on a Dask cluster")
-    p.add_argument("--workers", type=int, default=None, help="local process-pool size")
+    p.add_argument("--workers", type=validation.int_arg(1), default=None,
+                   help="local process-pool size")
     p.add_argument("--serial", action="store_true", help="run each study's runs in-process")
     p.add_argument("--cache", type=Path, default=None,
                    help="run cache folder (default out/sweep-cache/commit-<sha12>)")
@@ -175,6 +178,45 @@ def summary_path(results: Path, presets: Sequence[str], quick: bool) -> Path:
     return results / f"rerun{tag}{'-quick' if quick else ''}.json"
 
 
+def run_study(argv: list[str], env: dict[str, str]) -> int:
+    """One study's process; its exit status. The study runs in its own process group, so
+    a Ctrl-C or SIGTERM reaches it once, from here (``interrupt.catching_sigint``): it then
+    stops its own workers and ends with 130 (``studies._common.main_for``), and the
+    KeyboardInterrupt goes on to the caller."""
+    proc = subprocess.Popen(argv, cwd=REPO_ROOT, env=env, process_group=0)
+    try:
+        return proc.wait()
+    except KeyboardInterrupt:
+        proc.terminate()
+        try:
+            proc.wait(STUDY_STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        raise
+
+
+def _run_plan(plan: Sequence[tuple[Study, str]], args: argparse.Namespace,
+              commit: dict[str, Any] | None, cache: Path, suffix: str, env: dict[str, str],
+              rows: list[dict[str, Any]]) -> int:
+    """Run the studies of ``plan`` one after the other, a row each into ``rows``; 1 when
+    the tree changed under the rerun (stopped there), else 0."""
+    for study, preset in plan:
+        now = provenance.git_commit()
+        if now != commit and not args.allow_dirty:
+            print(f"error: tree: changed during the rerun ({_short(commit)} -> "
+                  f"{_short(now)}); stopped", file=sys.stderr)
+            return 1
+        out = args.results / f"{study.label}{REGIMES[preset]}{suffix}"
+        print(f"== {out.name}", flush=True)
+        t0 = time.perf_counter()
+        rc = run_study(study_argv(study, preset, args, out, cache), env)
+        rows.append({"folder": out.name, "study": study.label, "preset": preset,
+                     "exit": rc, **summarize(out, commit),
+                     "wall_time_s": time.perf_counter() - t0})
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI: check the tree, run the studies, print the table."""
     args = parser().parse_args(argv)
@@ -184,6 +226,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if unknown:
         print(f"error: --only: unknown study {unknown[0]!r} (known: {', '.join(sorted(known))})",
               file=sys.stderr)
+        return 2
+    try:
+        check_output_folder(args.results, "--results", "a folder per study")
+        if args.cache is not None:
+            check_output_folder(args.cache, "--cache", "a folder per run")
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     commit = provenance.git_commit()
     if not args.allow_dirty and (commit is None or commit["dirty"]):
@@ -202,21 +251,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     code = 0
     try:
-        for study, preset in plan:
-            now = provenance.git_commit()
-            if now != commit and not args.allow_dirty:
-                print(f"error: tree: changed during the rerun ({_short(commit)} -> "
-                      f"{_short(now)}); stopped", file=sys.stderr)
-                code = 1
-                break
-            out = args.results / f"{study.label}{REGIMES[preset]}{suffix}"
-            print(f"== {out.name}", flush=True)
-            t0 = time.perf_counter()
-            rc = subprocess.run(study_argv(study, preset, args, out, cache), cwd=REPO_ROOT,
-                                env=env, check=False).returncode
-            rows.append({"folder": out.name, "study": study.label, "preset": preset,
-                         "exit": rc, **summarize(out, commit),
-                         "wall_time_s": time.perf_counter() - t0})
+        with interrupt.catching_sigint():   # SIGTERM as Ctrl-C: the running study stopped
+            code = _run_plan(plan, args, commit, cache, suffix, env, rows)
     except KeyboardInterrupt:
         print("\ninterrupted: finished runs are cached; rerun to resume", file=sys.stderr)
         code = 130

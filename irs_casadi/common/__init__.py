@@ -11,6 +11,7 @@ _NAMES = {
     "atomic_write": "storage",
     "atomic_write_json": "storage",
     "jsonable": "storage",
+    "check_output_folder": "storage",
     "ExitStatus": "errors",
     "ArgumentParser": "errors",
     "OptimizationError": "errors",

@@ -4,8 +4,9 @@
 fsyncs it, then renames it over the target (``os.replace``), so a reader sees either the
 old file or the complete new one, never a half-written file; an interrupt (Ctrl-C,
 SIGTERM) removes the temporary file. ``jsonable`` turns nested NumPy / dataclass data
-into plain JSON types (non-finite floats become ``null``). Used by ``result``,
-``sweep``, ``solve`` and the studies.
+into plain JSON types (non-finite floats become ``null``). ``check_output_folder`` says,
+before any heavy work, whether a folder can receive files. Used by ``result``, ``sweep``,
+``solve`` and the studies.
 """
 
 from __future__ import annotations
@@ -100,3 +101,38 @@ def jsonable(obj: Any, *, lenient: bool = False) -> Any:
     if lenient:
         return repr(obj)
     raise ValueError(f"cannot store {type(obj).__name__} value {obj!r} in JSON")
+
+
+def check_output_folder(folder: str | os.PathLike[str], flag: str, written: str) -> None:
+    """Check that ``folder`` can receive files, before any heavy work; creates nothing.
+
+    Parameters
+    ----------
+    folder : the folder (it may not exist yet).
+    flag : the command-line flag that named it (the errors start with it).
+    written : what the folder receives, for the message, e.g. "result.json".
+
+    Raises
+    ------
+    ValueError ``"<flag>: ..."`` when ``folder`` is a file, looks like a ``.json`` file
+    name, or lies under a file or in a folder this process cannot write.
+    """
+    path = Path(folder)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{flag}: {path} is a file; give a folder (it receives {written})")
+    if path.suffix == ".json":
+        raise ValueError(f"{flag}: {path} looks like a file name; give the folder (it "
+                         f"receives {written})")
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ValueError(f"{flag}: {probe} is not a folder")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".write-probe-", dir=probe)
+    except OSError as exc:
+        raise ValueError(f"{flag}: cannot write in {probe} ({exc.strerror})") from None
+    os.close(fd)
+    os.unlink(tmp)

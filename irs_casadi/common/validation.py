@@ -4,12 +4,15 @@ The settings dataclasses of the optimizer (``SchedulingSettings``,
 ``TrajectorySettings``, ``TimeSharingSettings``, ``RestorationSettings``,
 ``DirectSettings``, ``AlternatingSettings``) validate their numeric and boolean fields
 in ``__post_init__`` with these helpers; each returns the value as a plain Python
-``int`` / ``float`` / ``bool``.
+``int`` / ``float`` / ``bool``. ``int_arg`` is the same check for a command-line flag
+(an argparse ``type``).
 """
 
 from __future__ import annotations
 
+import argparse
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -28,6 +31,21 @@ def integer(name: str, value: Any, least: int = 1) -> int:
             or value < least:
         raise ValueError(f"{name}: must be an integer >= {least}, got {value!r}")
     return int(value)
+
+
+def int_arg(least: int) -> Callable[[str], int]:
+    """An argparse ``type``: a command-line integer >= ``least`` (a count of workers, runs,
+    cases or slots); anything else is argparse's one-line usage error naming the flag."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = least - 1
+        if value < least:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {least}, got {text!r}")
+        return value
+
+    return parse
 
 
 def positive(name: str, value: Any) -> float:
