@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from irs_casadi.common import ArgumentParser
-from irs_casadi.common.storage import atomic_write
+from irs_casadi.common.storage import atomic_write, check_output_folder
 from irs_casadi.system import flight
 from irs_casadi.system.scenario import Scenario
 from studies import rerun
@@ -420,6 +420,25 @@ def report(results: Path = RESULTS_DIR, quick: bool = False) -> str:
     return "\n\n".join(parts) + "\n"
 
 
+def check_report_path(out: Path) -> None:
+    """ValueError naming ``--out`` unless ``out`` can take the report: a new file in a
+    folder this process can write, or an earlier report (a file that starts with the
+    report's title), which is replaced; never another file, nor a folder."""
+    if out.is_dir():
+        raise ValueError(f"--out: {out} is a folder; give the report's file name")
+    if out.exists():
+        try:
+            with out.open(encoding="utf-8") as f:
+                head = f.read(len(TITLE.splitlines()[0]))
+        except (OSError, UnicodeDecodeError):
+            head = ""
+        if head != TITLE.splitlines()[0]:
+            raise ValueError(f"--out: {out} exists and is not a report of this command; "
+                             f"remove it or give another name")
+        return
+    check_output_folder(out.parent, "--out", "the report")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI."""
     p = ArgumentParser(prog="python -m studies.report",
@@ -432,10 +451,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.results.is_dir():
         print(f"error: --results: no such folder {args.results}", file=sys.stderr)
         return 2
+    try:
+        if args.out is not None:
+            check_report_path(args.out)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     text = report(args.results, args.quick)
     if args.out is None:
         sys.stdout.write(text)
     else:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(args.out, text)
     return 0
 

@@ -18,6 +18,7 @@ import pytest
 from irs_casadi import solve, sweep
 from irs_casadi.common import interrupt
 from irs_casadi.workflows import executor, schemes, sweep_spec, sweeps
+from tests.proc_tree import alive, children
 
 BASE = {"N": 16, "users_m": [[300.0, 150.0, 0.0], [50.0, 400.0, 0.0]]}
 OPTS = {"gain": "exact", "max_iter": 2, "realizations": 200}
@@ -85,22 +86,6 @@ def test_an_incomplete_cache_entry_is_recomputed(tmp_path, executions):
     assert again[1].status == "solved" and (tmp_path / first[1].key / "result.json").is_file()
 
 
-def _children(pid: int) -> set[int]:
-    out: set[int] = set()
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        text = (task / "children").read_text().split()
-        out.update(int(x) for x in text)
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
 def test_sigterm_stops_a_sweep_and_its_workers(tmp_path):
@@ -116,16 +101,16 @@ def test_sigterm_stops_a_sweep_and_its_workers(tmp_path):
     while not (cache.is_dir() and any(cache.iterdir())):   # a run has started
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
         time.sleep(0.2)
-    workers = _children(proc.pid)
+    workers = children(proc.pid)
     assert workers, "no pool workers"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "interrupted" in err, err
     assert "Traceback" not in err, err
     end = time.monotonic() + 30
-    while any(_alive(p) for p in workers) and time.monotonic() < end:
+    while any(alive(p) for p in workers) and time.monotonic() < end:
         time.sleep(0.2)
-    assert not any(_alive(p) for p in workers), "a worker kept running"
+    assert not any(alive(p) for p in workers), "a worker kept running"
     for rec in cache.glob("*/record.json"):   # only complete runs are recorded
         assert (rec.parent / "result.json").is_file()
 
@@ -216,11 +201,11 @@ def test_a_signal_stops_busy_and_idle_workers_quietly(tmp_path, sig, to_group):
                             start_new_session=True)
     assert proc.stdout.readline() == "started\n"
     deadline = time.monotonic() + 30
-    while len(_children(proc.pid)) < 3:     # the pool's workers have started
+    while len(children(proc.pid)) < 3:     # the pool's workers have started
         assert proc.poll() is None and time.monotonic() < deadline
         time.sleep(0.05)
     time.sleep(0.5)                          # the third call is done: that worker idles
-    workers = _children(proc.pid)
+    workers = children(proc.pid)
     if to_group:
         os.killpg(proc.pid, sig)
     else:
@@ -228,6 +213,6 @@ def test_a_signal_stops_busy_and_idle_workers_quietly(tmp_path, sig, to_group):
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130 and err == "interrupted: nothing written\n", err
     end = time.monotonic() + 10
-    while any(_alive(p) for p in workers) and time.monotonic() < end:
+    while any(alive(p) for p in workers) and time.monotonic() < end:
         time.sleep(0.05)
-    assert not any(_alive(p) for p in workers), "a worker kept running"
+    assert not any(alive(p) for p in workers), "a worker kept running"

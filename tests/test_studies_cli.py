@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.proc_tree import alive, descendants
+
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
 
@@ -50,33 +52,6 @@ def test_bad_study_command_lines_are_one_line_and_exit_2_before_any_run(tmp_path
         assert not (tmp_path / "c").exists() or not any((tmp_path / "c").iterdir()), argv
 
 
-def _descendants(pid: int) -> set[int]:
-    out: set[int] = set()
-    todo = [pid]
-    while todo:
-        p = todo.pop()
-        try:
-            tasks = list(Path(f"/proc/{p}/task").iterdir())
-        except OSError:
-            continue
-        for task in tasks:
-            try:
-                kids = {int(x) for x in (task / "children").read_text().split()}
-            except OSError:
-                continue
-            todo.extend(kids - out)
-            out |= kids
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
 def _sigterm_once_running(argv: list[str], cache: Path, cwd: Path) -> tuple[int, str, set]:
     """Start ``argv``, wait until a run is in the cache, SIGTERM the process alone (not
     its group); its exit status, stderr and every process it had started."""
@@ -87,7 +62,7 @@ def _sigterm_once_running(argv: list[str], cache: Path, cwd: Path) -> tuple[int,
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
         time.sleep(0.2)
     time.sleep(0.5)
-    started = _descendants(proc.pid)
+    started = descendants(proc.pid)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=180)
     return proc.returncode, err, started
@@ -103,9 +78,9 @@ def test_sigterm_stops_a_study_and_its_workers(tmp_path):
     assert started, "no pool workers"
     assert rc == 130 and "interrupted" in err and "Traceback" not in err, err
     end = time.monotonic() + 30
-    while any(_alive(p) for p in started) and time.monotonic() < end:
+    while any(alive(p) for p in started) and time.monotonic() < end:
         time.sleep(0.2)
-    assert not any(_alive(p) for p in started), "a worker kept running"
+    assert not any(alive(p) for p in started), "a worker kept running"
     assert not (tmp_path / "o" / "data.json").exists()
 
 
@@ -120,6 +95,24 @@ def test_sigterm_stops_a_rerun_its_study_and_the_studys_workers(tmp_path):
     assert len(started) >= 3, "no study with pool workers"     # the study and 2 workers
     assert rc == 130 and "interrupted" in err and "Traceback" not in err, err
     end = time.monotonic() + 90
-    while any(_alive(p) for p in started) and time.monotonic() < end:
+    while any(alive(p) for p in started) and time.monotonic() < end:
         time.sleep(0.2)
-    assert not any(_alive(p) for p in started), "the study or a worker kept running"
+    assert not any(alive(p) for p in started), "the study or a worker kept running"
+
+
+def test_report_replaces_only_its_own_file(tmp_path, capsys):
+    """``studies.report --out`` writes a new file (making its folder) or replaces an
+    earlier report; another file or a folder is refused (exit 2, untouched)."""
+    from studies import report
+
+    other = tmp_path / "notes.md"
+    other.write_text("my notes\n")
+    assert report.main(["--out", str(other)]) == 2
+    assert other.read_text() == "my notes\n"
+    assert report.main(["--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and all(e.startswith("error: --out: ") for e in err), err
+    new = tmp_path / "a" / "b" / "tables.md"
+    assert report.main(["--out", str(new)]) == 0
+    assert new.read_text().startswith(report.TITLE.splitlines()[0])
+    assert report.main(["--out", str(new)]) == 0       # an earlier report: replaced
