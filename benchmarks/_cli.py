@@ -102,6 +102,37 @@ def existing_files(ap: argparse.ArgumentParser, paths: list[str]) -> None:
         ap.error(f"no such result file: {missing[0]}")
 
 
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a benchmark's ``--json`` file; ValueError (first line: why) when the
+    file is not such a list of rows (dicts with "exit")."""
+    try:
+        rows = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(str(exc)) from None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) and "exit" in r
+                                             for r in rows):
+        raise ValueError("not the list of rows a benchmark's --json writes")
+    return rows
+
+
+def rows_file(ap: argparse.ArgumentParser, flag: str, path: Path | None) -> None:
+    """``ap.error`` (exit 2) unless ``path`` can take the rows: a new file in an existing
+    folder, or an earlier rows file (:func:`read_rows`), which is replaced; never another
+    file, nor a folder."""
+    if path is None:
+        return
+    if path.is_dir():
+        ap.error(f"{flag}: {path} is a folder; give a file name")
+    if path.exists():
+        try:
+            read_rows(path)
+        except ValueError:
+            ap.error(f"{flag}: {path} exists and is not a rows file of a benchmark; "
+                     f"remove it or give another name")
+    elif not path.parent.is_dir():
+        ap.error(f"{flag}: folder {path.parent} not found")
+
+
 def case_options(ap: argparse.ArgumentParser, cases: int, cases_help: str) -> None:
     """The options of the seeded random-case benchmarks: --cases, --seed, --workers,
     --rev, --json."""

@@ -47,6 +47,8 @@ from _cli import (
     finish,
     parser,
     print_tally,
+    read_rows,
+    rows_file,
     run_solve,
     seed_list,
 )
@@ -138,6 +140,7 @@ def main() -> None:
                    help="run only these cases, e.g. 9:4,0:2")
     args = p.parse_args()
     check_commit(p, "--rev", args.rev)
+    rows_file(p, "--json", args.json)
     if args.from_json is not None and not args.from_json.is_file():
         p.error(f"--from-json: no such file: {args.from_json}")
     only = None
@@ -151,10 +154,7 @@ def main() -> None:
             p.error(f"--only: SEED:CASE pairs separated by commas, got {args.only!r}")
     if args.from_json is not None:
         try:
-            rows = json.loads(args.from_json.read_text())
-            if not isinstance(rows, list) or not all(isinstance(r, dict) and "exit" in r
-                                                     for r in rows):
-                raise ValueError("expected the list of rows written by --json")
+            rows = read_rows(args.from_json)
         except ValueError as exc:
             p.error(f"--from-json: {args.from_json}: {str(exc).splitlines()[0]}")
         for r in rows:

@@ -46,6 +46,7 @@ from _cli import (
     finish,
     parser,
     print_tally,
+    rows_file,
     run_solve,
     seed_list,
 )
@@ -148,6 +149,7 @@ def main() -> int:
                    help="check the bound against every certified design's trajectory")
     args = p.parse_args()
     check_commit(p, "--rev", args.rev)
+    rows_file(p, "--json", args.json)
     seeds = seed_list(p, args.seed)
     cases = [make_case(s, i) for s in seeds for i in range(args.cases)]
     with checkout(args.rev) as tree, ThreadPoolExecutor(args.workers) as pool:

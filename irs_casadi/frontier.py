@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi import solve
-from irs_casadi.common import ArgumentParser, ExitStatus, closed_stdout
+from irs_casadi.common import ArgumentParser, ExitStatus, atomic_write, closed_stdout
 from irs_casadi.workflows import options
 
 #: the flag of each argument of ``feasibility_bracket``: a bad value names the flag
@@ -60,9 +60,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def check_json_path(path: Path) -> None:
-    """ValueError naming ``--json`` when ``path`` cannot receive the bracket."""
+    """ValueError naming ``--json`` when ``path`` cannot receive the bracket: a folder, a
+    missing or unwritable folder, or an existing file that is not a bracket this command
+    wrote (an earlier bracket is replaced, any other file is left alone)."""
     if path.is_dir():
         raise ValueError(f"--json: {path} is a folder; give a file name")
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, ValueError):
+            old = None
+        if not (isinstance(old, dict) and "certified_scale" in old
+                and "unreachable_scale" in old):
+            raise ValueError(f"--json: {path} exists and is not a bracket of this command; "
+                             f"remove it or give another name")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise ValueError(f"--json: folder {parent} not found")
@@ -111,7 +122,7 @@ def _run(args: argparse.Namespace) -> int:
         doc = bracket.to_dict()
         doc = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                for k, v in doc.items()}
-        args.json.write_text(json.dumps(doc, indent=1, allow_nan=False))
+        atomic_write(args.json, json.dumps(doc, indent=1, allow_nan=False))
         print(f"wrote {args.json}")
     return ExitStatus.OK
 

@@ -42,3 +42,16 @@ def test_bad_benchmark_command_lines_are_one_line_and_exit_2(script: str, args: 
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith(f"{script}: error: ") and needle in lines[0], lines[0]
     assert proc.stdout == ""   # nothing ran, no table started
+
+
+@pytest.mark.parametrize("script", ["bench_edge.py", "bench_fuzz.py"])
+def test_json_never_replaces_another_file(script: str, tmp_path: Path) -> None:
+    """``--json`` replaces an earlier rows file only; any other file is left alone."""
+    other = tmp_path / "notes.json"
+    other.write_text('{"mine": 1}')
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), "--json",
+                           str(other)], cwd=tmp_path, env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2 and "--json:" in proc.stderr, proc.stderr
+    assert other.read_text() == '{"mine": 1}'

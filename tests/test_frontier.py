@@ -154,6 +154,16 @@ def test_cli_prints_and_writes_the_bracket(monkeypatch, tmp_path, capsys):
     assert cli.main(["N=20", "--json", str(out)]) == 0
     assert "lies between" in capsys.readouterr().out
     assert '"unreachable_scale": 1.2' in out.read_text()
+    assert cli.main(["N=20", "--json", str(out)]) == 0      # an earlier bracket: replaced
+
+
+def test_cli_json_never_replaces_another_file(monkeypatch, tmp_path, capsys):
+    _fake(monkeypatch, 0.8)
+    other = tmp_path / "notes.json"
+    other.write_text('{"mine": 1}')
+    assert cli.main(["N=20", "--json", str(other)]) == 2
+    assert other.read_text() == '{"mine": 1}'
+    assert "--json:" in capsys.readouterr().err
 
 
 @pytest.mark.slow
