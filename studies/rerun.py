@@ -183,7 +183,9 @@ def run_study(argv: list[str], env: dict[str, str]) -> int:
     a Ctrl-C or SIGTERM reaches it once, from here (``interrupt.catching_sigint``): it then
     stops its own workers and ends with 130 (``studies._common.main_for``), and the
     KeyboardInterrupt goes on to the caller."""
-    proc = subprocess.Popen(argv, cwd=REPO_ROOT, env=env, process_group=0)
+    group: dict[str, Any] = ({"process_group": 0} if sys.version_info >= (3, 11)
+                             else {"preexec_fn": os.setpgrp})   # Python 3.10
+    proc = subprocess.Popen(argv, cwd=REPO_ROOT, env=env, **group)
     try:
         return proc.wait()
     except KeyboardInterrupt:
