@@ -67,6 +67,21 @@ def test_an_option_with_nothing_to_act_on_is_refused(tmp_path, capsys, no_solve,
     assert rc == 2 and line.startswith(f"error: {flag}:"), line
 
 
+@pytest.mark.parametrize("content, needle", [("not json", "corrupt JSON"),
+                                             ('{"schema": 1}', "schema")])
+def test_a_corrupt_saved_start_is_refused_before_the_run(tmp_path, capsys, no_solve,
+                                                         content, needle):
+    saved = tmp_path / "start.json"
+    saved.write_text(content)
+    out = tmp_path / "o"
+    rc = solve.main(["--init", str(saved), *SMALL, "--out", str(out)])
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1, captured.err
+    assert lines[0].startswith("error: --init:") and needle in lines[0], lines[0]
+    assert captured.out == "" and not out.exists()    # no header printed, nothing made
+
+
 def _fake_result(status: str, message: str = "", total_w: float = 1.0) -> object:
     return types.SimpleNamespace(solver={"status": status, "message": message,
                                          "wall_time_s": 0.5},

@@ -92,7 +92,8 @@ def _named(name: str) -> bool:
 
 
 def check_start(name: Any) -> None:
-    """ValueError naming the problem if ``name`` is not a start (checked before solving)."""
+    """ValueError naming the problem if ``name`` is not a start (checked before solving;
+    a saved result is read, so that a corrupt one is refused before the run starts)."""
     if _is_result(name):
         if np.asarray(name.trajectory_m).ndim != 2 or np.asarray(name.trajectory_m).shape[1] != 3:
             raise ValueError("init: the Result's trajectory_m is not an (N, 3) array")
@@ -110,6 +111,13 @@ def check_start(name: Any) -> None:
         raise ValueError(f"init: {name!r} is neither paper, paper@Z, reverse, straight, "
                          f"{', '.join(TOUR_STARTS)} nor a saved result (result.json or "
                          f"its folder)")
+    from irs_casadi.results import load_result
+
+    try:
+        saved = load_result(p if p.is_file() else p / "result.json")
+    except ValueError as exc:
+        raise ValueError(f"init: {exc}") from None
+    check_start(saved)
 
 
 def start_trajectory(scenario: Scenario, name: Any,
