@@ -34,6 +34,26 @@ def test_train_cli_refuses_bad_counts(tmp_path, capsys, monkeypatch, args, needl
     assert needle in err and len(err.strip().splitlines()) == 1, err
 
 
+@pytest.mark.parametrize("kind, needle", [("root is a file", "is not a folder"),
+                                          (".npz is a folder", "is a folder")])
+def test_train_cli_refuses_an_out_that_cannot_take_the_model(tmp_path, capsys, monkeypatch,
+                                                            kind, needle):
+    """Before any training: a models root that is a file, an .npz path that is a folder."""
+    def no_work(*a, **k):
+        raise AssertionError("trained although --out was refused")
+
+    monkeypatch.setattr(train, "train_role", no_work)
+    if kind == "root is a file":
+        out = tmp_path / "a-file"
+        out.write_text("x")
+    else:
+        out = tmp_path / "m.npz"
+        out.mkdir()
+    assert train.main(["--role", "sic", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --out:") and needle in err[0], err
+
+
 @pytest.fixture
 def model_copy(tmp_path) -> Path:
     src = REPO / "models" / Scenario().label_hash()

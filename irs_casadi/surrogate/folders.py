@@ -20,6 +20,7 @@ import os
 import sys
 from pathlib import Path
 
+from irs_casadi.common import check_output_folder
 from irs_casadi.system import Scenario
 
 #: Environment variable that names the only models folder to read (and the default
@@ -113,8 +114,10 @@ def output_path(scenario: Scenario, role: str, out: str | os.PathLike[str] | Non
 
     Raises
     ------
-    ValueError ``"out: ..."`` (one line) for a path inside the installed package, or
-    the shipped models folder when ``out`` is not given explicitly. Nothing is written.
+    ValueError ``"out: ..."`` (one line) for a path inside the installed package, the
+    shipped models folder when ``out`` is not given explicitly, or a place that cannot
+    receive the file (a root that is a file, a folder this process cannot write;
+    ``common.check_output_folder``). Nothing is written.
     """
     if out is not None and os.fspath(out).endswith(".npz"):
         path = Path(out)
@@ -133,4 +136,8 @@ def output_path(scenario: Scenario, role: str, out: str | os.PathLike[str] | Non
         raise ValueError(f"out: the default models folder {path.parent.parent} is the "
                          f"shipped models folder; regenerate shipped models only with an "
                          f"explicit --out")
+    if path.is_dir():
+        raise ValueError(f"out: {path} is a folder; give a models root or a file name "
+                         f"ending in .npz")
+    check_output_folder(path.parent, "out", "the model and its sidecar")
     return path
