@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from irs_casadi.common import ArgumentParser, validation
+from irs_casadi.common import ArgumentParser, check_replaceable, validation
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -121,15 +121,11 @@ def rows_file(ap: argparse.ArgumentParser, flag: str, path: Path | None) -> None
     file, nor a folder."""
     if path is None:
         return
-    if path.is_dir():
-        ap.error(f"{flag}: {path} is a folder; give a file name")
-    if path.exists():
-        try:
-            read_rows(path)
-        except ValueError:
-            ap.error(f"{flag}: {path} exists and is not a rows file of a benchmark; "
-                     f"remove it or give another name")
-    elif not path.parent.is_dir():
+    try:
+        check_replaceable(path, flag, read_rows, "a rows file of a benchmark")
+    except ValueError as exc:
+        ap.error(str(exc))
+    if not path.exists() and not path.parent.is_dir():
         ap.error(f"{flag}: folder {path.parent} not found")
 
 

@@ -20,7 +20,13 @@ from pathlib import Path
 from typing import Any
 
 from irs_casadi import solve
-from irs_casadi.common import ArgumentParser, ExitStatus, atomic_write, closed_stdout
+from irs_casadi.common import (
+    ArgumentParser,
+    ExitStatus,
+    atomic_write,
+    check_replaceable,
+    closed_stdout,
+)
 from irs_casadi.workflows import options
 
 #: the flag of each argument of ``feasibility_bracket``: a bad value names the flag
@@ -59,21 +65,17 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _is_bracket(path: Path) -> bool:
+    """``path`` holds a bracket this command wrote (``--json``)."""
+    doc = json.loads(path.read_text())
+    return isinstance(doc, dict) and "certified_scale" in doc and "unreachable_scale" in doc
+
+
 def check_json_path(path: Path) -> None:
     """ValueError naming ``--json`` when ``path`` cannot receive the bracket: a folder, a
     missing or unwritable folder, or an existing file that is not a bracket this command
     wrote (an earlier bracket is replaced, any other file is left alone)."""
-    if path.is_dir():
-        raise ValueError(f"--json: {path} is a folder; give a file name")
-    if path.exists():
-        try:
-            old = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, ValueError):
-            old = None
-        if not (isinstance(old, dict) and "certified_scale" in old
-                and "unreachable_scale" in old):
-            raise ValueError(f"--json: {path} exists and is not a bracket of this command; "
-                             f"remove it or give another name")
+    check_replaceable(path, "--json", _is_bracket, "a bracket of this command")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise ValueError(f"--json: folder {parent} not found")

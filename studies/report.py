@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from irs_casadi.common import ArgumentParser
-from irs_casadi.common.storage import atomic_write, check_output_folder
+from irs_casadi.common.storage import atomic_write, check_output_folder, check_replaceable
 from irs_casadi.system import flight
 from irs_casadi.system.scenario import Scenario
 from studies import rerun
@@ -424,19 +424,15 @@ def check_report_path(out: Path) -> None:
     """ValueError naming ``--out`` unless ``out`` can take the report: a new file in a
     folder this process can write, or an earlier report (a file that starts with the
     report's title), which is replaced; never another file, nor a folder."""
-    if out.is_dir():
-        raise ValueError(f"--out: {out} is a folder; give the report's file name")
-    if out.exists():
-        try:
-            with out.open(encoding="utf-8") as f:
-                head = f.read(len(TITLE.splitlines()[0]))
-        except (OSError, UnicodeDecodeError):
-            head = ""
-        if head != TITLE.splitlines()[0]:
-            raise ValueError(f"--out: {out} exists and is not a report of this command; "
-                             f"remove it or give another name")
-        return
-    check_output_folder(out.parent, "--out", "the report")
+    title = TITLE.splitlines()[0]
+
+    def is_report(path: Path) -> bool:
+        with path.open(encoding="utf-8") as f:
+            return f.read(len(title)) == title
+
+    check_replaceable(out, "--out", is_report, "a report of this command")
+    if not out.exists():
+        check_output_folder(out.parent, "--out", "the report")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -12,6 +12,7 @@ _NAMES = {
     "atomic_write_json": "storage",
     "jsonable": "storage",
     "check_output_folder": "storage",
+    "check_replaceable": "storage",
     "ExitStatus": "errors",
     "ArgumentParser": "errors",
     "OptimizationError": "errors",

@@ -5,8 +5,9 @@ fsyncs it, then renames it over the target (``os.replace``), so a reader sees ei
 old file or the complete new one, never a half-written file; an interrupt (Ctrl-C,
 SIGTERM) removes the temporary file. ``jsonable`` turns nested NumPy / dataclass data
 into plain JSON types (non-finite floats become ``null``). ``check_output_folder`` says,
-before any heavy work, whether a folder can receive files. Used by ``result``, ``sweep``,
-``solve`` and the studies.
+before any heavy work, whether a folder can receive files, and ``check_replaceable``
+whether an output file may be replaced (only an earlier output of the same command).
+Used by ``result``, ``sweep``, ``solve``, ``frontier``, the studies and the benchmarks.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -136,3 +137,30 @@ def check_output_folder(folder: str | os.PathLike[str], flag: str, written: str)
         raise ValueError(f"{flag}: cannot write in {probe} ({exc.strerror})") from None
     os.close(fd)
     os.unlink(tmp)
+
+
+def check_replaceable(path: str | os.PathLike[str], flag: str,
+                      is_own: Callable[[Path], bool], what: str) -> None:
+    """Check that the output file ``path`` may be written: it does not exist, or it is an
+    earlier output of the same command (``is_own(path)``), which is replaced; any other
+    file is left alone. Reads at most that file; writes nothing.
+
+    Raises
+    ------
+    ValueError ``"<flag>: ..."`` when ``path`` is a folder, or an existing file that
+    ``is_own`` does not recognise (``what`` names what it should be, e.g. "a report of
+    this command"); ``is_own`` raising OSError, UnicodeDecodeError or ValueError counts
+    as not recognised.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{flag}: {path} is a folder; give a file name")
+    if not path.exists():
+        return
+    try:
+        ours = bool(is_own(path))
+    except (OSError, UnicodeDecodeError, ValueError):
+        ours = False
+    if not ours:
+        raise ValueError(f"{flag}: {path} exists and is not {what}; remove it or give "
+                         f"another name")

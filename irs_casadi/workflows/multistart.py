@@ -111,13 +111,19 @@ def check_start(name: Any) -> None:
         raise ValueError(f"init: {name!r} is neither paper, paper@Z, reverse, straight, "
                          f"{', '.join(TOUR_STARTS)} nor a saved result (result.json or "
                          f"its folder)")
+    check_start(_saved_start(name))
+
+
+def _saved_start(name: str | os.PathLike[str]) -> Any:
+    """The Result saved at ``name`` (a result.json or its folder); ValueError naming
+    ``init`` when it cannot be read."""
     from irs_casadi.results import load_result
 
+    p = Path(name)
     try:
-        saved = load_result(p if p.is_file() else p / "result.json")
+        return load_result(p if p.is_file() else p / "result.json")
     except ValueError as exc:
         raise ValueError(f"init: {exc}") from None
-    check_start(saved)
 
 
 def start_trajectory(scenario: Scenario, name: Any,
@@ -139,10 +145,7 @@ def start_trajectory(scenario: Scenario, name: Any,
         traj = initial.initial_trajectory(rev, fixed_altitude_m=fixed_altitude_m)[::-1]
         return initial.project_flight_constraints(scenario, np.ascontiguousarray(traj),
                                                       fixed_altitude_m)
-    from irs_casadi.results import load_result
-
-    res = name if _is_result(name) else load_result(
-        name if Path(name).is_file() else Path(name) / "result.json")
+    res = name if _is_result(name) else _saved_start(name)
     traj = np.asarray(res.trajectory_m, dtype=float)
     if traj.shape != (scenario.N, 3):
         from irs_casadi.optimizer import direct
