@@ -49,6 +49,16 @@ def test_overrides_on_both_sides_of_a_flag_are_parsed(tmp_path, capsys, no_solve
     assert "[1000.0, 0.0, 0.0]" in line and "np." not in line, line
 
 
+def test_cfa_outside_the_altitude_box_names_the_scheme(tmp_path, capsys, no_solve):
+    # the start and end the user gave are inside the box; the scheme's 100 m is not
+    rc = solve.main(["--scheme", "cfa", *SMALL, "tmin_m=[0,0,120]", "t0_m=[0,0,150]",
+                     "tF_m=[500,500,150]", "--quiet", "--out", str(tmp_path / "o")])
+    line = _one_line_error(capsys)
+    assert rc == 2 and line.startswith("error: scheme cfa:"), line
+    assert "100 m" in line and "[120, 300] m" in line, line
+    assert not (tmp_path / "o").exists()
+
+
 def test_a_key_given_twice_is_refused(tmp_path, capsys, no_solve):
     rc = solve.main(["N=40", "N=50", "--quiet", "--out", str(tmp_path / "o")])
     line = _one_line_error(capsys)

@@ -68,6 +68,10 @@ class Scheme:
             changes["perfect_csi"] = True
         if self.fixed_altitude_m is not None:
             z = self.fixed_altitude_m
+            if not base.tmin_m[2] <= z <= base.tmax_m[2]:
+                raise ValueError(f"scheme {self.name}: flies at the constant altitude {z:g} m, "
+                                 f"outside the altitude box [{base.tmin_m[2]:g}, "
+                                 f"{base.tmax_m[2]:g}] m of tmin_m, tmax_m")
             changes["t0_m"] = (base.t0_m[0], base.t0_m[1], z)
             changes["tF_m"] = (base.tF_m[0], base.tF_m[1], z)
         return base.replace(**changes) if changes else base
