@@ -308,7 +308,8 @@ def load_for_scenario(scenario: Scenario, role: str, models_dir: str | Path | No
     """
     check_role(role)
     if scenario.perfect_csi:
-        raise ValueError("perfect_csi: perfect-CSI gains are analytic; there is no surrogate")
+        raise ValueError("perfect_csi: perfect-CSI gains are analytic; there is no surrogate "
+                         "(solve with the exact gains: --gain exact; gain=\"exact\")")
     want = scenario.label_hash()
     side, root = _search(models_search_path(models_dir), want, role)
     if side is None:
