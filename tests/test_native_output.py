@@ -64,3 +64,55 @@ def test_the_rounding_milp_runs_inside_the_filter(monkeypatch, capfd) -> None:
     assert calls, "the rounding did not reach its MILP"
     assert rd.schedule.shape == (scen.N, 2)
     assert STRAY not in capfd.readouterr().out
+
+
+def test_casadis_interrupt_warning_is_dropped_and_other_lines_kept(capsys) -> None:
+    """CasADi writes its warning in pieces (as measured: date, marker and location
+    separately); the filter holds them to the newline and drops that line only."""
+    import sys
+
+    warning = ["CasADi - ", "2026", "-12-25 01:22:22", ' WARNING("',
+               "KeyboardInterruptException", '") [', ".../ipopt_nlp.cpp:132", "]\n"]
+    with native_output.stderr_without():
+        sys.stderr.write("kept 1\nkept")
+        sys.stderr.write(" 2\n")          # a line written in two pieces is kept whole
+        for part in warning:
+            sys.stderr.write(part)
+        sys.stderr.write("partial")       # released when the block ends
+    err = capsys.readouterr().err
+    assert "KeyboardInterruptException" not in err
+    assert err == "kept 1\nkept 2\npartial"
+
+
+def test_a_signal_inside_ipopt_is_raised_without_casadis_warning(tmp_path) -> None:
+    """A real SIGTERM sent while IPOPT iterates: the solve ends in KeyboardInterrupt
+    (``interrupt.check``) and standard error holds none of CasADi's warning."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "interrupted_solve.py"
+    script.write_text(
+        "import os, signal, threading, casadi as ca\n"
+        "from irs_casadi.common import interrupt\n"
+        "from irs_casadi.optimizer import ipopt\n"
+        "opti = ca.Opti(); x = opti.variable(200000)\n"
+        "opti.minimize(ca.sumsqr(x - 1) + ca.sum1(ca.sin(x) ** 4))\n"
+        "opti.subject_to(ca.vec(x[1:] - x[:-1]) <= 0.001)\n"
+        "opti.solver('ipopt', {'print_time': False},\n"
+        "            {'print_level': 0, 'sb': 'yes', 'max_iter': 3000, 'tol': 1e-14})\n"
+        "started = threading.Event()\n"
+        "opti.callback(lambda i: started.set())\n"
+        "def stop():\n"
+        "    started.wait()\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "threading.Thread(target=stop, daemon=True).start()\n"
+        "try:\n"
+        "    with interrupt.catching_sigint():\n"
+        "        print('returned', ipopt.solve_opti(opti).status)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted')\n")
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "interrupted", proc.stdout
+    assert "KeyboardInterruptException" not in proc.stderr, proc.stderr

@@ -107,6 +107,7 @@ def test_sigterm_stops_a_sweep_and_its_workers(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "interrupted" in err, err
     assert "Traceback" not in err, err
+    assert "KeyboardInterruptException" not in err, err   # CasADi's warning, filtered
     end = time.monotonic() + 30
     while any(alive(p) for p in workers) and time.monotonic() < end:
         time.sleep(0.2)

@@ -77,6 +77,7 @@ def test_sigterm_stops_a_study_and_its_workers(tmp_path):
          "--out", str(tmp_path / "o")], cache, tmp_path)
     assert started, "no pool workers"
     assert rc == 130 and "interrupted" in err and "Traceback" not in err, err
+    assert "KeyboardInterruptException" not in err, err   # CasADi's warning, filtered
     end = time.monotonic() + 30
     while any(alive(p) for p in started) and time.monotonic() < end:
         time.sleep(0.2)

@@ -193,7 +193,7 @@ def test_corrupted_missing_and_mismatched_files(tmp_path: Path) -> None:
         sur.load_for_scenario(s.replace(eps_sic=0.02), "sic", models_dir=tmp_path)
     assert s.replace(eps_sic=0.02).label_hash() in _one_line_value_error(exc)
     # perfect CSI has no surrogate: the message says what to solve with instead
-    with pytest.raises(ValueError, match="perfect_csi: .* --gain exact") as exc:
+    with pytest.raises(ValueError, match=r"perfect_csi: .* --gain exact") as exc:
         sur.load_for_scenario(s.replace(perfect_csi=True), "sic", models_dir=tmp_path)
     _one_line_value_error(exc)
     # a file of another scenario placed where this scenario's should be

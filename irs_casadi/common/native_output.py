@@ -8,6 +8,13 @@ reads like an error. :func:`filtered_stdout` runs a block with descriptor 1 sent
 temporary file and writes everything back except the listed lines when the block ends
 (also on an exception, e.g. Ctrl-C), so nothing else the block prints is lost; only its
 order relative to standard error within the block may change.
+
+CasADi prints a warning, ``WARNING("KeyboardInterruptException")``, through Python's
+``sys.stderr`` when SIGINT or SIGTERM arrives inside IPOPT. The interrupt itself is
+raised after the solve (``interrupt.check``) and reported by the command line, so the
+line only repeats it, in C++ terms, e.g. once per stopped pool worker.
+:func:`stderr_without` runs a block (an IPOPT solve) with ``sys.stderr`` passing
+whole lines on and dropping those that contain such a marker.
 """
 
 from __future__ import annotations
@@ -23,6 +30,57 @@ from typing import Any
 HIGHS_STRAY_LINES: tuple[str, ...] = (
     "HighsMipSolverData::transformNewIntegerFeasibleSolution tmpSolver.run();",
 )
+
+
+#: parts of the lines CasADi prints on its own through ``sys.stderr`` (substrings)
+CASADI_STRAY_STDERR: tuple[str, ...] = ('WARNING("KeyboardInterruptException")',)
+
+
+class _LineFilter:
+    """A text stream that forwards whole lines to ``stream`` except those containing
+    any of ``markers``; a partial line is held until its newline or ``release``."""
+
+    def __init__(self, stream: Any, markers: tuple[str, ...]) -> None:
+        self._stream, self._markers, self._held = stream, markers, ""
+
+    def write(self, text: str) -> int:
+        lines = (self._held + text).split("\n")
+        self._held = lines.pop()
+        for line in lines:
+            if not any(m in line for m in self._markers):
+                self._stream.write(line + "\n")
+        return len(text)
+
+    def release(self) -> None:
+        """Forward a held partial line (unless it is a marked one)."""
+        if self._held and not any(m in self._held for m in self._markers):
+            self._stream.write(self._held)
+        self._held = ""
+
+    def flush(self) -> None:
+        self._stream.flush()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def stderr_without(markers: Iterable[str] = CASADI_STRAY_STDERR) -> Iterator[None]:
+    """Run the block with ``sys.stderr`` dropping the lines that contain a marker
+    (Python-level writes only, as CasADi's are); everything else is passed on, a line
+    at a time, and ``sys.stderr`` is restored on exit (also on an exception)."""
+    saved = sys.stderr
+    if saved is None:
+        yield
+        return
+    flt = _LineFilter(saved, tuple(markers))
+    sys.stderr = flt
+    try:
+        yield
+    finally:
+        if sys.stderr is flt:
+            sys.stderr = saved
+        flt.release()
 
 
 def _flush_stdout() -> None:

@@ -31,7 +31,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from irs_casadi.common import interrupt, validation
+from irs_casadi.common import interrupt, native_output, validation
 
 #: IPOPT return statuses counted as solved.
 OK_STATUSES: frozenset[str] = frozenset({"Solve_Succeeded", "Solved_To_Acceptable_Level"})
@@ -241,7 +241,10 @@ def solve_opti(opti: ca.Opti, *, limited: bool = False) -> SolveOutcome:
     """
     t0 = time.perf_counter()
     try:
-        sol = opti.solve_limited() if limited else opti.solve()
+        # CasADi's own "KeyboardInterruptException" warning on a signal is not printed:
+        # interrupt.check raises the interrupt itself just below
+        with native_output.stderr_without():
+            sol = opti.solve_limited() if limited else opti.solve()
     except RuntimeError:
         sol = None
     wall = time.perf_counter() - t0
