@@ -116,3 +116,25 @@ def test_a_signal_inside_ipopt_is_raised_without_casadis_warning(tmp_path) -> No
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "interrupted", proc.stdout
     assert "KeyboardInterruptException" not in proc.stderr, proc.stderr
+
+
+def test_the_stderr_filter_leaves_other_threads_alone() -> None:
+    """``sys.stderr`` is process-wide: a solve in another thread does not swap it (two
+    overlapping swaps could leave a filter installed for good)."""
+    import sys
+    import threading
+
+    seen = []
+
+    def worker() -> None:
+        with native_output.stderr_without():
+            seen.append(sys.stderr)
+
+    before = sys.stderr
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join()
+    assert seen == [before] and sys.stderr is before
+    with native_output.stderr_without():
+        assert sys.stderr is not before      # the main thread's block is filtered
+    assert sys.stderr is before

@@ -23,6 +23,7 @@ import contextlib
 import os
 import sys
 import tempfile
+import threading
 from collections.abc import Iterable, Iterator
 from typing import Any
 
@@ -68,9 +69,11 @@ class _LineFilter:
 def stderr_without(markers: Iterable[str] = CASADI_STRAY_STDERR) -> Iterator[None]:
     """Run the block with ``sys.stderr`` dropping the lines that contain a marker
     (Python-level writes only, as CasADi's are); everything else is passed on, a line
-    at a time, and ``sys.stderr`` is restored on exit (also on an exception)."""
+    at a time, and ``sys.stderr`` is restored on exit (also on an exception). In the
+    main thread only (where signals arrive; ``sys.stderr`` is shared by every thread):
+    elsewhere the block runs unfiltered."""
     saved = sys.stderr
-    if saved is None:
+    if saved is None or threading.current_thread() is not threading.main_thread():
         yield
         return
     flt = _LineFilter(saved, tuple(markers))
