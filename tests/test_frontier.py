@@ -215,3 +215,44 @@ def test_exit5_bracket_probes_inherit_the_starts(monkeypatch: pytest.MonkeyPatch
     seen.clear()
     frontier.attach_bracket(failed, Scenario(N=20), "st", 2.0)   # one trajectory: one start
     assert seen and set(seen) == {1}
+
+
+def test_st_bracket_is_on_its_own_trajectory():
+    """st flies one fixed line: its upper end is the time-sharing relaxation on the exact
+    gains along that line (a proof for every schedule and power there), far below the
+    bound for every trajectory; the certified end lies under it, and a design a little
+    above the upper end is refused by subproblem 1 on that line."""
+    from irs_casadi.optimizer import scheduling
+    from irs_casadi.workflows import schemes
+
+    scen = ic.Scenario(N=40, users_m=((300.0, 150.0, 0.0), (50.0, 400.0, 0.0)))
+    b = ic.feasibility_bracket(scen, "st", time_budget_s=60, rel_tol=0.01, realizations=200)
+    assert b.proof == frontier.ON_SCHEME_TRAJECTORY
+    assert b.certified_scale is not None and b.certified_scale <= b.unreachable_scale
+    assert b.unreachable_scale - b.certified_scale <= 0.01 * b.unreachable_scale
+    assert "proved unreachable on the scheme's trajectory" in b.message()
+    # the proof holds: the relaxation on the line refutes a scale just above the end
+    sch = schemes.get_scheme("st")
+    line = schemes.fixed_trajectory(sch, sch.scenario(scen))
+    table = schemes.sp1_gains(scen).gain_table(line)
+    above = frontier.scaled(scen, b.unreachable_scale * (1 + 1e-6))
+    assert scheduling.timesharing.relax(above, table, True).infeasible
+    # ... and the probe there ends infeasible on that trajectory (a proof, exit 3)
+    res = schemes.run_scheme(frontier.scaled(scen, b.unreachable_scale * 1.01), "st")
+    assert res.solver["status"] == "infeasible", res.solver.get("message")
+
+
+def test_a_proof_on_sts_trajectory_is_named_as_such():
+    """A bracket of st whose upper end is at most 1 turns the run infeasible with a
+    message that says which trajectory the proof covers."""
+    b = frontier.FeasibilityBracket(
+        scheme="st", rmin_bps_hz=[3.0], certified_scale=0.9, unreachable_scale=0.95,
+        certified_rmin_bps_hz=[2.7], unreachable_rmin_bps_hz=[2.85], failed_scale=math.inf,
+        proof=frontier.ON_SCHEME_TRAJECTORY, solves=2, wall_time_s=1.0, stop_reason="rel_tol")
+    text = frontier.proved_by_bracket(b)
+    assert "on the scheme's trajectory" in text and "no trajectory is feasible" not in text
+    ps = frontier.FeasibilityBracket(**{**b.__dict__, "scheme": "ps",
+                                        "proof": "cell-graph bound"})
+    assert "for every trajectory" in frontier.proved_by_bracket(ps)
+    assert "for every trajectory" in ps.message()
+    assert "on the scheme's trajectory" in b.message()

@@ -14,7 +14,10 @@ scale s of the rate targets (s R_min for every user) that some design meets:
   grids of 100, 200 and 300 cells per side, blocks of 6 and 12 cells: a bracket is worth
   finer grids), the
   per-slot time-sharing bound (``feasibility.gain_upper_bounds``) if it is lower, or a
-  probe whose run ends "infeasible" (a proof).
+  probe whose run ends "infeasible" (a proof). For st, whose trajectory is fixed, the
+  upper end is for that trajectory: the time-sharing relaxation on the exact gains along
+  it (``ON_SCHEME_TRAJECTORY``), and a probe's "infeasible on the scheme's fixed
+  trajectory"; the message then says "proved unreachable on the scheme's trajectory".
 
 A probe that finds no design is not a proof: it only narrows the bisection
 (``failed_scale``). The bisection stops when the gap between the certified end and the
@@ -72,13 +75,13 @@ class FeasibilityBracket:
     scheme : the scheme probed.
     rmin_bps_hz : list (K,), the scenario's targets (bit/s/Hz), scale 1.
     certified_scale : largest scale reached by a certified design, None if none.
-    unreachable_scale : smallest scale proved unreachable for every trajectory (inf:
-        no proof).
+    unreachable_scale : smallest scale proved unreachable for every trajectory the
+        scheme may fly (st: its one straight line; inf: no proof).
     certified_rmin_bps_hz, unreachable_rmin_bps_hz : list (K,) of the targets at both
         ends (None when that end is missing).
     failed_scale : smallest scale whose probe found no design (no proof; inf if none).
     proof : which bound gives the upper end ("cell-graph bound", "time-sharing bound",
-        "probe: ..." or None).
+        ``ON_SCHEME_TRAJECTORY``, "probe: ..." or None).
     solves : number of probes (full runs); wall_time_s : total wall time (s).
     stop_reason : "rel_tol", "time budget", "no upper end" or "no certified design".
     probes : list of {"scale", "outcome", "detail", "wall_time_s"}, one per probe in
@@ -120,6 +123,17 @@ def _fmt(values: Any) -> str:
     return "[" + ", ".join(f"{v:.4g}" for v in vals) + "]"
 
 
+def _proved_for(d: dict[str, Any]) -> str:
+    """What the upper end's proof covers: every trajectory, or the one of a scheme that
+    does not optimize it (st)."""
+    from . import schemes
+
+    name = d.get("scheme")
+    if name in schemes.SCHEMES and not schemes.SCHEMES[name].optimize_trajectory:
+        return "on the scheme's trajectory"
+    return "for every trajectory"
+
+
 def bracket_message(d: dict[str, Any]) -> str:
     """The sentence of a bracket's dict (``FeasibilityBracket.to_dict``, also as read
     back from ``result.json``)."""
@@ -129,7 +143,7 @@ def bracket_message(d: dict[str, Any]) -> str:
     low = ("no certified design found" if lo is None
            else f"{_fmt(np.multiply(rmin, lo))} (certified design)")
     high = ("no proof of unreachability" if not math.isfinite(hi)
-            else f"{_fmt(np.multiply(rmin, hi))} (proved unreachable for every trajectory)")
+            else f"{_fmt(np.multiply(rmin, hi))} (proved unreachable {_proved_for(d)})")
     if lo is not None and lo <= 1.0 <= hi:
         text = f"lies between {low} and {high}"
     else:
@@ -143,8 +157,15 @@ def scaled(scenario: Scenario, scale: float) -> Scenario:
     return scenario.replace(rmin_bps_hz=tuple(float(scale * r) for r in scenario.rmin))
 
 
+#: the upper end's bound for a scheme with one fixed trajectory (st)
+ON_SCHEME_TRAJECTORY = "time-sharing bound on the scheme's trajectory"
+
+
 def upper_end(scenario: Scenario, scheme: str) -> tuple[float, str | None]:
-    """(smallest scale proved unreachable for every trajectory, name of the bound)."""
+    """(smallest scale proved unreachable for every trajectory the scheme may fly, name
+    of the bound). A scheme with one fixed trajectory (st): the smaller of that and the
+    time-sharing relaxation on the exact gains along its trajectory, which bounds the
+    scheme's every schedule and power there (``ON_SCHEME_TRAJECTORY``)."""
     from irs_casadi.optimizer import feasibility, motion_bound
 
     from . import schemes
@@ -158,19 +179,29 @@ def upper_end(scenario: Scenario, scheme: str) -> tuple[float, str | None]:
     name = "cell-graph bound" if math.isfinite(hi) else None
     ts = _timesharing_end(scen, hi)
     if ts < hi:
-        return ts, "time-sharing bound"
+        hi, name = ts, "time-sharing bound"
+    traj = schemes.fixed_trajectory(sch, scen)
+    if traj is not None:
+        own = _timesharing_end(scen, hi, schemes.sp1_gains(scen).gain_table(traj),
+                               allow_noma=sch.allow_noma)
+        if own < hi:
+            hi, name = own, ON_SCHEME_TRAJECTORY
     return hi, name
 
 
-def _timesharing_end(scenario: Scenario, hi: float) -> float:
-    """Smallest scale (to ``_TS_STEPS`` bisection steps) at which the per-slot
-    time-sharing bound proves the targets unreachable, if below ``hi``; else inf."""
+def _timesharing_end(scenario: Scenario, hi: float, gains: Any = None,
+                     allow_noma: bool = True) -> float:
+    """Smallest scale (to ``_TS_STEPS`` bisection steps) at which the time-sharing
+    relaxation proves the targets unreachable, if below ``hi``; else inf. ``gains``:
+    {"sic", "nsic", "oma"} -> (N, K), default the per-slot upper bounds over the
+    reachable positions (``feasibility.gain_upper_bounds``: every trajectory)."""
     from irs_casadi.optimizer import feasibility, scheduling
 
-    bounds = feasibility.gain_upper_bounds(scenario)
+    bounds = feasibility.gain_upper_bounds(scenario) if gains is None else gains
     top = hi if math.isfinite(hi) else 1.0
-    return scheduling.timesharing.smallest_refuted_scale(scenario, bounds, allow_noma=True,
-                                                         top=top, steps=_TS_STEPS)
+    return scheduling.timesharing.smallest_refuted_scale(scenario, bounds,
+                                                         allow_noma=allow_noma, top=top,
+                                                         steps=_TS_STEPS)
 
 
 def probe(scenario: Scenario, scheme: str, options: Any, realizations: int,
@@ -196,7 +227,7 @@ def probe_result(scenario: Scenario, scheme: str, options: Any, realizations: in
         return NOT_REACHED, f"solver failure: {exc}", None
     interrupt.check()
     status = result.solver.get("status")
-    if status == vocabulary.INFEASIBLE and schemes.get_scheme(scheme).optimize_trajectory:
+    if status == vocabulary.INFEASIBLE:   # a proof for every trajectory the scheme flies
         return UNREACHABLE, str(result.solver.get("message")), None
     if status != vocabulary.SOLVED:
         return NOT_REACHED, str(status), None
@@ -408,7 +439,10 @@ def bracket_with_design(result: Any, scenario: Scenario, scheme: str,
 def proved_by_bracket(bracket: FeasibilityBracket) -> str:
     """The message of a run proved infeasible by its bracket's upper end (<= 1)."""
     rmin = bracket.unreachable_rmin_bps_hz or []
+    covered = _proved_for({"scheme": bracket.scheme})
+    end = ("no trajectory is feasible" if covered == "for every trajectory"
+           else "no design on that trajectory is feasible")
     return (f"{bracket.proof}: even {bracket.unreachable_scale:.6g} x R_min (R_min = "
-            f"{[round(float(r), 4) for r in rmin]} bit/s/Hz) is proved unreachable for every "
-            f"trajectory (the feasibility bracket's upper end; every larger target is "
-            f"unreachable too), so the targets are; no trajectory is feasible")
+            f"{[round(float(r), 4) for r in rmin]} bit/s/Hz) is proved unreachable "
+            f"{covered} (the feasibility bracket's upper end; every larger target is "
+            f"unreachable too), so the targets are; {end}")

@@ -139,6 +139,19 @@ class RunOptions:
             raise ValueError(f"gain: must be one of {vocabulary.GAIN_SOURCES}, got {self.gain!r}")
 
 
+def fixed_trajectory(scheme: Scheme, scenario: Scenario) -> np.ndarray | None:
+    """The one trajectory (N, 3) m a scheme flies that does not optimize it (st: the
+    straight line at constant speed), else None. ``scenario``: the scheme's own
+    (:meth:`Scheme.scenario`)."""
+    return straight_trajectory(scenario) if scheme.straight else None
+
+
+def sp1_gains(scenario: Scenario) -> Any:
+    """The gain provider of subproblem 1 (the exact outage-guaranteed gains; pure LoS
+    under perfect CSI)."""
+    return gains.ExactGains(scenario)
+
+
 def sp2_provider(scheme: Scheme, scenario: Scenario, options: RunOptions) -> Any:
     """The gain provider that drives subproblem 2 for a scheme."""
     if scheme.perfect_csi:
@@ -197,10 +210,10 @@ def run_scheme(base: Scenario, scheme_name: str = vocabulary.SCHEME_PS,
     if options.init is not None and scheme.optimize_trajectory:
         init = multistart.start_trajectory(scenario, options.init, scheme.fixed_altitude_m)
     elif scheme.straight:
-        init = straight_trajectory(scenario)
+        init = fixed_trajectory(scheme, scenario)
     else:
         init, note = initial_or_straight(scenario, fixed_altitude_m=scheme.fixed_altitude_m)
-    outcome = alternating.alternate(scenario, provider, gains.ExactGains(scenario), init,
+    outcome = alternating.alternate(scenario, provider, sp1_gains(scenario), init,
                                     alt_settings, progress)
     if note:
         outcome.warnings.append(note)
