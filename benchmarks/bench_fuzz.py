@@ -27,8 +27,9 @@ the design's own scale (1 at R_min). It takes the time-sharing capacity of the
 design's own trajectory on its exact gains (``timesharing.smallest_refuted_scale``,
 NOMA where the scheme allows it): the largest common scale of the targets that
 trajectory supports, time-shared at peak power. That must not exceed the bound a
-bracket uses (``frontier.upper_end``, valid for every trajectory); violations are
-counted, listed and make the exit status 1.
+bracket uses (``frontier.upper_end``, valid for every trajectory; for st, whose line is
+fixed, the same relaxation on that line, so st rows are left out of the smallest margin
+printed); violations are counted, listed and make the exit status 1.
 """
 
 from __future__ import annotations
@@ -171,8 +172,10 @@ def main() -> int:
     if args.soundness:
         checked = [r for r in rows if "bound_scale" in r]
         unsound = [r for r in checked if r["supported_scale"] > r["bound_scale"]]
-        margin = min((r["bound_scale"] / r["supported_scale"] - 1.0 for r in checked),
-                     default=float("nan"))
+        # st's bound is the same relaxation on its own line (``frontier.upper_end``): its
+        # margin is the bisection's resolution, so the smallest margin is over the others
+        margin = min((r["bound_scale"] / r["supported_scale"] - 1.0 for r in checked
+                      if r["scheme"] != "st"), default=float("nan"))
         print(f"soundness: {len(checked)} certified designs checked, {len(unsound)} whose "
               f"trajectory supports more than the bound "
               f"({[(r['seed'], r['case']) for r in unsound]}); smallest bound / supported - 1: "
