@@ -1,5 +1,6 @@
 """Shared by the benchmarks: a checkout of a commit in a temporary git worktree, one timed
-``python -m irs_casadi.solve`` process, and the checks of their command lines (the parser
+``python -m irs_casadi.solve`` process (or several at once, each on its own CPU), and the
+checks of their command lines (the parser
 whose usage errors are one line and exit 2, counts that must be positive, a commit that
 exists, a list of numbers, result files that exist), all before any heavy work."""
 
@@ -74,6 +75,45 @@ def run_solve(tree: Path, args: list[str]) -> tuple[subprocess.CompletedProcess,
         path = Path(out) / "run" / "result.json"
         doc = json.loads(path.read_text()) if path.is_file() else {}
     return proc, wall, doc
+
+
+def run_solves_at_once(jobs: list[tuple[Path, list[str]]], cpus: list[int]
+                       ) -> list[tuple[int, float, float, dict]]:
+    """The ``python -m irs_casadi.solve --no-plot --quiet`` processes of ``jobs`` (tree,
+    arguments) started together, job i pinned to CPU ``cpus[i]``: each one's (exit
+    status, wall time in s, user + system CPU time in s, result.json or {}). Run at the
+    same time, the jobs share the machine's load of that moment, so their ratio is
+    steadier than that of runs one after another."""
+    with contextlib.ExitStack() as stack:
+        started = []
+        for (tree, args), cpu in zip(jobs, cpus, strict=True):
+            out = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="bench-out-")))
+            log = stack.enter_context(open(out / "log.txt", "w"))
+            env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(tree)}
+            cmd = [sys.executable, "-m", "irs_casadi.solve", "--no-plot", "--quiet",
+                   "--out", str(out / "run"), *args]
+            proc = subprocess.Popen(cmd, cwd=tree, env=env, stdout=log,
+                                    stderr=subprocess.STDOUT,
+                                    preexec_fn=lambda c=cpu: os.sched_setaffinity(0, {c}))
+            started.append((proc, time.perf_counter(), out))
+        done = []
+        for proc, t0, out in started:
+            _, status, usage = os.wait4(proc.pid, 0)
+            wall = time.perf_counter() - t0
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            path = out / "run" / "result.json"
+            doc = json.loads(path.read_text()) if path.is_file() else {}
+            done.append((proc.returncode, wall, usage.ru_utime + usage.ru_stime, doc))
+    return done
+
+
+def two_cpus(ap: argparse.ArgumentParser, flag: str) -> list[int]:
+    """Two CPUs this process may run on, for ``flag``; else ``ap.error`` (exit 2)."""
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if len(cpus) < 2:
+        ap.error(f"{flag}: needs two CPUs to pin the two sides to, this process has "
+                 f"{len(cpus) or 'no way to choose'}")
+    return cpus[:2]
 
 
 def number_list(ap: argparse.ArgumentParser, flag: str, text: str,

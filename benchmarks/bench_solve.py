@@ -2,14 +2,18 @@
 
     OMP_NUM_THREADS=1 python benchmarks/bench_solve.py [--quick] [--skip-bigm]
     OMP_NUM_THREADS=1 python benchmarks/bench_solve.py --against REV [--repeats 3]
-        [--cases default,N=2000]
+        [--cases default,N=2000] [--paired]
 
 ``--against REV`` times whole ``python -m irs_casadi.solve`` processes (imports, solve,
 certificate, writing result.json) of the working tree and of commit REV (checked out in a
 temporary git worktree, so internal renames do not matter), alternately on the same
 machine, and prints the medians of the wall times and of the processes' CPU times (user +
 system) and their ratios (working tree / REV) per case, with the objective and the outer
-iterations of each side. Every speed claim is such a ratio.
+iterations of each side. Every speed claim is such a ratio. ``--paired`` runs the two
+sides of each repeat at the same time instead, each pinned to its own CPU (swapped every
+repeat): on a shared machine whose speed drifts by tens of percent from one minute to
+the next, both sides then see the same drift (each still has a core to itself; they
+share the memory bus, so the absolute times are those of a loaded machine).
 
 Rows:
 - the default run (K = 3, T = 50 s, N = 500, surrogate, affine, joint SP2 power);
@@ -34,7 +38,16 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from _cli import REPO, check_commit, checkout, parser, positive_int, run_solve
+from _cli import (
+    REPO,
+    check_commit,
+    checkout,
+    parser,
+    positive_int,
+    run_solve,
+    run_solves_at_once,
+    two_cpus,
+)
 
 from irs_casadi.certificate import evaluation
 from irs_casadi.optimizer import alternating
@@ -86,8 +99,26 @@ def cli_run(tree: Path, overrides: list[str]) -> dict:
             "outer": sum(1 for h in hist if h.get("accepted")) - 1 if hist else -1}
 
 
-def against(rev: str, cases: list[str], repeats: int) -> None:
-    """Alternate runs of the working tree and ``rev``; print medians and ratios."""
+def paired_runs(trees: tuple[Path, Path], overrides: list[str], cpus: list[int],
+                swap: bool) -> tuple[dict, dict]:
+    """One process of each tree at the same time, each pinned to one of ``cpus`` (the
+    other way round with ``swap``); the two rows as :func:`cli_run` gives them."""
+    order = cpus[::-1] if swap else cpus
+    rows = []
+    for code, wall, cpu, doc in run_solves_at_once([(t, overrides) for t in trees], order):
+        hist = doc.get("history", [])
+        rows.append({"wall_s": wall, "cpu_s": cpu, "exit": code,
+                     "total_w": doc.get("objective", {}).get("total_w", float("nan")),
+                     "outer": sum(1 for h in hist if h.get("accepted")) - 1 if hist else -1})
+    return rows[0], rows[1]
+
+
+def against(rev: str, cases: list[str], repeats: int, cpus: list[int] | None = None) -> None:
+    """Alternate runs of the working tree and ``rev`` (with ``cpus``: both at once, one
+    per CPU, swapping the CPUs each repeat); print medians and ratios."""
+    if cpus is not None:
+        print(f"(paired: both sides at the same time, on CPUs {cpus[0]} and {cpus[1]}, "
+              f"swapped each repeat)")
     print(f"| case | median here [s] | median {rev} [s] | ratio | CPU here / {rev} [s] | "
           f"CPU ratio | total here [W] | total {rev} [W] | outer here / {rev} | exits |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -95,7 +126,12 @@ def against(rev: str, cases: list[str], repeats: int) -> None:
         for case in cases:
             overrides = [] if case == "default" else case.split()
             runs: dict[str, list[dict]] = {"here": [], "old": []}
-            for _ in range(repeats):
+            for i in range(repeats):
+                if cpus is not None:
+                    here, there = paired_runs((REPO, old), overrides, cpus, bool(i % 2))
+                    runs["here"].append(here)
+                    runs["old"].append(there)
+                    continue
                 runs["here"].append(cli_run(REPO, overrides))
                 runs["old"].append(cli_run(old, overrides))
             med = {k: statistics.median(r["wall_s"] for r in v) for k, v in runs.items()}
@@ -139,10 +175,16 @@ def main() -> None:
     p.add_argument("--cases", default="default,N=2000",
                    help="comma-separated cases for --against: 'default' or overrides "
                         "separated by spaces, e.g. 'N=1000,N=4000'")
+    p.add_argument("--paired", action="store_true",
+                   help="with --against: run both sides at the same time, one per CPU "
+                        "(the machine's load of the moment cancels in the ratio)")
     args = p.parse_args()
+    if args.paired and not args.against:
+        p.error("--paired: compares two sides; give --against REV")
     if args.against:
         check_commit(p, "--against", args.against)
-        against(args.against, parse_cases(p, args.cases), args.repeats)
+        cpus = two_cpus(p, "--paired") if args.paired else None
+        against(args.against, parse_cases(p, args.cases), args.repeats, cpus)
         return
     head = ("| case | wall [s] | outer iters | total [W] | comm [W] | fly [W] | fly bound [W] "
             "| status |")

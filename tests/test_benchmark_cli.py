@@ -19,6 +19,7 @@ BAD = [
     ("bench_solve.py", ["--against", "HEAD", "--cases", "N=10 N=20"], "given twice"),
     ("bench_solve.py", ["--against", "no-such-commit-xyz"], "--against: no commit"),
     ("bench_solve.py", ["--against", "HEAD", "--repeats", "0"], "--repeats"),
+    ("bench_solve.py", ["--paired"], "--paired: compares two sides"),
     ("bench_edge.py", ["--cases", "-3"], "--cases"),
     ("bench_edge.py", ["--seed", "-1"], "--seed"),
     ("bench_edge.py", ["--rev", "no-such-commit-xyz"], "--rev: no commit"),
@@ -55,3 +56,20 @@ def test_json_never_replaces_another_file(script: str, tmp_path: Path) -> None:
                           text=True, timeout=120)
     assert proc.returncode == 2 and "--json:" in proc.stderr, proc.stderr
     assert other.read_text() == '{"mine": 1}'
+
+
+@pytest.mark.skipif(len(getattr(os, "sched_getaffinity", lambda _: [])(0)) < 2,
+                    reason="needs two CPUs")
+def test_paired_runs_each_side_on_its_own_cpu() -> None:
+    """``run_solves_at_once`` starts the jobs together, each pinned to its CPU, and reads
+    back each one's exit status, CPU time and result."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import _cli
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    args = ["N=10", "users_m=[[300,150,0],[50,400,0]]", "--gain", "exact"]
+    rows = _cli.run_solves_at_once([(ROOT, args), (ROOT, ["N=1"])], [1, 0])
+    (code, wall, cpu, doc), (bad_code, _, _, bad_doc) = rows
+    assert code == 0 and doc["scenario"]["N"] == 10 and 0 < cpu and 0 < wall
+    assert bad_code == 2 and bad_doc == {}     # N = 1 is refused: its own status
