@@ -66,15 +66,26 @@ def run_solve(tree: Path, args: list[str]) -> tuple[subprocess.CompletedProcess,
     """One whole ``python -m irs_casadi.solve --no-plot --quiet`` process with the code of
     ``tree``: (the finished process, its wall time in s, its result.json or {})."""
     with tempfile.TemporaryDirectory(prefix="bench-out-") as out:
-        env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(tree)}
-        cmd = [sys.executable, "-m", "irs_casadi.solve", "--no-plot", "--quiet", "--out",
-               str(Path(out) / "run"), *args]
+        cmd, env = _solve_command(tree, Path(out), args)
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t0
-        path = Path(out) / "run" / "result.json"
-        doc = json.loads(path.read_text()) if path.is_file() else {}
+        doc = _result(Path(out))
     return proc, wall, doc
+
+
+def _solve_command(tree: Path, out: Path, args: list[str]) -> tuple[list[str], dict]:
+    """(command, environment) of one solve process with the code of ``tree`` writing to
+    ``out / "run"``."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(tree)}
+    return ([sys.executable, "-m", "irs_casadi.solve", "--no-plot", "--quiet", "--out",
+             str(out / "run"), *args], env)
+
+
+def _result(out: Path) -> dict:
+    """The result.json a solve wrote under ``out / "run"``, or {}."""
+    path = out / "run" / "result.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
 
 
 def run_solves_at_once(jobs: list[tuple[Path, list[str]]], cpus: list[int]
@@ -89,9 +100,7 @@ def run_solves_at_once(jobs: list[tuple[Path, list[str]]], cpus: list[int]
         for (tree, args), cpu in zip(jobs, cpus, strict=True):
             out = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="bench-out-")))
             log = stack.enter_context(open(out / "log.txt", "w"))
-            env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(tree)}
-            cmd = [sys.executable, "-m", "irs_casadi.solve", "--no-plot", "--quiet",
-                   "--out", str(out / "run"), *args]
+            cmd, env = _solve_command(tree, out, args)
             proc = subprocess.Popen(cmd, cwd=tree, env=env, stdout=log,
                                     stderr=subprocess.STDOUT,
                                     preexec_fn=lambda c=cpu: os.sched_setaffinity(0, {c}))
@@ -101,9 +110,8 @@ def run_solves_at_once(jobs: list[tuple[Path, list[str]]], cpus: list[int]
             _, status, usage = os.wait4(proc.pid, 0)
             wall = time.perf_counter() - t0
             proc.returncode = os.waitstatus_to_exitcode(status)
-            path = out / "run" / "result.json"
-            doc = json.loads(path.read_text()) if path.is_file() else {}
-            done.append((proc.returncode, wall, usage.ru_utime + usage.ru_stime, doc))
+            done.append((proc.returncode, wall, usage.ru_utime + usage.ru_stime,
+                         _result(out)))
     return done
 
 

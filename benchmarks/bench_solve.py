@@ -93,8 +93,14 @@ def cli_run(tree: Path, overrides: list[str]) -> dict:
     proc, wall, doc = run_solve(tree, overrides)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return _row(proc.returncode, wall, cpu, doc)
+
+
+def _row(code: int, wall_s: float, cpu_s: float, doc: dict) -> dict:
+    """One process's row: times, exit status, total and outer iterations (from its
+    result.json ``doc``)."""
     hist = doc.get("history", [])
-    return {"wall_s": wall, "cpu_s": cpu, "exit": proc.returncode,
+    return {"wall_s": wall_s, "cpu_s": cpu_s, "exit": code,
             "total_w": doc.get("objective", {}).get("total_w", float("nan")),
             "outer": sum(1 for h in hist if h.get("accepted")) - 1 if hist else -1}
 
@@ -104,13 +110,9 @@ def paired_runs(trees: tuple[Path, Path], overrides: list[str], cpus: list[int],
     """One process of each tree at the same time, each pinned to one of ``cpus`` (the
     other way round with ``swap``); the two rows as :func:`cli_run` gives them."""
     order = cpus[::-1] if swap else cpus
-    rows = []
-    for code, wall, cpu, doc in run_solves_at_once([(t, overrides) for t in trees], order):
-        hist = doc.get("history", [])
-        rows.append({"wall_s": wall, "cpu_s": cpu, "exit": code,
-                     "total_w": doc.get("objective", {}).get("total_w", float("nan")),
-                     "outer": sum(1 for h in hist if h.get("accepted")) - 1 if hist else -1})
-    return rows[0], rows[1]
+    here, old = (_row(*done) for done in
+                 run_solves_at_once([(t, overrides) for t in trees], order))
+    return here, old
 
 
 def against(rev: str, cases: list[str], repeats: int, cpus: list[int] | None = None) -> None:

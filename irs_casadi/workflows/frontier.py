@@ -123,15 +123,18 @@ def _fmt(values: Any) -> str:
     return "[" + ", ".join(f"{v:.4g}" for v in vals) + "]"
 
 
+def _on_its_trajectory(scheme: Any) -> bool:
+    """The scheme flies one fixed trajectory (st): its proofs cover that one only."""
+    from . import schemes
+
+    return scheme in schemes.SCHEMES and not schemes.SCHEMES[scheme].optimize_trajectory
+
+
 def _proved_for(d: dict[str, Any]) -> str:
     """What the upper end's proof covers: every trajectory, or the one of a scheme that
     does not optimize it (st)."""
-    from . import schemes
-
-    name = d.get("scheme")
-    if name in schemes.SCHEMES and not schemes.SCHEMES[name].optimize_trajectory:
-        return "on the scheme's trajectory"
-    return "for every trajectory"
+    return ("on the scheme's trajectory" if _on_its_trajectory(d.get("scheme"))
+            else "for every trajectory")
 
 
 def bracket_message(d: dict[str, Any]) -> str:
@@ -440,8 +443,8 @@ def proved_by_bracket(bracket: FeasibilityBracket) -> str:
     """The message of a run proved infeasible by its bracket's upper end (<= 1)."""
     rmin = bracket.unreachable_rmin_bps_hz or []
     covered = _proved_for({"scheme": bracket.scheme})
-    end = ("no trajectory is feasible" if covered == "for every trajectory"
-           else "no design on that trajectory is feasible")
+    end = ("no design on that trajectory is feasible" if _on_its_trajectory(bracket.scheme)
+           else "no trajectory is feasible")
     return (f"{bracket.proof}: even {bracket.unreachable_scale:.6g} x R_min (R_min = "
             f"{[round(float(r), 4) for r in rmin]} bit/s/Hz) is proved unreachable "
             f"{covered} (the feasibility bracket's upper end; every larger target is "
